@@ -1,0 +1,2 @@
+"""Built-in policies."""
+import robustbench_sf  # noqa: F401  (headless rendering defaults)

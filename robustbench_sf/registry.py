@@ -1,0 +1,89 @@
+"""One registry per plugin kind, filled by decorators and by Python entry points.
+
+Built-in plugins are declared as entry points in ``pyproject.toml`` exactly like
+third-party ones, so the core never imports a task, policy or perturbation by name.
+
+Example:
+    >>> from robustbench_sf.registry import TASKS
+    >>> @TASKS.register("my_task")
+    ... class MyTask: ...
+    >>> TASKS.get("my_task") is MyTask
+    True
+"""
+from __future__ import annotations
+
+from importlib.metadata import entry_points
+from typing import Any, Callable, TypeVar
+
+from robustbench_sf.errors import SfbenchError
+
+T = TypeVar("T")
+
+
+class Registry:
+    """Name -> plugin object. Entry points in group ``sfbench.<kind>s`` load lazily on first lookup."""
+
+    def __init__(self, kind: str):
+        self.kind = kind
+        self.group = f"sfbench.{kind}s"
+        self._items: dict[str, Any] = {}
+        self._entry_points: dict[str, Any] | None = None
+        self.load_errors: dict[str, str] = {}
+
+    def register(self, name: str) -> Callable[[T], T]:
+        """Decorator: register ``obj`` under ``name`` and return it unchanged."""
+
+        def deco(obj: T) -> T:
+            existing = self._items.get(name)
+            if existing is not None and existing is not obj:
+                raise SfbenchError(
+                    f"{self.kind} name clash: '{name}' is already {_qualname(existing)}, "
+                    f"cannot also be {_qualname(obj)}"
+                )
+            self._items[name] = obj
+            return obj
+
+        return deco
+
+    def _discover(self) -> dict[str, Any]:
+        if self._entry_points is None:
+            self._entry_points = {ep.name: ep for ep in entry_points(group=self.group)}
+        return self._entry_points
+
+    def names(self) -> list[str]:
+        """Every registered or discoverable name, sorted."""
+        return sorted(set(self._items) | set(self._discover()))
+
+    def get(self, name: str) -> Any:
+        """The plugin registered as ``name``; a one-line SfbenchError listing valid names if unknown."""
+        if name in self._items:
+            return self._items[name]
+        ep = self._discover().get(name)
+        if ep is None:
+            raise SfbenchError(f"unknown {self.kind} '{name}'; valid: {', '.join(self.names()) or '(none)'}")
+        try:
+            obj = ep.load()
+        except Exception as exc:  # a broken plugin is reported by name, in one line
+            self.load_errors[name] = f"{type(exc).__name__}: {exc}"
+            raise SfbenchError(f"{self.kind} plugin '{name}' ({ep.value}) failed to load: {exc}") from exc
+        self._items.setdefault(name, obj)
+        return self._items[name]
+
+    def items(self) -> list[tuple[str, Any]]:
+        """(name, plugin) for every plugin that loads; broken ones are kept in ``load_errors``."""
+        out = []
+        for name in self.names():
+            try:
+                out.append((name, self.get(name)))
+            except SfbenchError:
+                continue
+        return out
+
+
+def _qualname(obj: Any) -> str:
+    return f"{getattr(obj, '__module__', '?')}.{getattr(obj, '__qualname__', repr(obj))}"
+
+
+TASKS = Registry("task")
+PERTURBATIONS = Registry("perturbation")
+POLICIES = Registry("policy")

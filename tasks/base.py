@@ -1,0 +1,96 @@
+"""The task contract: a frozen config, MJCF objects, a nominal placement, a success test, an expert.
+
+Units: metres, radians, pixels. The table top is the plane z = 0.8 m centred on world (0, 0);
+the robot base sits at x = -0.56 m, so +x points away from the robot.
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar, Sequence
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from tasks.env import SfEnv
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Settings shared by every task; tasks subclass it to change defaults or add fields."""
+
+    image_size: int = 128
+    """Camera image side (pixels); 128 on CPU, 448 in the paper profile."""
+    horizon: int = 300
+    """Step cap per episode (control steps at ``control_freq``)."""
+    camera: str = "front"
+    """Name of the MuJoCo camera that the policy sees."""
+    control_freq: int = 20
+    """Control steps per second (Hz)."""
+    nominal_xy: tuple[float, float] = (0.0, 0.0)
+    """Target object's nominal table-plane position (m, world frame)."""
+    train_jitter: float = 0.02
+    """Half-width (m) of the uniform jitter added per axis to the nominal placement at every reset."""
+    workspace: tuple[float, float, float, float] = (-0.17, 0.17, -0.17, 0.17)
+    """(x_min, x_max, y_min, y_max) in m: where perturbations may put the target object's centre."""
+
+
+class Expert(ABC):
+    """A scripted controller with privileged access to the simulator (for demos and checks only)."""
+
+    def reset(self, env: "SfEnv") -> None:
+        """Called once after every env reset."""
+
+    @abstractmethod
+    def act(self, env: "SfEnv") -> np.ndarray:
+        """Next action (7,): target eef position (m), relative rotation vector (rad), gripper (-1..1)."""
+
+
+class Task(ABC):
+    """One manipulation task. Subclasses set ``name``, ``config_cls`` and ``target_object``."""
+
+    name: ClassVar[str]
+    config_cls: ClassVar[type[TaskConfig]] = TaskConfig
+    target_object: ClassVar[str]
+    """Name of the MuJoCo object the task is about (masks, translation, displacement act on it)."""
+
+    def __init__(self, config: TaskConfig | None = None, **overrides: Any):
+        base = config or self.config_cls()
+        self.config = type(base)(**{**base.__dict__, **overrides}) if overrides else base
+
+    @abstractmethod
+    def build_objects(self) -> Sequence:
+        """The robosuite MujocoObjects of the scene; one of them is named ``target_object``."""
+
+    def build_markers(self) -> Sequence:
+        """Extra visual-only XML bodies for the world (e.g. a target region). Default: none."""
+        return ()
+
+    @abstractmethod
+    def reset_scene(self, env: "SfEnv", rng: np.random.Generator) -> dict:
+        """Place the objects at the nominal placement plus jitter; return what was drawn."""
+
+    @abstractmethod
+    def is_success(self, env: "SfEnv") -> bool:
+        """Whether the task is solved in the current simulator state."""
+
+    @abstractmethod
+    def make_expert(self) -> Expert:
+        """A fresh scripted expert for this task."""
+
+    def placement_ok(self, env: "SfEnv", xy: np.ndarray) -> bool:
+        """Whether the target object may be put at table-plane ``xy`` (m). Default: inside the workspace."""
+        x0, x1, y0, y1 = self.config.workspace
+        return bool(x0 <= xy[0] <= x1 and y0 <= xy[1] <= y1)
+
+
+def jittered(nominal: Sequence[float], jitter: float, rng: np.random.Generator) -> np.ndarray:
+    """``nominal`` (m) plus uniform noise in [-jitter, jitter] per axis."""
+    return np.asarray(nominal, dtype=float) + rng.uniform(-jitter, jitter, size=len(nominal))
+
+
+def step_toward(current: np.ndarray, goal: np.ndarray, max_step: float) -> np.ndarray:
+    """A point on the segment current -> goal at most ``max_step`` (m) from ``current``."""
+    delta = np.asarray(goal, dtype=float) - current
+    dist = float(np.linalg.norm(delta))
+    return np.asarray(goal, dtype=float) if dist <= max_step else current + delta * (max_step / dist)

@@ -1,0 +1,104 @@
+"""close_box: shut a hinged box lid that starts open at ~70 degrees.
+
+Success: hinge angle below 0.1 rad (5.7 deg): the lid's free edge is then within 1.6 cm of the
+rim, i.e. visibly shut, while the lid resting on the walls reads ~0 rad (contact margins), so the
+threshold never fires on a lid that is still falling or held open by the gripper above ~6 deg.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib.resources import files
+
+import numpy as np
+from robosuite.models.objects import MujocoXMLObject
+
+from robustbench_sf.registry import TASKS
+from tasks.base import Expert, Task, TaskConfig, jittered, step_toward
+
+LID_LENGTH = 0.16  #: m, hinge to free edge
+BOX_HEIGHT = 0.07  #: m, box bottom to hinge axis
+
+
+@dataclass(frozen=True)
+class CloseBoxConfig(TaskConfig):
+    horizon: int = 200
+    nominal_xy: tuple[float, float] = (0.04, 0.0)
+    workspace: tuple[float, float, float, float] = (-0.08, 0.19, -0.17, 0.17)
+    """Box centre range (m); nearer the robot the open lid would start inside the gripper's path."""
+    open_angle: float = 1.22
+    """Initial lid angle (rad); ~70 deg, where hinge friction holds it open."""
+    open_jitter: float = 0.05
+    """Half-width (rad) of the uniform jitter of the initial lid angle."""
+    success_angle: float = 0.10
+    """Lid counts as closed below this hinge angle (rad)."""
+
+
+@TASKS.register("close_box")
+class CloseBox(Task):
+    name = "close_box"
+    config_cls = CloseBoxConfig
+    target_object = "box"
+    hinge_joint = "box_hinge"
+
+    def build_objects(self):
+        path = str(files("tasks") / "assets" / "hinged_box.xml")
+        return [MujocoXMLObject(path, name="box", joints=[dict(type="free", damping="0.0005")],
+                                obj_type="all", duplicate_collision_geoms=True)]
+
+    def reset_scene(self, env, rng):
+        xy = jittered(self.config.nominal_xy, self.config.train_jitter, rng)
+        angle = float(self.config.open_angle + rng.uniform(-self.config.open_jitter, self.config.open_jitter))
+        env.set_object_pose("box", np.array([xy[0], xy[1], env.rest_height("box")]), np.array([1.0, 0, 0, 0]))
+        env.set_joint_qpos(self.hinge_joint, angle)
+        return {"box_xy": xy.tolist(), "lid_angle": angle}
+
+    def lid_angle(self, env) -> float:
+        return env.joint_qpos(self.hinge_joint)
+
+    def is_success(self, env) -> bool:
+        return self.lid_angle(env) < self.config.success_angle
+
+    def hinge_pos(self, env) -> np.ndarray:
+        """World position (m) of the hinge axis centre (front top edge of the box)."""
+        box = env.body_pose("box")
+        return box[:3] + np.array([-0.08, 0.0, BOX_HEIGHT])
+
+    def make_expert(self):
+        return CloseBoxExpert(self)
+
+
+class CloseBoxExpert(Expert):
+    """Come in above the hinge, then sweep the closed gripper down along an arc that rides on the
+    lid's outer face, pushing it past the angle where gravity takes over; finish pressed down."""
+
+    radius = 0.13  #: m, arc radius about the hinge where the fingertips touch the lid
+    speed = 0.02  #: m per control step (0.4 m/s at 20 Hz)
+
+    def __init__(self, task: CloseBox):
+        self.task = task
+
+    def reset(self, env):
+        self.phase = 0
+        self.phi = None
+
+    def act(self, env):
+        eef = env.eef_pos()
+        hinge = self.task.hinge_pos(env)
+        lid = self.task.lid_angle(env)
+
+        def arc(phi, r=self.radius):
+            return hinge + np.array([r * np.cos(phi), 0.0, r * np.sin(phi) + 0.012])
+
+        if self.phase == 0:  # above the lid's outer side, clear of its free edge
+            goal = arc(max(lid, 1.0) + 0.45, self.radius + 0.04)
+            if np.linalg.norm(goal - eef) < 0.015:
+                self.phase, self.phi = 1, max(lid, 1.0) + 0.35
+        if self.phase == 1:  # sweep: follow the arc downward, never ahead of the contact by much
+            self.phi = max(0.05, self.phi - 0.06)
+            goal = arc(min(self.phi, lid + 0.25))
+            if lid < 0.5 * self.task.config.success_angle or self.phi <= 0.05:
+                self.phase = 2
+        if self.phase == 2:  # press the lid shut and stay
+            goal = arc(0.0, self.radius - 0.03) + np.array([0.0, 0.0, 0.005])
+        target = step_toward(eef, goal, self.speed)
+        return np.concatenate([target, np.zeros(3), [1.0]]).astype(np.float32)

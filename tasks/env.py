@@ -1,0 +1,168 @@
+"""SfEnv: one task in a robosuite scene, seen through one fast camera.
+
+Observation (dict of numpy arrays):
+    image        uint8 (H, W, 3) upright RGB from ``config.camera``.
+    state        float32 (7,): eef position (m, world), eef rotation vector relative to the
+                 nominal down-pointing frame (rad, see ``tasks.rotations``), gripper opening (m).
+  privileged (never for a policy at evaluation time; the runner strips them):
+    target_mask  bool (H, W): pixels of the target object, from the renderer's segmentation.
+    object_poses float32 (n_objects, 7): position (m) + quaternion (w, x, y, z) per scene object.
+Action: float32 (7,): absolute target eef position (m, world), target rotation vector relative to
+the nominal frame (rad), gripper command (-1 open .. +1 closed). Executed by robosuite's OSC_POSE.
+"""
+from __future__ import annotations
+
+import logging
+
+import robustbench_sf  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+
+logging.getLogger("robosuite_logs").setLevel(logging.ERROR)
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from tasks.base import Task  # noqa: E402
+from tasks.render import Camera, apply_fast_visuals  # noqa: E402
+from tasks.rotations import to_rel_rotvec, to_world_rotvec  # noqa: E402
+from tasks.scene import TABLE_TOP_Z, TableScene  # noqa: E402
+
+STATE_DIM = 7
+ACTION_DIM = 7
+PRIVILEGED_KEYS = ("target_mask", "object_poses")
+
+#: Panda joint configuration at reset (rad): robosuite's default pose, eef ~0.2 m above the table.
+HOME_QPOS = np.array([0.0, 0.19634954, 0.0, -2.61799388, 0.0, 2.94159265, 0.78539816])
+
+
+class SfEnv:
+    """A task's scene with the sfbench observation/action contract. Reset with an explicit Generator."""
+
+    def __init__(self, task: Task, image_size: int | None = None):
+        self.task = task
+        self.config = task.config
+        size = image_size or self.config.image_size
+        self.objects = list(task.build_objects())
+        self.scene = TableScene(self.objects, task.build_markers(), control_freq=self.config.control_freq,
+                                horizon=10**6)
+        self.model: mujoco.MjModel = self.scene.sim.model._model
+        self.data: mujoco.MjData = self.scene.sim.data._data
+        for obs in self.scene._observables.values():  # we read state directly; skip robosuite's sensors
+            obs.set_enabled(False)
+            obs.set_active(False)
+        apply_fast_visuals(self.model)
+        self.camera = Camera(self.model, self.data, self.config.camera, size, size)
+        robot = self.scene.robots[0]
+        self.robot = robot
+        self._eef_site = robot.eef_site_id["right"]
+        self._arm_qpos = np.array(robot._ref_joint_pos_indexes)
+        self._finger_qpos = np.array(robot._ref_gripper_joint_pos_indexes["right"])
+        self._objects = {obj.name: obj for obj in self.objects}
+        self._target_geoms = self.object_geoms(task.target_object)
+        self.t = 0
+
+    # ----- episode control -------------------------------------------------------------
+    def reset(self, rng: np.random.Generator, arm_qpos: np.ndarray | None = None) -> dict:
+        """Soft reset: arm to ``arm_qpos`` (default HOME_QPOS), objects placed by the task from ``rng``."""
+        self.scene.reset()
+        self.set_arm_qpos(HOME_QPOS if arm_qpos is None else arm_qpos)
+        self.scene_params = self.task.reset_scene(self, rng)
+        mujoco.mj_forward(self.model, self.data)
+        self.t = 0
+        return self.observe()
+
+    def step(self, action: np.ndarray) -> dict:
+        """Apply one action (7,) for one control step and return the new observation."""
+        action = np.asarray(action, dtype=float)
+        cmd = np.concatenate([action[:3], to_world_rotvec(action[3:6]), np.clip(action[6:7], -1.0, 1.0)])
+        self.scene.step(cmd)
+        self.t += 1
+        return self.observe()
+
+    def observe(self, privileged: bool = True) -> dict:
+        """The observation dict (see module docstring); privileged fields only if asked."""
+        image, mask = self.camera.render(self._target_geoms if privileged else None)
+        obs = {"image": image, "state": self.state()}
+        if privileged:
+            obs["target_mask"] = mask
+            obs["object_poses"] = np.stack([self.body_pose(name) for name in self._objects]).astype(np.float32)
+        return obs
+
+    def is_success(self) -> bool:
+        return bool(self.task.is_success(self))
+
+    def close(self) -> None:
+        self.camera.close()
+        self.scene.close()
+
+    # ----- robot ------------------------------------------------------------------------
+    def state(self) -> np.ndarray:
+        """float32 (7,): eef position (m), relative rotation vector (rad), gripper opening (m)."""
+        return np.concatenate([self.eef_pos(), to_rel_rotvec(self.eef_rot()), [self.gripper_width()]]).astype(
+            np.float32)
+
+    def eef_pos(self) -> np.ndarray:
+        return self.data.site_xpos[self._eef_site].copy()
+
+    def eef_rot(self) -> np.ndarray:
+        return self.data.site_xmat[self._eef_site].reshape(3, 3).copy()
+
+    def gripper_width(self) -> float:
+        q = self.data.qpos[self._finger_qpos]
+        return float(q[0] - q[1])
+
+    def arm_qpos(self) -> np.ndarray:
+        return self.data.qpos[self._arm_qpos].copy()
+
+    def set_arm_qpos(self, qpos: np.ndarray) -> None:
+        """Teleport the arm joints (rad), zero their velocities and re-aim the controller there."""
+        self.data.qpos[self._arm_qpos] = qpos
+        self.data.qvel[self._arm_qpos] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+        controller = self.robot.composite_controller
+        for part in controller.part_controllers.values():
+            part.update(force=True)
+        controller.reset()
+
+    def arm_joint_limits(self) -> np.ndarray:
+        """(7, 2) joint ranges (rad)."""
+        ids = [self.model.jnt_qposadr.tolist().index(a) for a in self._arm_qpos]
+        return self.model.jnt_range[ids].copy()
+
+    # ----- objects ----------------------------------------------------------------------
+    def object(self, name: str):
+        return self._objects[name]
+
+    def body_pose(self, name: str) -> np.ndarray:
+        """(7,) world position (m) + quaternion (w, x, y, z) of object ``name``'s root body."""
+        bid = self.model.body(self._objects[name].root_body).id
+        return np.concatenate([self.data.xpos[bid], self.data.xquat[bid]])
+
+    def set_object_pose(self, name: str, pos: np.ndarray, quat: np.ndarray | None = None) -> None:
+        """Teleport a free-jointed object (m, wxyz quaternion) and zero its velocity."""
+        bid = self.model.body(self._objects[name].root_body).id
+        jid = self.model.body_jntadr[bid]
+        if jid < 0 or self.model.jnt_type[jid] != mujoco.mjtJoint.mjJNT_FREE:
+            raise ValueError(f"object {name!r} has no free joint on its root body")
+        adr, vadr = self.model.jnt_qposadr[jid], self.model.jnt_dofadr[jid]
+        if quat is None:
+            quat = self.data.qpos[adr + 3: adr + 7].copy()
+        self.data.qpos[adr: adr + 7] = np.concatenate([pos, quat])
+        self.data.qvel[vadr: vadr + 6] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    def rest_height(self, name: str) -> float:
+        """World z (m) of object ``name``'s root body when it rests on the table top."""
+        return TABLE_TOP_Z - float(self._objects[name].bottom_offset[2])
+
+    def object_geoms(self, name: str) -> np.ndarray:
+        """Ids of the visual (rendered) geoms of object ``name``."""
+        obj = self._objects[name]
+        return np.array([self.model.geom(g).id for g in obj.visual_geoms], dtype=np.int32)
+
+    def joint_qpos(self, joint: str) -> float:
+        return float(self.data.qpos[self.model.joint(joint).qposadr[0]])
+
+    def set_joint_qpos(self, joint: str, value: float) -> None:
+        j = self.model.joint(joint)
+        self.data.qpos[j.qposadr[0]] = value
+        self.data.qvel[j.dofadr[0]] = 0.0

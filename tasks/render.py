@@ -1,0 +1,65 @@
+"""Fast offscreen camera over a robosuite/MuJoCo model: RGB and per-object segmentation masks.
+
+Speed levers applied to the model once (no rebuild per episode): shadows off, reflections off,
+anti-aliasing off, and a low-poly look for the arm (its collision meshes, ~200-300 faces per link,
+are drawn in place of the ~180k-face visual meshes).
+"""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+RENDER_GROUP = 1  #: geom group drawn by the camera (robosuite's visual group)
+HIDDEN_GROUP = 3  #: where the arm's high-poly visual meshes are parked
+ARM_RGBA = {"robot": (0.92, 0.92, 0.92, 1.0), "gripper": (0.35, 0.35, 0.38, 1.0), "fixed_mount": (0.2, 0.2, 0.22, 1.0)}
+
+
+def apply_fast_visuals(model: mujoco.MjModel, low_poly_arm: bool = True) -> None:
+    """Edit ``model`` in place for cheap software rendering. Idempotent."""
+    model.light_castshadow[:] = 0
+    model.vis.quality.shadowsize = 0
+    model.vis.quality.offsamples = 0
+    model.mat_reflectance[:] = 0.0
+    if not low_poly_arm:
+        return
+    for gid in range(model.ngeom):
+        body = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, model.geom_bodyid[gid]) or ""
+        kind = next((k for k in ARM_RGBA if body.startswith(k)), None)
+        if kind is None:
+            continue
+        if model.geom_group[gid] == RENDER_GROUP and model.geom_type[gid] == mujoco.mjtGeom.mjGEOM_MESH:
+            model.geom_group[gid] = HIDDEN_GROUP
+        elif model.geom_group[gid] == 0:
+            model.geom_group[gid] = RENDER_GROUP
+            model.geom_rgba[gid] = ARM_RGBA[kind]
+            model.geom_matid[gid] = -1
+
+
+class Camera:
+    """One named camera rendering (H, W, 3) uint8 upright RGB and boolean masks of chosen geoms."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, camera: str, height: int, width: int):
+        self.model, self.data, self.camera = model, data, camera
+        self.renderer = mujoco.Renderer(model, height, width)
+        self.option = mujoco.MjvOption()
+        self.option.geomgroup[:] = 0
+        self.option.geomgroup[RENDER_GROUP] = 1
+        self.option.sitegroup[:] = 0
+
+    def render(self, mask_geoms: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+        """RGB (H, W, 3) uint8 and, if ``mask_geoms`` (geom ids) is given, a (H, W) bool mask of them."""
+        self.renderer.update_scene(self.data, camera=self.camera, scene_option=self.option)
+        rgb = self.renderer.render().copy()
+        mask = None
+        if mask_geoms is not None:
+            self.renderer.enable_segmentation_rendering()
+            try:
+                seg = self.renderer.render()
+            finally:
+                self.renderer.disable_segmentation_rendering()
+            is_geom = seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM
+            mask = is_geom & np.isin(seg[..., 0], mask_geoms)
+        return rgb, mask
+
+    def close(self) -> None:
+        self.renderer.close()
