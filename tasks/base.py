@@ -78,6 +78,12 @@ class Task(ABC):
     def make_expert(self) -> Expert:
         """A fresh scripted expert for this task."""
 
+    def make_env(self, image_size: int | None = None) -> "SfEnv":
+        """Build this task's simulator env (the core reaches envs only through this)."""
+        from tasks.env import SfEnv
+
+        return SfEnv(self, image_size=image_size)
+
     def placement_ok(self, env: "SfEnv", xy: np.ndarray) -> bool:
         """Whether the target object may be put at table-plane ``xy`` (m). Default: inside the workspace."""
         x0, x1, y0, y1 = self.config.workspace

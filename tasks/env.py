@@ -70,13 +70,17 @@ class SfEnv:
         self.t = 0
         return self.observe()
 
-    def step(self, action: np.ndarray) -> dict:
+    def step(self, action: np.ndarray, privileged: bool = True) -> dict:
         """Apply one action (7,) for one control step and return the new observation."""
+        self.apply(action)
+        return self.observe(privileged)
+
+    def apply(self, action: np.ndarray) -> None:
+        """Physics and controller for one control step, no rendering."""
         action = np.asarray(action, dtype=float)
         cmd = np.concatenate([action[:3], to_world_rotvec(action[3:6]), np.clip(action[6:7], -1.0, 1.0)])
         self.scene.step(cmd)
         self.t += 1
-        return self.observe()
 
     def observe(self, privileged: bool = True) -> dict:
         """The observation dict (see module docstring); privileged fields only if asked."""

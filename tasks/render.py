@@ -6,6 +6,9 @@ are drawn in place of the ~180k-face visual meshes).
 """
 from __future__ import annotations
 
+import atexit
+import weakref
+
 import mujoco
 import numpy as np
 
@@ -41,6 +44,8 @@ class Camera:
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, camera: str, height: int, width: int):
         self.model, self.data, self.camera = model, data, camera
         self.renderer = mujoco.Renderer(model, height, width)
+        # Free the GL context before mujoco's own atexit hook terminates EGL (atexit runs LIFO).
+        atexit.register(_close_quietly, weakref.ref(self))
         self.option = mujoco.MjvOption()
         self.option.geomgroup[:] = 0
         self.option.geomgroup[RENDER_GROUP] = 1
@@ -62,4 +67,12 @@ class Camera:
         return rgb, mask
 
     def close(self) -> None:
-        self.renderer.close()
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None
+
+
+def _close_quietly(ref: "weakref.ref[Camera]") -> None:
+    camera = ref()
+    if camera is not None:
+        camera.close()

@@ -1,0 +1,30 @@
+# Quick start:  make demo   (set up, then record expert demos of close_box and say where they went)
+#               make test   (set up, then run the test suite)
+PY ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+export MUJOCO_GL ?= egl
+
+.PHONY: setup demo test bench clean
+
+$(BIN)/sfbench: pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	# torch first, pinned: anything else pulls a multi-GB CUDA build
+	$(BIN)/pip install -q torch==2.13.0
+	$(BIN)/pip install -q -e ".[test]"
+	touch $@
+
+setup: $(BIN)/sfbench
+
+demo: setup
+	$(BIN)/sfbench demos --task close_box --n 5 --out data/demos/close_box_quickstart
+
+test: setup
+	$(BIN)/python -m pytest
+
+bench: setup
+	$(BIN)/python benchmarks/env_throughput.py
+
+clean:
+	rm -rf $(VENV) data *.egg-info

@@ -1,0 +1,162 @@
+"""Demonstration datasets on disk, and the training windows read from them.
+
+Layout of a dataset directory:
+    meta.json      task name and config, image size, dims, seeds, episode table, versions
+    steps.parquet  one row per control step: episode, t, state (7 float32), action (7 float32),
+                   object_poses (flat float32), image (PNG bytes, lossless), target_mask (packbits)
+A window at (episode, t) holds the n_obs_steps observations ending at t, the T_h executed actions
+before t, and the T_p actions from t (see ``DemoDataset.window``). Episode starts are padded with
+the first observation and with "hold" actions (the initial eef pose, gripper open); ends with the
+last action.
+"""
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+from PIL import Image
+
+from robustbench_sf.errors import SfbenchError
+
+FORMAT_VERSION = 1
+GRIPPER_OPEN = -1.0
+
+
+def hold_action(state: np.ndarray) -> np.ndarray:
+    """The action that holds the robot where ``state`` (7,) says it is, gripper open: (7,) float32."""
+    return np.concatenate([state[:6], [GRIPPER_OPEN]]).astype(np.float32)
+
+
+def encode_png(image: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    Image.fromarray(image).save(buf, format="PNG", compress_level=1)
+    return buf.getvalue()
+
+
+def decode_png(data: bytes) -> np.ndarray:
+    return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
+
+
+@dataclass
+class Episode:
+    """One recorded episode: arrays over its T steps."""
+
+    images: np.ndarray  #: (T, H, W, 3) uint8
+    states: np.ndarray  #: (T, 7) float32
+    actions: np.ndarray  #: (T, 7) float32, executed at each step
+    masks: np.ndarray  #: (T, H, W) bool
+    object_poses: np.ndarray  #: (T, n_objects * 7) float32
+    seed: int = 0
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+
+def write_dataset(path: str | Path, episodes: Iterable[Episode], meta: dict) -> Path:
+    """Write episodes + meta atomically (to a temp dir, then rename). Returns the dataset path."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.mkdir(parents=True, exist_ok=True)
+    cols: dict[str, list] = {k: [] for k in ("episode", "t", "state", "action", "object_poses", "image",
+                                             "target_mask")}
+    table = []
+    offset = 0
+    for idx, ep in enumerate(episodes):
+        n = len(ep)
+        cols["episode"] += [idx] * n
+        cols["t"] += list(range(n))
+        cols["state"] += list(ep.states.astype(np.float32))
+        cols["action"] += list(ep.actions.astype(np.float32))
+        cols["object_poses"] += list(ep.object_poses.astype(np.float32))
+        cols["image"] += [encode_png(im) for im in ep.images]
+        cols["target_mask"] += [np.packbits(m).tobytes() for m in ep.masks]
+        table.append({"index": idx, "seed": int(ep.seed), "length": n, "offset": offset})
+        offset += n
+    arrays = {
+        "episode": pa.array(cols["episode"], pa.int32()),
+        "t": pa.array(cols["t"], pa.int32()),
+        "state": pa.array(cols["state"], pa.list_(pa.float32())),
+        "action": pa.array(cols["action"], pa.list_(pa.float32())),
+        "object_poses": pa.array(cols["object_poses"], pa.list_(pa.float32())),
+        "image": pa.array(cols["image"], pa.binary()),
+        "target_mask": pa.array(cols["target_mask"], pa.binary()),
+    }
+    pq.write_table(pa.table(arrays), tmp / "steps.parquet", compression="zstd")
+    meta = {**meta, "format_version": FORMAT_VERSION, "episodes": table, "n_steps": offset}
+    (tmp / "meta.json").write_text(json.dumps(meta, indent=1))
+    if path.exists():
+        _remove_dataset(path)
+    os.replace(tmp, path)
+    return path
+
+
+def _remove_dataset(path: Path) -> None:
+    for name in ("steps.parquet", "meta.json"):
+        (path / name).unlink(missing_ok=True)
+    path.rmdir()
+
+
+def dataset_hash(path: str | Path) -> str:
+    """Short content hash of a dataset (steps + meta), for checkpoint metadata."""
+    h = hashlib.blake2b(digest_size=8)
+    for name in ("meta.json", "steps.parquet"):
+        h.update((Path(path) / name).read_bytes())
+    return h.hexdigest()
+
+
+class DemoDataset:
+    """Reads a dataset written by ``write_dataset``; images are decoded once, on load."""
+
+    def __init__(self, path: str | Path, n_obs_steps: int = 8, history: int = 8, horizon: int = 8):
+        path = Path(path)
+        try:
+            self.meta = json.loads((path / "meta.json").read_text())
+            table = pq.read_table(path / "steps.parquet")
+        except FileNotFoundError as exc:
+            raise SfbenchError(f"no demo dataset at {path} (missing {Path(exc.filename).name})") from exc
+        except (json.JSONDecodeError, pa.ArrowInvalid, OSError) as exc:
+            raise SfbenchError(f"corrupt demo dataset at {path}: {exc}") from exc
+        if self.meta.get("format_version") != FORMAT_VERSION:
+            raise SfbenchError(f"{path}: dataset format {self.meta.get('format_version')} != {FORMAT_VERSION}")
+        self.n_obs_steps, self.history, self.horizon = n_obs_steps, history, horizon
+        size = self.meta["image_size"]
+        self.episode_ids = table.column("episode").to_numpy()
+        self.states = np.stack(table.column("state").to_numpy(zero_copy_only=False)).astype(np.float32)
+        self.actions = np.stack(table.column("action").to_numpy(zero_copy_only=False)).astype(np.float32)
+        self.object_poses = np.stack(table.column("object_poses").to_numpy(zero_copy_only=False))
+        self.images = np.stack([decode_png(b) for b in table.column("image").to_pylist()])
+        self.masks = np.stack([np.unpackbits(np.frombuffer(b, np.uint8), count=size * size).reshape(size, size)
+                               for b in table.column("target_mask").to_pylist()]).astype(bool)
+        self.episodes = self.meta["episodes"]
+
+    def __len__(self) -> int:
+        """Number of training windows (one per recorded step)."""
+        return len(self.actions)
+
+    def episode(self, index: int) -> Episode:
+        e = self.episodes[index]
+        s = slice(e["offset"], e["offset"] + e["length"])
+        return Episode(self.images[s], self.states[s], self.actions[s], self.masks[s], self.object_poses[s],
+                       e["seed"])
+
+    def window(self, i: int) -> dict[str, np.ndarray]:
+        """Training window at global step ``i``:
+        images (n_obs, H, W, 3) uint8, states (n_obs, 7), masks (n_obs, H, W) bool,
+        history (T_h, 7) executed actions before t, future (T_p, 7) actions from t."""
+        e = self.episodes[int(self.episode_ids[i])]
+        start, end = e["offset"], e["offset"] + e["length"]
+        obs_idx = np.clip(np.arange(i - self.n_obs_steps + 1, i + 1), start, None)
+        fut_idx = np.clip(np.arange(i, i + self.horizon), None, end - 1)
+        hist_idx = np.arange(i - self.history, i)
+        hold = hold_action(self.states[start])
+        history = np.where((hist_idx >= start)[:, None], self.actions[np.clip(hist_idx, start, None)], hold)
+        return {"images": self.images[obs_idx], "states": self.states[obs_idx], "masks": self.masks[obs_idx],
+                "history": history.astype(np.float32), "future": self.actions[fut_idx]}

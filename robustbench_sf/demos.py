@@ -1,0 +1,144 @@
+"""Scripted-expert rollouts: demonstration datasets and expert success rates.
+
+The expert is privileged (reads simulator state); only its successful episodes become demos.
+"""
+from __future__ import annotations
+
+import time
+from contextlib import nullcontext
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from robustbench_sf.data import Episode, write_dataset
+from robustbench_sf.errors import SfbenchError
+from robustbench_sf.registry import PERTURBATIONS, TASKS
+from robustbench_sf.seeding import episode_rng
+from robustbench_sf.versions import software_versions
+
+DEMO_TAIL_STEPS = 5
+"""Steps recorded after success so the demos show the robot settling, not stopping mid-motion."""
+
+
+@dataclass
+class ExpertOutcome:
+    success: bool
+    steps: int
+    params: dict = field(default_factory=dict)
+    episode: Episode | None = None
+
+
+def make_task(name: str, **overrides):
+    return TASKS.get(name)(**overrides)
+
+
+def make_perturbations(names: Sequence[str]) -> list:
+    return [PERTURBATIONS.get(n)() for n in names]
+
+
+def expert_episode(env, rng: np.random.Generator, perturbations: Sequence = (), record: bool = False,
+                   tail: int = DEMO_TAIL_STEPS) -> ExpertOutcome:
+    """One expert rollout on ``env`` from ``rng``; records images/masks/states/actions if ``record``."""
+    params = {}
+    for p in perturbations:
+        params[p.name] = {"model": p.on_model(env, rng)}
+    obs = env.reset(rng)
+    params["scene"] = env.scene_params
+    for p in perturbations:
+        params[p.name]["reset"] = p.on_reset(env, rng)
+    obs = env.observe(privileged=record)
+    expert = env.task.make_expert()
+    expert.reset(env)
+    frames: dict[str, list] = {"images": [], "states": [], "actions": [], "masks": [], "object_poses": []}
+    success_at = None
+    horizon = env.config.horizon
+    for t in range(horizon):
+        for p in perturbations:
+            p.on_step(env, t, rng)
+        action = expert.act(env)
+        if record:
+            frames["images"].append(obs["image"])
+            frames["states"].append(obs["state"])
+            frames["actions"].append(action)
+            frames["masks"].append(obs["target_mask"])
+            frames["object_poses"].append(obs["object_poses"].ravel())
+        obs = env.step(action, privileged=record)
+        if success_at is None and env.is_success():
+            success_at = t + 1
+        if success_at is not None and (not record or t + 1 >= success_at + tail):
+            break
+    for p in perturbations:
+        p.undo(env)
+    episode = Episode(**{k: np.stack(v) for k, v in frames.items()}) if record else None
+    return ExpertOutcome(success_at is not None, success_at or horizon, params, episode)
+
+
+def _progress(total: int, description: str, enabled: bool):
+    if not enabled:
+        return nullcontext(None)
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TextColumn("{task.fields[status]}"), TimeRemainingColumn(), transient=False)
+
+
+def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image_size: int | None = None,
+                   max_attempts: int | None = None, progress: bool = True) -> dict:
+    """Run the expert until ``n`` successful episodes are recorded; write them to ``out``.
+
+    Episode i's scene comes from ``episode_rng(seed, task, "demos", i)``. Returns a summary dict.
+    """
+    if n <= 0:
+        raise SfbenchError(f"--n must be positive, got {n}")
+    task = make_task(task_name, **({"image_size": image_size} if image_size else {}))
+    env = task.make_env()
+    max_attempts = max_attempts or 2 * n + 10
+    kept, discarded, attempt = [], 0, 0
+    t0 = time.perf_counter()
+    with _progress(n, f"demos {task_name}", progress) as bar:
+        job = bar.add_task(f"demos {task_name}", total=n, status="") if bar else None
+        while len(kept) < n:
+            if attempt >= max_attempts:
+                raise SfbenchError(f"expert solved only {len(kept)} of {attempt} {task_name} episodes")
+            outcome = expert_episode(env, episode_rng(seed, task_name, "demos", attempt), record=True)
+            outcome.episode.seed = attempt
+            if outcome.success:
+                kept.append(outcome.episode)
+            else:
+                discarded += 1
+            attempt += 1
+            if bar:
+                bar.update(job, completed=len(kept), status=f"discarded {discarded}")
+    env.close()
+    elapsed = time.perf_counter() - t0
+    meta = {"task": task_name, "task_config": task.config.__dict__, "image_size": task.config.image_size,
+            "state_dim": 7, "action_dim": 7, "seed": seed, "n_kept": len(kept), "n_discarded": discarded,
+            "seconds": round(elapsed, 2), "versions": software_versions()}
+    path = write_dataset(out, kept, meta)
+    size = sum(f.stat().st_size for f in Path(path).iterdir())
+    return {"path": str(path), "kept": len(kept), "discarded": discarded, "steps": sum(map(len, kept)),
+            "seconds": elapsed, "bytes": size}
+
+
+def expert_success(task_name: str, episodes: int, perturbation_names: Sequence[str] = (), seed: int = 42,
+                   condition: str | None = None, progress: bool = True) -> dict:
+    """Success rate of the scripted expert over ``episodes`` seeded episodes under the perturbations."""
+    if episodes <= 0:
+        raise SfbenchError(f"--episodes must be positive, got {episodes}")
+    perturbations = make_perturbations(perturbation_names)
+    condition = condition or ("+".join(perturbation_names) or "nominal")
+    env = make_task(task_name).make_env()
+    successes, steps = 0, []
+    with _progress(episodes, f"expert {task_name}", progress) as bar:
+        job = bar.add_task(f"expert {task_name} [{condition}]", total=episodes, status="") if bar else None
+        for i in range(episodes):
+            out = expert_episode(env, episode_rng(seed, task_name, condition, i), perturbations)
+            successes += out.success
+            steps.append(out.steps)
+            if bar:
+                bar.update(job, advance=1, status=f"success {successes}/{i + 1}")
+    env.close()
+    return {"task": task_name, "condition": condition, "episodes": episodes, "successes": successes,
+            "rate": successes / episodes, "mean_steps": float(np.mean(steps))}

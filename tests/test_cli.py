@@ -1,0 +1,36 @@
+"""CLI smoke tests through typer's CliRunner: good input works, bad input is one clear line."""
+import pytest
+from typer.testing import CliRunner
+
+from robustbench_sf.cli import app
+
+runner = CliRunner()
+
+
+def test_list_shows_tasks_and_perturbations():
+    res = runner.invoke(app, ["list"])
+    assert res.exit_code == 0
+    for word in ("close_box", "pick_cube", "push_cube", "translation", "init_joints"):
+        assert word in res.output
+
+
+@pytest.mark.parametrize("args, message", [
+    (["demos", "--task", "nope", "--n", "1"], "unknown task 'nope'"),
+    (["demos", "--task", "pick_cube", "--n", "0"], "--n must be positive"),
+    (["expert", "--task", "pick_cube", "--episodes", "0"], "--episodes must be positive"),
+    (["expert", "--task", "pick_cube", "-p", "wobble", "--episodes", "1"], "unknown perturbation 'wobble'"),
+])
+def test_bad_input_is_one_line_and_nonzero(args, message):
+    res = runner.invoke(app, args)
+    assert res.exit_code == 2
+    assert message in res.output
+    assert "Traceback" not in res.output
+    assert len(res.output.strip().splitlines()) == 1
+
+
+def test_expert_command_reports_success(tmp_path):
+    res = runner.invoke(app, ["expert", "--task", "pick_cube", "--episodes", "2", "--video",
+                              str(tmp_path / "pick.gif")])
+    assert res.exit_code == 0, res.output
+    assert "expert success 2/2" in res.output
+    assert (tmp_path / "pick_success.gif").exists()

@@ -1,0 +1,60 @@
+import numpy as np
+import pytest
+
+from robustbench_sf.data import DemoDataset, Episode, hold_action, write_dataset
+from robustbench_sf.demos import generate_demos
+from robustbench_sf.errors import SfbenchError
+
+
+def synthetic_episode(length: int, size: int = 16, seed: int = 0) -> Episode:
+    r = np.random.default_rng(seed)
+    return Episode(images=r.integers(0, 256, (length, size, size, 3), dtype=np.uint8),
+                   states=r.normal(size=(length, 7)).astype(np.float32),
+                   actions=r.normal(size=(length, 7)).astype(np.float32),
+                   masks=r.random((length, size, size)) > 0.5,
+                   object_poses=r.normal(size=(length, 7)).astype(np.float32), seed=seed)
+
+
+def test_round_trip_is_exact(tmp_path):
+    eps = [synthetic_episode(5, seed=1), synthetic_episode(3, seed=2)]
+    write_dataset(tmp_path / "d", eps, {"image_size": 16})
+    ds = DemoDataset(tmp_path / "d")
+    assert len(ds) == 8
+    for i, ep in enumerate(eps):
+        back = ds.episode(i)
+        for field in ("images", "states", "actions", "masks", "object_poses"):
+            np.testing.assert_array_equal(getattr(back, field), getattr(ep, field))
+
+
+def test_windows_pad_at_episode_edges(tmp_path):
+    eps = [synthetic_episode(5, seed=1), synthetic_episode(4, seed=2)]
+    write_dataset(tmp_path / "d", eps, {"image_size": 16})
+    ds = DemoDataset(tmp_path / "d", n_obs_steps=3, history=2, horizon=4)
+    w = ds.window(5)  # first step of episode 1
+    assert w["images"].shape == (3, 16, 16, 3) and w["history"].shape == (2, 7) and w["future"].shape == (4, 7)
+    np.testing.assert_array_equal(w["images"], np.repeat(eps[1].images[:1], 3, axis=0))
+    np.testing.assert_array_equal(w["history"], np.stack([hold_action(eps[1].states[0])] * 2))
+    np.testing.assert_array_equal(w["future"], eps[1].actions[:4])
+    w = ds.window(8)  # last step of episode 1: future padded with its last action
+    np.testing.assert_array_equal(w["future"], np.repeat(eps[1].actions[3:4], 4, axis=0))
+    np.testing.assert_array_equal(w["history"], eps[1].actions[1:3])
+
+
+def test_missing_and_corrupt_datasets_give_clear_errors(tmp_path):
+    with pytest.raises(SfbenchError, match="no demo dataset"):
+        DemoDataset(tmp_path / "absent")
+    write_dataset(tmp_path / "d", [synthetic_episode(2)], {"image_size": 16})
+    (tmp_path / "d" / "steps.parquet").write_bytes(b"garbage")
+    with pytest.raises(SfbenchError, match="corrupt demo dataset"):
+        DemoDataset(tmp_path / "d")
+
+
+def test_generated_demos_are_successful_expert_episodes(tmp_path):
+    summary = generate_demos("pick_cube", 2, tmp_path / "demos", image_size=32, progress=False)
+    ds = DemoDataset(tmp_path / "demos")
+    assert summary["kept"] == 2 and ds.meta["n_kept"] == 2 and ds.meta["task"] == "pick_cube"
+    assert ds.images.shape[1:] == (32, 32, 3)
+    assert ds.masks.any(axis=(1, 2)).mean() > 0.5  # the cube is visible in most frames
+    # the recorded lift: the cube ends well above where it started
+    first, last = ds.episode(0).object_poses[0], ds.episode(0).object_poses[-1]
+    assert last[2] - first[2] > 0.04

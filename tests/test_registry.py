@@ -1,0 +1,38 @@
+import pytest
+
+from robustbench_sf.errors import SfbenchError
+from robustbench_sf.registry import PERTURBATIONS, TASKS, Registry
+
+
+def test_decorator_returns_what_it_registers():
+    reg = Registry("thing")
+
+    @reg.register("a")
+    class A:
+        pass
+
+    assert reg.get("a") is A
+    assert "a" in reg.names()
+
+
+def test_unknown_name_lists_valid_ones():
+    with pytest.raises(SfbenchError, match="unknown task 'nope'; valid: .*close_box"):
+        TASKS.get("nope")
+
+
+def test_name_clash_names_both():
+    reg = Registry("thing")
+
+    @reg.register("a")
+    class A:
+        pass
+
+    with pytest.raises(SfbenchError, match="clash.*A.*B"):
+        @reg.register("a")
+        class B:
+            pass
+
+
+def test_builtins_come_from_entry_points():
+    assert {"close_box", "pick_cube", "push_cube"} <= set(TASKS.names())
+    assert {"translation", "init_joints"} <= set(PERTURBATIONS.names())
