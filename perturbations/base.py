@@ -21,6 +21,8 @@ class Perturbation:
     name: ClassVar[str] = "none"
     changes_physics: ClassVar[bool] = False
     """True if the perturbation touches the simulator state (not only how it looks)."""
+    acts_mid_rollout: ClassVar[bool] = False
+    """True if ``on_step`` changes something during the rollout."""
 
     def params(self) -> dict[str, Any]:
         return asdict(self)

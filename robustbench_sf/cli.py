@@ -27,7 +27,7 @@ def user_errors(fn):
         try:
             return fn(*args, **kwargs)
         except SfbenchError as exc:
-            err_console.print(f"[red]error:[/red] {exc}", highlight=False)
+            err_console.print(f"[red]error:[/red] {exc}", highlight=False, soft_wrap=True)
             raise typer.Exit(2)
 
     return wrapper
@@ -52,7 +52,15 @@ def list_cmd() -> None:
     table.add_column("parameters")
     table.add_column("what it does")
     for name, cls in PERTURBATIONS.items():
-        table.add_row(name, str(cls().params()), (cls.__doc__ or "").split("\n\n")[0].replace("\n", " "))
+        table.add_row(name, str(cls().params()), " ".join((cls.__doc__ or "").split()))
+    console.print(table)
+    from robustbench_sf.conditions import all_conditions
+
+    table = Table(title="conditions")
+    for col in ("name", "what", "perturbations"):
+        table.add_column(col)
+    for name, cond in all_conditions().items():
+        table.add_row(name, cond.description, cond.summary())
     console.print(table)
     if POLICIES.names():
         console.print("policies: " + ", ".join(POLICIES.names()))
@@ -79,26 +87,55 @@ def demos(
                   f"[bold]{s['path']}[/bold]: {s['bytes'] / 1e6:.1f} MB in {s['seconds']:.1f} s")
 
 
+def resolve_condition_name(condition: Optional[str], level: Optional[int]) -> str:
+    if condition and level is not None:
+        raise SfbenchError("give --condition or --level, not both")
+    return f"level{level}" if level is not None else (condition or "level0")
+
+
 @app.command()
 @user_errors
 def expert(
     task: str = typer.Option("close_box", help="Task name (see `sfbench list`)."),
     episodes: int = typer.Option(50, help="Seeded episodes to run."),
-    perturbation: List[str] = typer.Option([], "--perturbation", "-p", help="Perturbation name (repeatable)."),
+    condition: Optional[str] = typer.Option(None, "--condition", "-c", help="Condition name [default: level0]."),
+    level: Optional[int] = typer.Option(None, help="Shorthand: --level N is --condition levelN."),
+    perturbation: List[str] = typer.Option([], "--perturbation", "-p", help="Extra perturbation (repeatable)."),
+    conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),
     seed: int = typer.Option(42, help="Rollout seed."),
-    video: Optional[Path] = typer.Option(None, help="Also write the first episode as a GIF/MP4 here."),
+    video: Optional[Path] = typer.Option(None, help="Also write episode 0 as a GIF/MP4 here."),
 ) -> None:
     """Run the scripted expert and report its success rate (and optionally a video)."""
     from robustbench_sf.demos import expert_success
 
-    res = expert_success(task, episodes, perturbation, seed=seed)
+    cond = resolve_condition_name(condition, level)
+    res = expert_success(task, episodes, cond, perturbation, seed=seed, conditions_file=conditions_file)
     console.print(f"{task} ({res['condition']}): expert success {res['successes']}/{res['episodes']} = "
                   f"{100 * res['rate']:.0f}% (mean {res['mean_steps']:.0f} steps)")
     if video:
         from robustbench_sf.video import expert_video
 
-        path = expert_video(task, video, perturbation, seed=seed)
+        path = expert_video(task, video, cond, perturbation, seed=seed, conditions_file=conditions_file)
         console.print(f"video: [bold]{path}[/bold]")
+
+
+@app.command()
+@user_errors
+def preview(
+    task: str = typer.Option("close_box", help="Task name (see `sfbench list`)."),
+    condition: Optional[str] = typer.Option(None, "--condition", "-c", help="Condition name [default: level0]."),
+    level: Optional[int] = typer.Option(None, help="Shorthand: --level N is --condition levelN."),
+    n: int = typer.Option(8, help="Episodes to show."),
+    out: Path = typer.Option(Path("preview.png"), help="PNG to write."),
+    seed: int = typer.Option(42, help="Rollout seed."),
+    conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),
+) -> None:
+    """Write a grid of first frames under a condition (before/after frames for displacements)."""
+    from robustbench_sf.preview import preview_grid
+
+    path = preview_grid(task, resolve_condition_name(condition, level), n, out, seed=seed,
+                        conditions_file=conditions_file)
+    console.print(f"preview: [bold]{path}[/bold]")
 
 
 def main() -> None:  # pragma: no cover

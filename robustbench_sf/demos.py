@@ -12,10 +12,12 @@ from typing import Sequence
 
 import numpy as np
 
+from robustbench_sf.conditions import get_condition
 from robustbench_sf.data import Episode, write_dataset
+from robustbench_sf.episode import PerturbedEpisode
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.registry import PERTURBATIONS, TASKS
-from robustbench_sf.seeding import episode_rng
+from robustbench_sf.seeding import EpisodeStreams
 from robustbench_sf.versions import software_versions
 
 DEMO_TAIL_STEPS = 5
@@ -38,25 +40,19 @@ def make_perturbations(names: Sequence[str]) -> list:
     return [PERTURBATIONS.get(n)() for n in names]
 
 
-def expert_episode(env, rng: np.random.Generator, perturbations: Sequence = (), record: bool = False,
+def expert_episode(env, streams: EpisodeStreams, perturbations: Sequence = (), record: bool = False,
                    tail: int = DEMO_TAIL_STEPS) -> ExpertOutcome:
-    """One expert rollout on ``env`` from ``rng``; records images/masks/states/actions if ``record``."""
-    params = {}
-    for p in perturbations:
-        params[p.name] = {"model": p.on_model(env, rng)}
-    obs = env.reset(rng)
-    params["scene"] = env.scene_params
-    for p in perturbations:
-        params[p.name]["reset"] = p.on_reset(env, rng)
-    obs = env.observe(privileged=record)
+    """One expert rollout of episode ``streams``; records images/masks/states/actions if ``record``."""
+    episode = PerturbedEpisode(env, streams, perturbations)
+    obs = episode.start(privileged=record)
     expert = env.task.make_expert()
     expert.reset(env)
     frames: dict[str, list] = {"images": [], "states": [], "actions": [], "masks": [], "object_poses": []}
     success_at = None
     horizon = env.config.horizon
     for t in range(horizon):
-        for p in perturbations:
-            p.on_step(env, t, rng)
+        if episode.before_step(t) and record:
+            obs = env.observe(privileged=True)
         action = expert.act(env)
         if record:
             frames["images"].append(obs["image"])
@@ -64,15 +60,17 @@ def expert_episode(env, rng: np.random.Generator, perturbations: Sequence = (), 
             frames["actions"].append(action)
             frames["masks"].append(obs["target_mask"])
             frames["object_poses"].append(obs["object_poses"].ravel())
-        obs = env.step(action, privileged=record)
+        if record:
+            obs = env.step(action, privileged=True)
+        else:
+            env.apply(action)  # the expert reads simulator state: no need to render
         if success_at is None and env.is_success():
             success_at = t + 1
         if success_at is not None and (not record or t + 1 >= success_at + tail):
             break
-    for p in perturbations:
-        p.undo(env)
-    episode = Episode(**{k: np.stack(v) for k, v in frames.items()}) if record else None
-    return ExpertOutcome(success_at is not None, success_at or horizon, params, episode)
+    episode.end()
+    recorded = Episode(**{k: np.stack(v) for k, v in frames.items()}) if record else None
+    return ExpertOutcome(success_at is not None, success_at or horizon, episode.params, recorded)
 
 
 def _progress(total: int, description: str, enabled: bool):
@@ -88,7 +86,7 @@ def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image
                    max_attempts: int | None = None, progress: bool = True) -> dict:
     """Run the expert until ``n`` successful episodes are recorded; write them to ``out``.
 
-    Episode i's scene comes from ``episode_rng(seed, task, "demos", i)``. Returns a summary dict.
+    Episode i's scene comes from ``EpisodeStreams(seed, task, "level0", i, purpose="demos")``.
     """
     if n <= 0:
         raise SfbenchError(f"--n must be positive, got {n}")
@@ -102,7 +100,7 @@ def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image
         while len(kept) < n:
             if attempt >= max_attempts:
                 raise SfbenchError(f"expert solved only {len(kept)} of {attempt} {task_name} episodes")
-            outcome = expert_episode(env, episode_rng(seed, task_name, "demos", attempt), record=True)
+            outcome = expert_episode(env, EpisodeStreams(seed, task_name, "level0", attempt, "demos"), record=True)
             outcome.episode.seed = attempt
             if outcome.success:
                 kept.append(outcome.episode)
@@ -122,23 +120,24 @@ def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image
             "seconds": elapsed, "bytes": size}
 
 
-def expert_success(task_name: str, episodes: int, perturbation_names: Sequence[str] = (), seed: int = 42,
-                   condition: str | None = None, progress: bool = True) -> dict:
-    """Success rate of the scripted expert over ``episodes`` seeded episodes under the perturbations."""
+def expert_success(task_name: str, episodes: int, condition: str = "level0", extra: Sequence[str] = (),
+                   seed: int = 42, conditions_file: str | None = None, progress: bool = True) -> dict:
+    """Success rate of the scripted expert over ``episodes`` seeded episodes under ``condition``
+    (plus the ``extra`` perturbation names). Episode i's scene comes from (seed, task, label, i)."""
     if episodes <= 0:
         raise SfbenchError(f"--episodes must be positive, got {episodes}")
-    perturbations = make_perturbations(perturbation_names)
-    condition = condition or ("+".join(perturbation_names) or "nominal")
+    perturbations = get_condition(condition, conditions_file).build() + make_perturbations(extra)
+    label = "+".join([condition, *extra])
     env = make_task(task_name).make_env()
     successes, steps = 0, []
     with _progress(episodes, f"expert {task_name}", progress) as bar:
-        job = bar.add_task(f"expert {task_name} [{condition}]", total=episodes, status="") if bar else None
+        job = bar.add_task(f"expert {task_name} {label}", total=episodes, status="") if bar else None
         for i in range(episodes):
-            out = expert_episode(env, episode_rng(seed, task_name, condition, i), perturbations)
+            out = expert_episode(env, EpisodeStreams(seed, task_name, label, i), perturbations)
             successes += out.success
             steps.append(out.steps)
             if bar:
                 bar.update(job, advance=1, status=f"success {successes}/{i + 1}")
     env.close()
-    return {"task": task_name, "condition": condition, "episodes": episodes, "successes": successes,
+    return {"task": task_name, "condition": label, "episodes": episodes, "successes": successes,
             "rate": successes / episodes, "mean_steps": float(np.mean(steps))}

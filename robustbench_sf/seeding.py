@@ -1,7 +1,16 @@
-"""Seed derivation. An episode's draws depend only on its key, never on run order or worker count."""
+"""Seed derivation. An episode's draws depend only on its key, never on run order or worker count.
+
+Streams of one episode (rollout seed s, task, condition c, episode index i):
+    scene            (s, task, purpose, i)        task placement + jitter; shared by all conditions,
+                                                  so level1 episode i differs from level0 episode i
+                                                  only by what level1's perturbations change
+    perturbation p   (s, task, c, i, p)           each perturbation's own draws
+    policy           (s, task, c, i, "policy")    a policy's sampling noise
+"""
 from __future__ import annotations
 
 import hashlib
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -12,6 +21,26 @@ def key_entropy(*parts: object) -> int:
     return int.from_bytes(hashlib.blake2b(text.encode(), digest_size=16).digest(), "little")
 
 
-def episode_rng(seed: int, task: str, condition: str, index: int, stream: str = "scene") -> np.random.Generator:
-    """Generator for one episode's ``stream`` ("scene" for the task and perturbations, "policy" for sampling)."""
-    return np.random.default_rng(np.random.SeedSequence([int(seed), key_entropy(task, condition, int(index), stream)]))
+def keyed_rng(seed: int, *parts: object) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([int(seed), key_entropy(*parts)]))
+
+
+@dataclass(frozen=True)
+class EpisodeStreams:
+    """The random streams of one episode key (see module docstring)."""
+
+    seed: int
+    task: str
+    condition: str
+    index: int
+    purpose: str = "eval"
+    """'eval' for rollouts, 'demos' for demonstrations (keeps demo scenes apart from eval scenes)."""
+
+    def scene(self) -> np.random.Generator:
+        return keyed_rng(self.seed, self.task, self.purpose, int(self.index), "scene")
+
+    def perturbation(self, name: str) -> np.random.Generator:
+        return keyed_rng(self.seed, self.task, self.condition, int(self.index), "perturbation", name)
+
+    def policy(self) -> np.random.Generator:
+        return keyed_rng(self.seed, self.task, self.condition, int(self.index), "policy")

@@ -7,8 +7,9 @@ from typing import Sequence
 import imageio.v2 as imageio
 import numpy as np
 
+from robustbench_sf.conditions import get_condition
 from robustbench_sf.demos import expert_episode, make_perturbations, make_task
-from robustbench_sf.seeding import episode_rng
+from robustbench_sf.seeding import EpisodeStreams
 
 
 def write_video(path: str | Path, frames: Sequence[np.ndarray], fps: int = 20) -> Path:
@@ -22,13 +23,13 @@ def write_video(path: str | Path, frames: Sequence[np.ndarray], fps: int = 20) -
     return path
 
 
-def expert_video(task_name: str, path: str | Path, perturbation_names: Sequence[str] = (), seed: int = 42,
-                 index: int = 0) -> Path:
+def expert_video(task_name: str, path: str | Path, condition: str = "level0", extra: Sequence[str] = (),
+                 seed: int = 42, index: int = 0, conditions_file: str | None = None) -> Path:
     """Record the expert's episode ``index`` and write it with its outcome in the file name."""
     env = make_task(task_name).make_env()
-    condition = "+".join(perturbation_names) or "nominal"
-    out = expert_episode(env, episode_rng(seed, task_name, condition, index), make_perturbations(perturbation_names),
-                         record=True)
+    perturbations = get_condition(condition, conditions_file).build() + make_perturbations(extra)
+    label = "+".join([condition, *extra])
+    out = expert_episode(env, EpisodeStreams(seed, task_name, label, index), perturbations, record=True, tail=10)
     env.close()
     path = Path(path)
     path = path.with_name(f"{path.stem}_{'success' if out.success else 'failure'}{path.suffix}")

@@ -24,7 +24,7 @@ import numpy as np  # noqa: E402
 from tasks.base import Task  # noqa: E402
 from tasks.render import Camera, apply_fast_visuals  # noqa: E402
 from tasks.rotations import to_rel_rotvec, to_world_rotvec  # noqa: E402
-from tasks.scene import TABLE_TOP_Z, TableScene  # noqa: E402
+from tasks.scene import BACKGROUND_MATERIALS, TABLE_TOP_Z, TableScene  # noqa: E402
 
 STATE_DIM = 7
 ACTION_DIM = 7
@@ -131,6 +131,18 @@ class SfEnv:
         """(7, 2) joint ranges (rad)."""
         ids = [self.model.jnt_qposadr.tolist().index(a) for a in self._arm_qpos]
         return self.model.jnt_range[ids].copy()
+
+    # ----- appearance -------------------------------------------------------------------
+    def background_textures(self) -> dict[str, int]:
+        """Arena material name -> id of its RGB texture (floor, walls, table): the background."""
+        role = int(mujoco.mjtTextureRole.mjTEXROLE_RGB)
+        return {name: int(self.model.mat_texid[self.model.material(name).id, role]) for name in BACKGROUND_MATERIALS}
+
+    def texture_view(self, texid: int) -> np.ndarray:
+        """Writable (H, W, C) uint8 view of texture ``texid`` in ``model.tex_data``."""
+        m = self.model
+        h, w, c = m.tex_height[texid], m.tex_width[texid], m.tex_nchannel[texid]
+        return m.tex_data[m.tex_adr[texid]: m.tex_adr[texid] + h * w * c].reshape(h, w, c)
 
     # ----- objects ----------------------------------------------------------------------
     def object(self, name: str):

@@ -66,6 +66,11 @@ class Camera:
             mask = is_geom & np.isin(seg[..., 0], mask_geoms)
         return rgb, mask
 
+    def upload_texture(self, texid: int) -> None:
+        """Push ``model.tex_data`` of texture ``texid`` to the GPU context (the renderer caches textures)."""
+        self.renderer._gl_context.make_current()
+        mujoco.mjr_uploadTexture(self.model, self.renderer._mjr_context, int(texid))
+
     def close(self) -> None:
         if self.renderer is not None:
             self.renderer.close()

@@ -18,6 +18,8 @@ from robosuite.models.tasks import ManipulationTask
 
 TABLE_SIZE = (0.8, 0.8, 0.05)  #: table top full size (m)
 TABLE_TOP_Z = 0.8  #: table surface height (m); table centre is at world (0, 0)
+BACKGROUND_MATERIALS = ("floorplane", "walls_mat", "table_ceramic", "table_legs_metal")
+"""The arena's materials for floor, walls, table top and legs: what a background swap re-textures."""
 CAMERA_NAME = "front"  #: sfbench's policy camera: facing the robot across the table, wide enough
 CAMERA_POS = (0.75, 0.0, 1.32)  #: m, world   for the whole +-0.17 m workspace and the arm
 CAMERA_TARGET = (-0.08, 0.0, 0.86)  #: m, the point the camera looks at

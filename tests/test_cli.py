@@ -10,7 +10,8 @@ runner = CliRunner()
 def test_list_shows_tasks_and_perturbations():
     res = runner.invoke(app, ["list"])
     assert res.exit_code == 0
-    for word in ("close_box", "pick_cube", "push_cube", "translation", "init_joints"):
+    for word in ("close_box", "pick_cube", "push_cube", "translation", "init_joints", "background", "lighting",
+                 "displacement", "level3", "displace_15cm"):
         assert word in res.output
 
 
@@ -19,6 +20,8 @@ def test_list_shows_tasks_and_perturbations():
     (["demos", "--task", "pick_cube", "--n", "0"], "--n must be positive"),
     (["expert", "--task", "pick_cube", "--episodes", "0"], "--episodes must be positive"),
     (["expert", "--task", "pick_cube", "-p", "wobble", "--episodes", "1"], "unknown perturbation 'wobble'"),
+    (["expert", "--task", "pick_cube", "--level", "7"], "unknown condition 'level7'"),
+    (["preview", "--task", "pick_cube", "--n", "0"], "--n must be positive"),
 ])
 def test_bad_input_is_one_line_and_nonzero(args, message):
     res = runner.invoke(app, args)
@@ -34,3 +37,12 @@ def test_expert_command_reports_success(tmp_path):
     assert res.exit_code == 0, res.output
     assert "expert success 2/2" in res.output
     assert (tmp_path / "pick_success.gif").exists()
+
+
+def test_preview_writes_a_grid(tmp_path):
+    res = runner.invoke(app, ["preview", "--task", "pick_cube", "--condition", "displace_5cm", "--n", "2",
+                              "--out", str(tmp_path / "p.png")])
+    assert res.exit_code == 0, res.output
+    from PIL import Image
+    w, h = Image.open(tmp_path / "p.png").size
+    assert w == 4 * 192  # before/after for 2 episodes

@@ -1,49 +1,102 @@
+"""Each perturbation changes what it claims and leaves the rest alone; draws follow the episode key."""
 import numpy as np
 import pytest
 
 from conftest import TASK_NAMES
+from perturbations.background import Background
+from perturbations.displacement import Displacement
 from perturbations.init_joints import InitJoints, arm_in_contact
+from perturbations.lighting import Lighting
 from perturbations.translation import Translation
-from robustbench_sf.seeding import episode_rng
+from robustbench_sf.conditions import get_condition
+from robustbench_sf.episode import PerturbedEpisode
+from robustbench_sf.seeding import EpisodeStreams
+
+
+def run_start(env, perturbations, index=0, condition="test", task=None):
+    ep = PerturbedEpisode(env, EpisodeStreams(42, task or env.task.name, condition, index), perturbations)
+    obs = ep.start(privileged=True)
+    state = (env.data.qpos.copy(), env.data.qvel.copy())
+    return ep, obs, state
+
+
+@pytest.mark.parametrize("name", TASK_NAMES)
+@pytest.mark.parametrize("plugin", [Background(), Lighting()], ids=["background", "lighting"])
+def test_visual_plugins_change_pixels_not_physics(envs, name, plugin):
+    env = envs[name]
+    _, base, (qpos0, qvel0) = run_start(env, [])
+    ep, pert, (qpos1, qvel1) = run_start(env, [plugin])
+    np.testing.assert_array_equal(qpos0, qpos1)
+    np.testing.assert_array_equal(qvel0, qvel1)
+    outside = ~base["target_mask"]
+    diff = np.abs(base["image"].astype(int) - pert["image"].astype(int)).max(axis=-1)
+    assert (diff[outside] > 0).mean() > 0.3, "background pixels barely changed"
+    if plugin.name == "background":  # the target keeps its look
+        assert diff[base["target_mask"]].mean() < 3.0
+    ep.end()
+    _, restored, _ = run_start(env, [])
+    np.testing.assert_array_equal(restored["image"], base["image"])
 
 
 @pytest.mark.parametrize("name", TASK_NAMES)
 def test_translation_moves_target_by_drawn_offset_and_nothing_else(envs, name):
     env = envs[name]
-    rng = episode_rng(42, name, "pos", 0)
-    env.reset(rng)
+    _, _, (qpos0, _) = run_start(env, [])
     before = env.body_pose(env.task.target_object)
-    q_before = env.arm_qpos()
-    drawn = Translation().on_reset(env, rng)
+    ep, _, (qpos1, _) = run_start(env, [Translation()])
     after = env.body_pose(env.task.target_object)
+    drawn = ep.params["translation"]["reset"]
     np.testing.assert_allclose(after[:2] - before[:2], drawn["offset"], atol=1e-9)
-    assert after[2] == pytest.approx(before[2])
-    assert np.all(np.abs(drawn["offset"]) <= 0.15)
+    assert after[2] == pytest.approx(before[2]) and np.all(np.abs(drawn["offset"]) <= 0.15)
     assert env.task.placement_ok(env, after[:2])
-    np.testing.assert_array_equal(env.arm_qpos(), q_before)
+    arm = env._arm_qpos
+    np.testing.assert_array_equal(qpos0[arm], qpos1[arm])
 
 
-def test_init_joints_within_limits_and_collision_free(envs):
+def test_init_joints_within_limits_collision_free_objects_untouched(envs):
     env = envs["pick_cube"]
-    rng = episode_rng(42, "pick_cube", "level3", 0)
-    env.reset(rng)
+    _, base, (qpos0, _) = run_start(env, [])
     home = env.arm_qpos()
-    drawn = InitJoints().on_reset(env, rng)
+    ep, pert, _ = run_start(env, [InitJoints()])
     q = env.arm_qpos()
     lim = env.arm_joint_limits()
     assert np.all(q >= lim[:, 0]) and np.all(q <= lim[:, 1])
     assert np.abs(q - home).max() > 0.01
-    np.testing.assert_allclose(q, drawn["qpos"])
+    np.testing.assert_allclose(q, ep.params["init_joints"]["reset"]["qpos"])
     assert not arm_in_contact(env)
+    np.testing.assert_array_equal(base["object_poses"], pert["object_poses"])
 
 
-def test_same_key_same_draw_other_index_other_draw(envs):
-    env = envs["pick_cube"]
+@pytest.mark.parametrize("name", TASK_NAMES)
+def test_displacement_moves_target_once_at_trigger(envs, name):
+    env = envs[name]
+    plugin = Displacement(distance=0.10, trigger_step=3)
+    ep, _, _ = run_start(env, [plugin])
+    target = env.task.target_object
+    for t in range(3):
+        before = env.body_pose(target)
+        assert not ep.before_step(t)
+        np.testing.assert_array_equal(env.body_pose(target), before)
+    before = env.body_pose(target)
+    assert ep.before_step(3)
+    after = env.body_pose(target)
+    assert np.linalg.norm(after[:2] - before[:2]) == pytest.approx(0.10, abs=1e-9)
+    assert after[2] == pytest.approx(before[2])
+    np.testing.assert_allclose(after[:2] - before[:2], ep.params["displacement"]["steps"][0]["offset"])
+    assert not ep.before_step(4)
 
-    def draw(index):
-        rng = episode_rng(42, "pick_cube", "pos", index)
-        env.reset(rng)
-        return Translation().on_reset(env, rng)["offset"]
 
-    assert draw(3) == draw(3)
-    assert draw(3) != draw(4)
+def test_same_key_same_scene_bit_for_bit_other_index_other_draw(envs):
+    env = envs["close_box"]
+    perts = get_condition("level3").build() + [Translation()]
+    ep_a, a, _ = run_start(env, perts, index=5)
+    ep_a.end()
+    ep_b, b, _ = run_start(env, perts, index=5)
+    ep_b.end()
+    ep_c, c, _ = run_start(env, perts, index=6)
+    ep_c.end()
+    np.testing.assert_array_equal(a["image"], b["image"])
+    np.testing.assert_array_equal(a["state"], b["state"])
+    assert ep_a.params == ep_b.params
+    assert ep_a.params["background"] != ep_c.params["background"]
+    assert ep_a.params["translation"] != ep_c.params["translation"]

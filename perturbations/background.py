@@ -1,0 +1,45 @@
+"""background: re-texture the table, floor and walls with procedural textures (Level 1)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from perturbations.base import Perturbation
+from perturbations.textures import draw_params, make_texture
+from robustbench_sf.registry import PERTURBATIONS
+
+
+@PERTURBATIONS.register("background")
+@dataclass(frozen=True)
+class Background(Perturbation):
+    """Each background surface (floor, walls, table top, table legs) gets its own procedural
+    texture (checker, stripes, gradient, noise or dots, random colours and scale). The target
+    object and the arm keep their look; no physics is touched and the model is not rebuilt."""
+
+    name = "background"
+
+    def on_model(self, env, rng):
+        drawn = {}
+        originals = _originals(env)
+        for surface, texid in env.background_textures().items():
+            view = env.texture_view(texid)
+            if texid not in originals:
+                originals[texid] = view.copy()
+            params = draw_params(rng)
+            view[...] = make_texture(params, view.shape[0], view.shape[1])[..., : view.shape[2]]
+            env.camera.upload_texture(texid)
+            drawn[surface] = params
+        return drawn
+
+    def undo(self, env):
+        for texid, original in _originals(env).items():
+            env.texture_view(texid)[...] = original
+            env.camera.upload_texture(texid)
+
+
+def _originals(env) -> dict[int, np.ndarray]:
+    """The env's untouched background textures, saved on first use (shared by every instance)."""
+    if not hasattr(env, "_original_textures"):
+        env._original_textures = {}
+    return env._original_textures

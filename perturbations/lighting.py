@@ -1,0 +1,70 @@
+"""lighting: change light direction, intensity, colour and ambient level (Level 2)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from perturbations.base import Perturbation
+from robustbench_sf.registry import PERTURBATIONS
+
+_FIELDS = ("light_dir", "light_pos", "light_diffuse", "light_ambient", "light_specular")
+
+
+@PERTURBATIONS.register("lighting")
+@dataclass(frozen=True)
+class Lighting(Perturbation):
+    """Per light: direction tilted by up to ``max_tilt`` rad about a random horizontal axis,
+    diffuse intensity scaled by U[intensity_min, intensity_max], a colour tint with each channel
+    scaled by U[1 - tint, 1], ambient level U[0, ambient_max]; the headlight's ambient and diffuse
+    scaled alike. Only the model's light parameters change; the simulator state is untouched."""
+
+    max_tilt: float = 0.6
+    """Largest tilt (rad) of each light's direction."""
+    intensity_min: float = 0.35
+    intensity_max: float = 1.6
+    tint: float = 0.35
+    """Largest per-channel colour reduction (fraction)."""
+    ambient_max: float = 0.35
+
+    name = "lighting"
+
+    def on_model(self, env, rng):
+        m = env.model
+        orig = _originals(env)
+        drawn = []
+        for i in range(m.nlight):
+            axis = np.array([*rng.normal(size=2), 0.0])
+            axis /= max(np.linalg.norm(axis), 1e-9)
+            tilt = float(rng.uniform(0, self.max_tilt))
+            direction = Rotation.from_rotvec(axis * tilt).apply(orig["light_dir"][i])
+            scale = float(rng.uniform(self.intensity_min, self.intensity_max))
+            tint = 1.0 - rng.uniform(0, self.tint, size=3)
+            ambient = float(rng.uniform(0, self.ambient_max))
+            m.light_dir[i] = direction
+            m.light_diffuse[i] = np.clip(orig["light_diffuse"][i] * scale * tint, 0, 1)
+            m.light_specular[i] = np.clip(orig["light_specular"][i] * scale, 0, 1)
+            m.light_ambient[i] = ambient * tint
+            drawn.append({"tilt": tilt, "axis": axis[:2].tolist(), "intensity": scale, "tint": tint.tolist(),
+                          "ambient": ambient})
+        head = float(rng.uniform(self.intensity_min, self.intensity_max))
+        m.vis.headlight.diffuse = np.clip(orig["head_diffuse"] * head, 0, 1)
+        m.vis.headlight.ambient = np.clip(orig["head_ambient"] * head, 0, 1)
+        return {"lights": drawn, "headlight": head}
+
+    def undo(self, env):
+        orig = _originals(env)
+        for f in _FIELDS:
+            getattr(env.model, f)[...] = orig[f]
+        env.model.vis.headlight.diffuse = orig["head_diffuse"]
+        env.model.vis.headlight.ambient = orig["head_ambient"]
+
+
+def _originals(env) -> dict:
+    if not hasattr(env, "_original_lights"):
+        m = env.model
+        env._original_lights = {f: getattr(m, f).copy() for f in _FIELDS}
+        env._original_lights["head_diffuse"] = np.array(m.vis.headlight.diffuse)
+        env._original_lights["head_ambient"] = np.array(m.vis.headlight.ambient)
+    return env._original_lights
