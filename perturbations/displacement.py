@@ -6,6 +6,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from perturbations.base import Perturbation
+from perturbations.placement import place_by_draws
 from robustbench_sf.registry import PERTURBATIONS
 
 
@@ -13,8 +14,8 @@ from robustbench_sf.registry import PERTURBATIONS
 @dataclass(frozen=True)
 class Displacement(Perturbation):
     """At control step ``trigger_step`` the target object jumps ``distance`` m in the table plane,
-    in a direction drawn uniformly (or ``direction`` rad if set; redrawn while the new place is
-    invalid), velocities zeroed. The runner's executed-action history is left as it is (stale)."""
+    in a direction drawn uniformly (or ``direction`` rad if set), redrawn while the new place is
+    outside the workspace or touches the robot; velocities zeroed. The runner's executed-action history is left as it is (stale)."""
 
     distance: float = 0.10
     """Jump length (m)."""
@@ -31,14 +32,14 @@ class Displacement(Perturbation):
     def on_step(self, env, t, rng):
         if t != self.trigger_step:
             return {}
-        target = env.task.target_object
-        pose = env.body_pose(target)
-        for redraws in range(self.max_redraws + 1):
-            angle = self.direction if self.direction is not None else float(rng.uniform(-np.pi, np.pi))
-            xy = pose[:2] + self.distance * np.array([np.cos(angle), np.sin(angle)])
-            if env.task.placement_ok(env, xy) or self.direction is not None:
-                break
-        else:
-            raise RuntimeError(f"displacement: no valid place for {target} {self.distance} m away")
-        env.set_object_pose(target, np.array([xy[0], xy[1], pose[2]]), pose[3:])
-        return {"step": t, "angle": angle, "offset": (xy - pose[:2]).tolist(), "redraws": redraws}
+        start = env.body_pose(env.task.target_object)[:2]
+        angles = []
+
+        def draw(k):
+            fixed = self.direction is not None
+            angles.append(float(self.direction) if fixed else float(rng.uniform(-np.pi, np.pi)))
+            return start + self.distance * np.array([np.cos(angles[-1]), np.sin(angles[-1])])
+
+        xy, redraws = place_by_draws(env, draw, 0 if self.direction is not None else self.max_redraws,
+                                     "displacement")
+        return {"step": t, "angle": angles[-1], "offset": (xy - start).tolist(), "redraws": redraws}

@@ -3,9 +3,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from perturbations.base import Perturbation
+from perturbations.placement import place_by_draws
 from robustbench_sf.registry import PERTURBATIONS
 
 
@@ -13,7 +12,7 @@ from robustbench_sf.registry import PERTURBATIONS
 @dataclass(frozen=True)
 class Translation(Perturbation):
     """Offsets drawn uniformly from [-max_offset, max_offset] m per axis (x, y); placements outside
-    the task's workspace or otherwise invalid for the task are redrawn (count recorded)."""
+    the task's workspace, invalid for the task, or touching the robot are redrawn (count recorded)."""
 
     max_offset: float = 0.15
     """Half-width (m) of the uniform offset per table axis."""
@@ -23,14 +22,12 @@ class Translation(Perturbation):
     changes_physics = True
 
     def on_reset(self, env, rng):
-        target = env.task.target_object
-        pose = env.body_pose(target)
-        for redraws in range(self.max_redraws + 1):
-            offset = rng.uniform(-self.max_offset, self.max_offset, size=2)
-            xy = pose[:2] + offset
-            if env.task.placement_ok(env, xy):
-                break
-        else:
-            raise RuntimeError(f"translation: no valid placement for {target} in {self.max_redraws} draws")
-        env.set_object_pose(target, np.array([xy[0], xy[1], pose[2]]), pose[3:])
-        return {"offset": offset.tolist(), "redraws": redraws}
+        start = env.body_pose(env.task.target_object)[:2]
+        offsets = []
+
+        def draw(_):
+            offsets.append(rng.uniform(-self.max_offset, self.max_offset, size=2))
+            return start + offsets[-1]
+
+        _, redraws = place_by_draws(env, draw, self.max_redraws, "translation")
+        return {"offset": offsets[-1].tolist(), "redraws": redraws}

@@ -62,8 +62,17 @@ def list_cmd() -> None:
     for name, cond in all_conditions().items():
         table.add_row(name, cond.description, cond.summary())
     console.print(table)
-    if POLICIES.names():
-        console.print("policies: " + ", ".join(POLICIES.names()))
+    table = Table(title="policies")
+    for col in ("name", "inference steps", "T_h", "T_p", "n_action_steps", "kind"):
+        table.add_column(col)
+    for name, cls in POLICIES.items():
+        pol = cls() if not hasattr(cls, "build_model") else None
+        steps = getattr(cls.config_cls(), "flow_steps", getattr(cls.config_cls(), "steps", "-")) if pol is None else 0
+        cfg = cls.config_cls() if pol is None else pol
+        kind = "trainable" if pol is None else ("privileged check" if cls.privileged else "baseline")
+        table.add_row(name, str(steps), str(cfg.history_steps if pol is None else pol.history_steps),
+                      str(cfg.horizon), str(cfg.n_action_steps), kind)
+    console.print(table)
     for registry in (TASKS, PERTURBATIONS, POLICIES):
         for name, error in registry.load_errors.items():
             err_console.print(f"[yellow]warning:[/yellow] {registry.kind} plugin '{name}' failed to load: {error}")
@@ -136,6 +145,87 @@ def preview(
     path = preview_grid(task, resolve_condition_name(condition, level), n, out, seed=seed,
                         conditions_file=conditions_file)
     console.print(f"preview: [bold]{path}[/bold]")
+
+
+TRAINABLE = ["a2a", "vita", "fm_dit", "ddpm_dit", "score_unet"]
+
+
+@app.command()
+@user_errors
+def train(
+    task: str = typer.Option("close_box", help="Task name."),
+    policy: str = typer.Option("a2a", help="Policy name (see `sfbench list`)."),
+    profile: str = typer.Option("quick", help="Budget profile: test, quick or paper."),
+    epochs: Optional[int] = typer.Option(None, help="Override the profile's epochs."),
+    device: str = typer.Option("cpu", help="cpu or cuda."),
+    out: Optional[Path] = typer.Option(None, help="Checkpoint path [default: checkpoints/TASK/POLICY_PROFILE.safetensors]."),
+    data: Optional[Path] = typer.Option(None, help="Demo dataset [default: data/demos/TASK_PROFILE, generated if missing]."),
+    plot: Optional[Path] = typer.Option(None, help="Also plot the loss curve to this PNG."),
+    fresh: bool = typer.Option(False, help="Ignore an interrupted run's state and start over."),
+) -> None:
+    """Train a policy on a task's demos (resumes an interrupted run unless --fresh)."""
+    from robustbench_sf.training import plot_losses, train_policy
+
+    path = train_policy(policy, task, profile, epochs=epochs, device=device, out=out, data=data, resume=not fresh)
+    console.print(f"checkpoint: [bold]{path}[/bold]")
+    if plot:
+        console.print(f"loss curve: [bold]{plot_losses(path.with_name(path.stem + '.log.jsonl'), plot)}[/bold]")
+
+
+@app.command()
+@user_errors
+def evaluate(
+    task: str = typer.Option("close_box", help="Task name."),
+    policy: List[str] = typer.Option(["a2a"], "--policy", help="Policy name (repeatable)."),
+    condition: Optional[str] = typer.Option(None, "--condition", "-c", help="Condition [default: level0]."),
+    level: Optional[int] = typer.Option(None, help="Shorthand: --level N is --condition levelN."),
+    episodes: int = typer.Option(20, help="Episodes per seed."),
+    seeds: str = typer.Option("42", help="Comma-separated rollout seeds."),
+    profile: str = typer.Option("quick", help="Profile whose checkpoints and image size to use."),
+    checkpoint: Optional[Path] = typer.Option(None, help="Checkpoint (with a single --policy)."),
+) -> None:
+    """Roll policies out sequentially and print their success rates (no results store)."""
+    from robustbench_sf.evaluate import evaluate as run_eval
+
+    seed_list = parse_seeds(seeds)
+    cond = resolve_condition_name(condition, level)
+    table = Table(title=f"{task} / {cond}")
+    for col in ("policy", "episodes", "success", "per seed", "act ms", "failures"):
+        table.add_column(col)
+    for name in policy:
+        res = run_eval(task, name, cond, episodes, seed_list, profile, str(checkpoint) if checkpoint else None)
+        table.add_row(name, str(res["episodes"]), f"{100 * res['success']:.0f}%",
+                      " ".join(f"{100 * v:.0f}" for v in res["per_seed"].values()), f"{res['infer_ms_mean']:.1f}",
+                      "; ".join(res["failures"])[:60])
+    console.print(table)
+
+
+def parse_seeds(text: str) -> list[int]:
+    try:
+        return [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise SfbenchError(f"--seeds must be comma-separated integers, got {text!r}") from None
+
+
+@app.command()
+@user_errors
+def latency(
+    policy: List[str] = typer.Option(TRAINABLE, "--policy", help="Policies to time (repeatable)."),
+    profile: str = typer.Option("quick", help="Profile (image size, encoder, widths)."),
+    repeats: int = typer.Option(20, help="Timed act() calls per policy, after 3 warm-up calls."),
+    threads: Optional[int] = typer.Option(None, help="torch threads [default: torch's]."),
+) -> None:
+    """Time act() per policy (median, p90) and print the ratio to A2A, as in the paper's table."""
+    from robustbench_sf.latency import measure_latency
+
+    rows = measure_latency(policy, profile, repeats, threads=threads)
+    table = Table(title=f"act() latency, profile {profile}, {rows[0]['threads']} threads")
+    for col in ("policy", "steps", "median ms", "p90 ms", "x A2A", "params (M)"):
+        table.add_column(col)
+    for r in rows:
+        table.add_row(r["policy"], str(r["steps"]), f"{r['median_ms']:.1f}", f"{r['p90_ms']:.1f}",
+                      f"{r['x_a2a']:.2f}", f"{r['params_M']:.1f}")
+    console.print(table)
 
 
 def main() -> None:  # pragma: no cover

@@ -147,6 +147,11 @@ class DemoDataset:
         return Episode(self.images[s], self.states[s], self.actions[s], self.masks[s], self.object_poses[s],
                        e["seed"])
 
+    def batch(self, indices) -> dict[str, np.ndarray]:
+        """Windows at ``indices`` stacked along a new leading batch axis."""
+        windows = [self.window(int(i)) for i in indices]
+        return {k: np.stack([w[k] for w in windows]) for k in windows[0]}
+
     def window(self, i: int) -> dict[str, np.ndarray]:
         """Training window at global step ``i``:
         images (n_obs, H, W, 3) uint8, states (n_obs, 7), masks (n_obs, H, W) bool,

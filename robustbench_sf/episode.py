@@ -7,9 +7,16 @@ Each perturbation draws from its own stream (``EpisodeStreams.perturbation(name)
 """
 from __future__ import annotations
 
+import time
+from collections import deque
 from typing import Sequence
 
+import numpy as np
+
+from robustbench_sf.data import hold_action
 from robustbench_sf.seeding import EpisodeStreams
+
+ACTION_DIM = 7
 
 
 class PerturbedEpisode:
@@ -44,3 +51,85 @@ class PerturbedEpisode:
     def end(self) -> None:
         for p in reversed(self.perturbations):
             p.undo(self.env)
+
+
+def run_episode(env, policy, streams: EpisodeStreams, perturbations: Sequence = (), record: bool = False,
+                stop_on_success: bool = True) -> dict:
+    """Roll ``policy`` out for one episode key; returns the episode's record (a JSON-able dict).
+
+    The runner owns the observation window and the executed-action history (so a mid-rollout
+    displacement leaves the history stale), executes the first n_action_steps of every chunk, caps
+    the episode at the task's horizon, and never hands privileged fields to the policy. Faults
+    (policy raises, returns the wrong shape or non-finite values, simulation goes unstable) end
+    the episode as a failure with a reason. With ``record``, frames are returned under "frames".
+    """
+    policy.reset()
+    if policy.privileged:
+        policy.bind(env)
+    episode = PerturbedEpisode(env, streams, perturbations)
+    t_start = time.perf_counter()
+    obs = episode.start(privileged=False)
+    images = deque([obs["image"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
+    states = deque([obs["state"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
+    history = deque([hold_action(obs["state"])] * policy.history_steps, maxlen=policy.history_steps)
+    rng = streams.policy()
+    frames = [obs["image"]] if record else None
+    chunk, k, success, failure, infer = None, 0, False, None, []
+    steps = 0
+    for t in range(env.config.horizon):
+        if episode.before_step(t):  # the scene changed: the latest frame must show it
+            obs = env.observe(privileged=False)
+            images[-1], states[-1] = obs["image"], obs["state"]
+        if chunk is None or k >= min(policy.n_action_steps, len(chunk)):
+            window = {"images": np.stack(images), "states": np.stack(states), "history": np.stack(history)}
+            t0 = time.perf_counter()
+            try:
+                chunk = np.asarray(policy.act(window, rng), dtype=np.float32)
+            except Exception as exc:  # a faulty policy fails its episode, not the run
+                failure = f"policy raised {type(exc).__name__}: {exc}"
+                break
+            infer.append(1000 * (time.perf_counter() - t0))
+            failure = _check_chunk(chunk)
+            if failure:
+                break
+            k = 0
+        action = chunk[k]
+        k += 1
+        obs = env.step(action, privileged=False)
+        steps = t + 1
+        if _unstable(env, obs):
+            failure = "simulation unstable"
+            break
+        history.append(action)
+        images.append(obs["image"])
+        states.append(obs["state"])
+        if record:
+            frames.append(obs["image"])
+        if env.is_success():
+            success = True
+            if stop_on_success:
+                break
+    episode.end()
+    rec = {"success": success, "success_end": (not failure) and env.is_success(), "steps": steps,
+           "wall_s": time.perf_counter() - t_start,
+           "infer_ms_mean": float(np.mean(infer)) if infer else float("nan"),
+           "infer_ms_p90": float(np.percentile(infer, 90)) if infer else float("nan"),
+           "failure": failure, "params": episode.params}
+    if record:
+        rec["frames"] = frames
+    return rec
+
+
+def _check_chunk(chunk: np.ndarray) -> str | None:
+    if chunk.ndim != 2 or chunk.shape[1] != ACTION_DIM or chunk.shape[0] < 1:
+        return f"bad action shape {tuple(chunk.shape)}, expected (T_p, {ACTION_DIM})"
+    if not np.all(np.isfinite(chunk)):
+        return "non-finite action"
+    return None
+
+
+def _unstable(env, obs) -> bool:
+    import mujoco
+
+    bad = env.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
+    return bool(bad or not np.all(np.isfinite(obs["state"])))

@@ -23,9 +23,9 @@ T = TypeVar("T")
 class Registry:
     """Name -> plugin object. Entry points in group ``sfbench.<kind>s`` load lazily on first lookup."""
 
-    def __init__(self, kind: str):
+    def __init__(self, kind: str, group: str | None = None):
         self.kind = kind
-        self.group = f"sfbench.{kind}s"
+        self.group = group or f"sfbench.{kind}s"
         self._items: dict[str, Any] = {}
         self._entry_points: dict[str, Any] | None = None
         self.load_errors: dict[str, str] = {}
@@ -86,4 +86,4 @@ def _qualname(obj: Any) -> str:
 
 TASKS = Registry("task")
 PERTURBATIONS = Registry("perturbation")
-POLICIES = Registry("policy")
+POLICIES = Registry("policy", group="sfbench.policies")

@@ -77,14 +77,24 @@ class CloseBoxExpert(Expert):
     def __init__(self, task: CloseBox):
         self.task = task
 
+    clearance = 0.24  #: m above the hinge to retreat to when the box has moved
+
     def reset(self, env):
         self.phase = 0
         self.phi = None
+        self.last_hinge = self.task.hinge_pos(env)
 
     def act(self, env):
         eef = env.eef_pos()
         hinge = self.task.hinge_pos(env)
         lid = self.task.lid_angle(env)
+        if np.linalg.norm(hinge - self.last_hinge) > 0.01:  # the box was moved: back off, start over
+            self.phase = -1
+        self.last_hinge = hinge
+        if self.phase == -1:
+            goal = np.array([eef[0], eef[1], hinge[2] + self.clearance])
+            if eef[2] > hinge[2] + self.clearance - 0.02:
+                self.phase = 0
 
         def arc(phi, r=self.radius):
             return hinge + np.array([r * np.cos(phi), 0.0, r * np.sin(phi) + 0.012])

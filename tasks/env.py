@@ -170,6 +170,11 @@ class SfEnv:
         """World z (m) of object ``name``'s root body when it rests on the table top."""
         return TABLE_TOP_Z - float(self._objects[name].bottom_offset[2])
 
+    def object_geom_ids(self, name: str) -> np.ndarray:
+        """Ids of every geom (collision and visual) of object ``name``."""
+        obj = self._objects[name]
+        return np.array([self.model.geom(g).id for g in obj.contact_geoms + obj.visual_geoms], dtype=np.int32)
+
     def object_geoms(self, name: str) -> np.ndarray:
         """Ids of the visual (rendered) geoms of object ``name``."""
         obj = self._objects[name]

@@ -1,0 +1,111 @@
+"""a2a: Action-to-Action flow matching (arXiv 2602.07322).
+
+The flow starts from the encoded executed-action history z_his = E_a(A_past) and transports it to
+the chunk latent z_1 = enc(A_future) in 6 Euler steps, conditioned on image + state features;
+dec(z) decodes a chunk. Losses: flow MSE (x1), 6-step consistency MSE with gradients through every
+step (x1), L1 reconstruction of dec(z_hat) and dec(z_1) (x0.5 each).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from policies.nn.action_codec import ChunkDecoder, SequenceEncoder
+from policies.nn.encoders import ObsEncoder
+from policies.nn.flow_net import SimpleFlowNet
+from policies.torch_policy import TorchPolicy, TorchPolicyConfig, randn
+from robustbench_sf.registry import POLICIES
+
+START_MODES = ("history", "gaussian", "gaussian_scaled", "zero", "shuffle")
+
+
+@dataclass(frozen=True)
+class A2AConfig(TorchPolicyConfig):
+    latent_dim: int = 512
+    flow_steps: int = 6
+    """Euler steps tau_k = k / flow_steps at inference (and in the consistency loss)."""
+    start_mode: str = "history"
+    """Flow start point: history (A2A), gaussian, gaussian_scaled (noise x RMS of z_his), zero,
+    shuffle (z_his of another sample in the batch; at inference with batch 1: a time-reversed history)."""
+    w_flow: float = 1.0
+    w_cons: float = 1.0
+    w_rec: float = 0.5
+
+
+class LatentFlowModel(nn.Module):
+    """Shared by a2a and vita: action autoencoder + SimpleFlowNet between latents."""
+
+    def __init__(self, c: A2AConfig):
+        super().__init__()
+        if c.start_mode not in START_MODES:
+            raise ValueError(f"start_mode must be one of {START_MODES}, got {c.start_mode!r}")
+        self.c = c
+        self.inference_steps = c.flow_steps
+        self.obs = ObsEncoder(c.n_obs_steps, c.encoder, c.feat_dim, cond_dim=c.cond_dim)
+        self.chunk_enc = SequenceEncoder(c.horizon, channels=c.latent_dim, latent=c.latent_dim)
+        self.chunk_dec = ChunkDecoder(c.horizon, latent=c.latent_dim)
+        self.flow = SimpleFlowNet(c.latent_dim, c.cond_dim, hidden=4 * c.latent_dim)
+
+    def start_and_cond(self, batch, generator=None) -> tuple[torch.Tensor, torch.Tensor]:
+        raise NotImplementedError
+
+    def integrate(self, z0, cond):
+        z, n = z0, self.c.flow_steps
+        for k in range(n):
+            tau = torch.full((z.shape[0],), k / n, device=z.device)
+            z = z + self.flow(z, tau, cond) / n
+        return z
+
+    def loss(self, batch):
+        z0, cond = self.start_and_cond(batch)
+        z1 = self.chunk_enc(batch["future"])
+        tau = torch.rand(z0.shape[0], device=z0.device)
+        zt = (1 - tau[:, None]) * z0 + tau[:, None] * z1
+        l_flow = F.mse_loss(self.flow(zt, tau, cond), z1 - z0)
+        z_hat = self.integrate(z0, cond)
+        l_cons = F.mse_loss(z_hat, z1)
+        target = batch["future"]
+        l_rec = F.l1_loss(self.chunk_dec(z_hat), target) + F.l1_loss(self.chunk_dec(z1), target)
+        c = self.c
+        total = c.w_flow * l_flow + c.w_cons * l_cons + c.w_rec * l_rec
+        return total, {"flow": l_flow.item(), "cons": l_cons.item(), "rec": l_rec.item()}
+
+    def sample(self, batch, generator=None):
+        z0, cond = self.start_and_cond(batch, generator)
+        return self.chunk_dec(self.integrate(z0, cond))
+
+
+class A2AModel(LatentFlowModel):
+    def __init__(self, c: A2AConfig):
+        super().__init__(c)
+        # trained with the rest (the reference release detaches it, leaving it at random init)
+        self.hist_enc = SequenceEncoder(c.history_steps, channels=c.latent_dim, latent=c.latent_dim)
+
+    def start_and_cond(self, batch, generator=None):
+        cond = self.obs(batch["images"], batch["states"])
+        z_his = self.hist_enc(batch["history"])
+        mode = self.c.start_mode
+        if mode == "history":
+            z0 = z_his
+        elif mode == "gaussian":
+            z0 = randn(z_his.shape, generator, z_his)
+        elif mode == "gaussian_scaled":
+            rms = z_his.pow(2).mean(dim=-1, keepdim=True).sqrt()
+            z0 = randn(z_his.shape, generator, z_his) * rms
+        elif mode == "zero":
+            z0 = torch.zeros_like(z_his)
+        else:  # shuffle: the history of another sample breaks the history/scene pairing
+            z0 = z_his.roll(1, dims=0) if z_his.shape[0] > 1 else self.hist_enc(batch["history"].flip(1))
+        return z0, cond
+
+
+@POLICIES.register("a2a")
+class A2APolicy(TorchPolicy):
+    name = "a2a"
+    config_cls = A2AConfig
+
+    def build_model(self):
+        return A2AModel(self.config)

@@ -1,0 +1,90 @@
+"""Base of the trainable policies: a frozen config, an nn.Module, a normaliser, ``act()``.
+
+A trainable policy module defines ``Config`` (a ``TorchPolicyConfig`` subclass) and a model with
+    loss(batch) -> (scalar tensor, {name: float})     batch: see ``to_batch``
+    sample(batch, generator) -> (B, T_p, 7)            normalised actions
+Batches hold torch tensors: images uint8 (B, T, H, W, 3), states (B, T, 7), history (B, T_h, 7),
+future (B, T_p, 7); states, history and future are normalised to [-1, 1].
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+import torch
+from torch import nn
+
+from policies.base import ACTION_DIM, STATE_DIM, Policy
+from policies.nn.normalizer import MinMaxNormalizer
+
+
+@dataclass(frozen=True)
+class TorchPolicyConfig:
+    n_obs_steps: int = 2
+    """Observation frames per window (the paper: 8; CPU profiles use fewer)."""
+    history_steps: int = 8
+    """T_h: executed actions in the history buffer."""
+    horizon: int = 8
+    """T_p: actions predicted per chunk."""
+    n_action_steps: int = 8
+    """Actions of each chunk executed before re-planning."""
+    encoder: str = "cnn"
+    """Image encoder: 'cnn' (CPU default) or 'resnet18' (GroupNorm, the paper's)."""
+    feat_dim: int = 128
+    """Per-frame image feature size."""
+    cond_dim: int = 512
+    """Observation condition size."""
+
+
+class TorchPolicy(Policy):
+    """Wraps a model + normalisers behind the Policy interface. Subclasses set ``config_cls`` and
+    implement ``build_model``."""
+
+    config_cls: ClassVar[type[TorchPolicyConfig]] = TorchPolicyConfig
+
+    def __init__(self, config: TorchPolicyConfig | None = None, action_norm: MinMaxNormalizer | None = None,
+                 state_norm: MinMaxNormalizer | None = None, device: str = "cpu", **overrides):
+        base = config or self.config_cls()
+        self.config = dataclasses.replace(base, **overrides) if overrides else base
+        c = self.config
+        self.n_obs_steps, self.history_steps, self.horizon = c.n_obs_steps, c.history_steps, c.horizon
+        self.n_action_steps = c.n_action_steps
+        ident = MinMaxNormalizer(-np.ones(ACTION_DIM), np.ones(ACTION_DIM))
+        self.action_norm = action_norm or ident
+        self.state_norm = state_norm or MinMaxNormalizer(-np.ones(STATE_DIM), np.ones(STATE_DIM))
+        self.device = torch.device(device)
+        self.model: nn.Module = self.build_model().to(self.device)
+        self.model.eval()
+
+    def build_model(self) -> nn.Module:
+        raise NotImplementedError
+
+    @property
+    def inference_steps(self) -> int:  # type: ignore[override]
+        return int(getattr(self.model, "inference_steps", 0))
+
+    def to_batch(self, windows: dict) -> dict[str, torch.Tensor]:
+        """Stacked numpy windows (leading batch dim) -> normalised tensors on the device."""
+        out = {"images": torch.as_tensor(windows["images"], device=self.device),
+               "states": torch.as_tensor(self.state_norm.normalize(windows["states"]), dtype=torch.float32,
+                                         device=self.device),
+               "history": torch.as_tensor(self.action_norm.normalize(windows["history"]), dtype=torch.float32,
+                                          device=self.device)}
+        if "future" in windows:
+            out["future"] = torch.as_tensor(self.action_norm.normalize(windows["future"]), dtype=torch.float32,
+                                            device=self.device)
+        return out
+
+    @torch.no_grad()
+    def act(self, window, rng):
+        batch = self.to_batch({k: np.asarray(v)[None] for k, v in window.items() if k in
+                               ("images", "states", "history")})
+        gen = torch.Generator(device=self.device).manual_seed(int(rng.integers(2**63)))
+        chunk = self.model.sample(batch, gen)
+        return self.action_norm.unnormalize(chunk[0].float().cpu().numpy()).astype(np.float32)
+
+
+def randn(shape, generator: torch.Generator | None, like: torch.Tensor) -> torch.Tensor:
+    return torch.randn(shape, generator=generator, device=like.device, dtype=like.dtype)

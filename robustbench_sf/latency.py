@@ -1,0 +1,45 @@
+"""Policy inference latency: act() on one observation window, median and p90 over warm repeats,
+all policies in one process with the same torch thread count."""
+from __future__ import annotations
+
+import time
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from robustbench_sf.profiles import get_profile
+from robustbench_sf.registry import POLICIES
+
+
+def measure_latency(policies: Sequence[str], profile: str = "quick", repeats: int = 20, warmup: int = 3,
+                    image_size: int | None = None, threads: int | None = None) -> list[dict]:
+    """Untrained weights time exactly like trained ones (same architecture and step count)."""
+    if threads:
+        torch.set_num_threads(threads)
+    prof = get_profile(profile)
+    size = image_size or prof.image_size
+    rng = np.random.default_rng(0)
+    rows = []
+    for name in policies:
+        cls = POLICIES.get(name)
+        fields = set(cls.config_cls.__dataclass_fields__)
+        policy = cls(**{k: v for k, v in prof.model.items() if k in fields}, n_obs_steps=prof.n_obs_steps,
+                     encoder=prof.encoder)
+        window = {"images": rng.integers(0, 256, (policy.n_obs_steps, size, size, 3), dtype=np.uint8),
+                  "states": rng.normal(size=(policy.n_obs_steps, 7)).astype(np.float32),
+                  "history": rng.normal(size=(policy.history_steps, 7)).astype(np.float32)}
+        for _ in range(warmup):
+            policy.act(window, rng)
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            policy.act(window, rng)
+            times.append(1000 * (time.perf_counter() - t0))
+        rows.append({"policy": name, "steps": policy.inference_steps, "median_ms": float(np.median(times)),
+                     "p90_ms": float(np.percentile(times, 90)), "threads": torch.get_num_threads(),
+                     "params_M": sum(p.numel() for p in policy.model.parameters()) / 1e6})
+    base = next((r["median_ms"] for r in rows if r["policy"] == "a2a"), None)
+    for r in rows:
+        r["x_a2a"] = r["median_ms"] / base if base else float("nan")
+    return rows

@@ -1,0 +1,41 @@
+"""Budget profiles: same code path, different numbers. ``test`` runs in seconds (CI), ``quick`` on a
+CPU laptop, ``paper`` is the paper's scale (448 px, ResNet18, 100 epochs, 99 demos: a GPU job)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from robustbench_sf.errors import SfbenchError
+
+
+@dataclass(frozen=True)
+class Profile:
+    name: str
+    image_size: int
+    """Camera side (pixels) for demos, training and evaluation."""
+    n_demos: int
+    epochs: int
+    n_obs_steps: int
+    encoder: str
+    batch_size: int = 32
+    warmup_steps: int = 500
+    eval_episodes: int = 50
+    model: dict = field(default_factory=dict)
+    """Policy config overrides (applied to the fields a policy's config has): network widths."""
+
+
+PROFILES = {p.name: p for p in [
+    Profile("test", image_size=32, n_demos=3, epochs=2, n_obs_steps=2, encoder="cnn", batch_size=16,
+            warmup_steps=5, eval_episodes=2,
+            model={"feat_dim": 16, "cond_dim": 64, "latent_dim": 64, "dit_dim": 32, "dit_depth": 2,
+                   "unet_dims": (32, 64)}),
+    Profile("quick", image_size=84, n_demos=50, epochs=30, n_obs_steps=2, encoder="cnn", warmup_steps=200,
+            eval_episodes=20),
+    Profile("paper", image_size=448, n_demos=99, epochs=100, n_obs_steps=8, encoder="resnet18",
+            eval_episodes=50),
+]}
+
+
+def get_profile(name: str) -> Profile:
+    if name not in PROFILES:
+        raise SfbenchError(f"unknown profile '{name}'; valid: {', '.join(PROFILES)}")
+    return PROFILES[name]

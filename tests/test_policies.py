@@ -1,0 +1,101 @@
+"""Policy contract tests: every trainable policy overfits, round-trips, and acts deterministically."""
+import numpy as np
+import pytest
+import torch
+
+from policies.nn.normalizer import MinMaxNormalizer
+from robustbench_sf.checkpoint import load_policy, save_policy
+from robustbench_sf.errors import SfbenchError
+from robustbench_sf.registry import POLICIES
+
+TRAINABLE = ["a2a", "vita", "fm_dit", "ddpm_dit", "score_unet"]
+TINY = {"feat_dim": 16, "cond_dim": 64, "latent_dim": 64, "dit_dim": 64, "dit_depth": 2, "unet_dims": (32, 64)}
+
+
+def tiny(name, **extra):
+    cls = POLICIES.get(name)
+    fields = set(cls.config_cls.__dataclass_fields__)
+    torch.manual_seed(0)
+    return cls(**{k: v for k, v in {**TINY, **extra}.items() if k in fields})
+
+
+def windows(n=4, size=16, seed=0):
+    r = np.random.default_rng(seed)
+    t = np.linspace(0, 1, 8, dtype=np.float32)
+    future = np.stack([np.stack([np.sin(t * (i + 1))] * 7, axis=1) * 0.8 for i in range(n)]).astype(np.float32)
+    return {"images": r.integers(0, 256, (n, 2, size, size, 3), dtype=np.uint8),
+            "states": r.uniform(-1, 1, (n, 2, 7)).astype(np.float32),
+            "history": r.uniform(-1, 1, (n, 8, 7)).astype(np.float32), "future": future}
+
+
+def sample_error(policy, batch) -> float:
+    policy.model.eval()
+    with torch.no_grad():
+        out = policy.model.sample(batch, torch.Generator().manual_seed(0))
+    policy.model.train()
+    return float(((out - batch["future"]) ** 2).mean())
+
+
+@pytest.mark.parametrize("name", TRAINABLE)
+def test_overfits_a_handful_of_windows(name):
+    """Sampled chunks approach the training targets: squared error falls by at least 10x."""
+    policy = tiny(name)
+    batch = policy.to_batch(windows())
+    before = sample_error(policy, batch)
+    model = policy.model.train()
+    opt = torch.optim.Adam(model.parameters(), lr=2e-3)
+    torch.manual_seed(1)
+    for _ in range(1200 if name == "ddpm_dit" else 400):  # epsilon-prediction DDPM converges slowest
+        loss, _ = model.loss(batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    after = sample_error(policy, batch)
+    assert after < before / 10, (before, after)
+
+
+@pytest.mark.parametrize("name", TRAINABLE)
+def test_checkpoint_round_trip_gives_identical_actions(name, tmp_path):
+    policy = tiny(name)
+    policy.action_norm = MinMaxNormalizer(-2 * np.ones(7), 3 * np.ones(7))
+    w = {k: v[0] for k, v in windows().items() if k != "future"}
+    a = policy.act(w, np.random.default_rng(5))
+    path = save_policy(policy, tmp_path / f"{name}.safetensors")
+    back = load_policy(path, expect=name)
+    b = back.act(w, np.random.default_rng(5))
+    np.testing.assert_array_equal(a, b)
+    assert a.shape == (8, 7) and np.isfinite(a).all()
+    c = back.act(w, np.random.default_rng(6))
+    if name != "a2a" and name != "vita":  # the flow from history / vision is deterministic
+        assert not np.array_equal(a, c)
+
+
+def test_a2a_start_modes_differ_and_are_validated():
+    w = {k: v[0] for k, v in windows().items() if k != "future"}
+    outs = {m: tiny("a2a", start_mode=m).act(w, np.random.default_rng(0))
+            for m in ("history", "gaussian", "zero", "shuffle")}
+    assert not np.array_equal(outs["history"], outs["gaussian"])
+    assert not np.array_equal(outs["history"], outs["zero"])
+    with pytest.raises(ValueError, match="start_mode"):
+        tiny("a2a", start_mode="bogus")
+
+
+def test_loading_errors_are_clear(tmp_path):
+    path = save_policy(tiny("fm_dit"), tmp_path / "fm.safetensors")
+    with pytest.raises(SfbenchError, match="holds a 'fm_dit' policy, not 'a2a'"):
+        load_policy(path, expect="a2a")
+    truncated = tmp_path / "cut.safetensors"
+    truncated.write_bytes(path.read_bytes()[:1000])
+    with pytest.raises(SfbenchError, match="not a readable safetensors"):
+        load_policy(truncated)
+    with pytest.raises(SfbenchError, match="no checkpoint"):
+        load_policy(tmp_path / "absent.safetensors")
+    # same policy, different width: a shape mismatch names the tensor
+    wide = tiny("fm_dit", dit_dim=128)
+    from robustbench_sf.checkpoint import read_meta
+    import json
+    from safetensors.torch import save_file
+    meta = read_meta(path)
+    save_file(wide.model.state_dict(), str(tmp_path / "bad.safetensors"), metadata={"sfbench": json.dumps(meta)})
+    with pytest.raises(SfbenchError, match="has shape"):
+        load_policy(tmp_path / "bad.safetensors")
