@@ -32,7 +32,7 @@ class Policy(ABC):
     """True for scripted checks that read the simulator (the runner then hands them the env)."""
 
     def reset(self) -> None:
-        """Called at the start of every episode."""
+        """Called at the start of every episode, after the scene is reset and perturbed."""
 
     @abstractmethod
     def act(self, window: dict, rng: np.random.Generator) -> np.ndarray:

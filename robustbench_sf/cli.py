@@ -230,3 +230,7 @@ def latency(
 
 def main() -> None:  # pragma: no cover
     sys.exit(app())
+
+
+if __name__ == "__main__":  # python -m robustbench_sf.cli
+    main()

@@ -63,12 +63,12 @@ def run_episode(env, policy, streams: EpisodeStreams, perturbations: Sequence = 
     (policy raises, returns the wrong shape or non-finite values, simulation goes unstable) end
     the episode as a failure with a reason. With ``record``, frames are returned under "frames".
     """
-    policy.reset()
     if policy.privileged:
         policy.bind(env)
     episode = PerturbedEpisode(env, streams, perturbations)
     t_start = time.perf_counter()
     obs = episode.start(privileged=False)
+    policy.reset()
     images = deque([obs["image"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
     states = deque([obs["state"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
     history = deque([hold_action(obs["state"])] * policy.history_steps, maxlen=policy.history_steps)

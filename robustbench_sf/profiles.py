@@ -28,7 +28,7 @@ PROFILES = {p.name: p for p in [
             warmup_steps=5, eval_episodes=2,
             model={"feat_dim": 16, "cond_dim": 64, "latent_dim": 64, "dit_dim": 32, "dit_depth": 2,
                    "unet_dims": (32, 64)}),
-    Profile("quick", image_size=84, n_demos=50, epochs=30, n_obs_steps=2, encoder="cnn", warmup_steps=200,
+    Profile("quick", image_size=84, n_demos=50, epochs=20, n_obs_steps=2, encoder="cnn", warmup_steps=200,
             eval_episodes=20),
     Profile("paper", image_size=448, n_demos=99, epochs=100, n_obs_steps=8, encoder="resnet18",
             eval_episodes=50),

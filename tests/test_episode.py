@@ -1,0 +1,80 @@
+"""The one episode loop: window and history contract, chunked execution, faults stay in their episode."""
+import numpy as np
+import pytest
+
+from perturbations.displacement import Displacement
+from policies.base import ExpertPolicy, Policy
+from robustbench_sf.episode import run_episode
+from robustbench_sf.seeding import EpisodeStreams
+
+
+class Spy(Policy):
+    """Holds the current pose; records every window it is given."""
+
+    name = "spy"
+    n_obs_steps = 2
+    horizon = 4
+    n_action_steps = 3
+
+    def __init__(self, fault=None):
+        self.windows, self.fault = [], fault
+
+    def act(self, window, rng):
+        self.windows.append({k: np.array(v) for k, v in window.items()})
+        s = window["states"][-1]
+        chunk = np.tile(np.concatenate([s[:3] + [0.0, 0.0, 0.001 * len(self.windows)], s[3:6], [-1.0]]), (4, 1))
+        if self.fault == "raise" and len(self.windows) == 2:
+            raise RuntimeError("boom")
+        if self.fault == "shape":
+            return chunk[:, :5]
+        if self.fault == "nan" and len(self.windows) == 3:
+            chunk[0, 0] = np.nan
+        return chunk.astype(np.float32)
+
+
+def streams(i=0, condition="level0", task="pick_cube"):
+    return EpisodeStreams(42, task, condition, i)
+
+
+def test_window_contract_history_and_chunking(envs):
+    env = envs["pick_cube"]
+    spy = Spy()
+    rec = run_episode(env, spy, streams(), [])
+    assert rec["steps"] == env.config.horizon and not rec["success"] and rec["failure"] is None
+    first, second = spy.windows[0], spy.windows[1]
+    assert set(first) == {"images", "states", "history"}  # no privileged field reaches a policy
+    assert first["images"].shape == (2, 64, 64, 3) and first["history"].shape == (8, 7)
+    np.testing.assert_array_equal(first["history"][0], np.concatenate([first["states"][-1][:6], [-1.0]]))
+    assert len(spy.windows) == -(-env.config.horizon // 3)  # re-plans every n_action_steps = 3
+    # the history holds the executed actions: the first 3 rows of the first chunk
+    np.testing.assert_allclose(second["history"][-3:, 2], first["states"][-1][2] + 0.001, atol=1e-6)
+
+
+def test_displacement_leaves_history_stale_and_shows_in_next_window(envs):
+    env = envs["pick_cube"]
+    spy = Spy()
+    run_episode(env, spy, streams(condition="displace_10cm"), [Displacement(distance=0.1, trigger_step=3)])
+    # re-plan at t = 3 sees the moved cube in its latest frame but the pre-move history
+    before, after = spy.windows[0], spy.windows[1]
+    assert not np.array_equal(before["images"][-1], after["images"][-1])
+    assert after["history"].shape == (8, 7)
+
+
+@pytest.mark.parametrize("fault, reason", [("raise", "policy raised RuntimeError: boom"),
+                                           ("shape", "bad action shape (4, 5)"), ("nan", "non-finite action")])
+def test_faults_end_the_episode_with_a_reason(envs, fault, reason):
+    rec = run_episode(envs["pick_cube"], Spy(fault), streams(), [])
+    assert rec["failure"].startswith(reason) and not rec["success"]
+    rec = run_episode(envs["pick_cube"], Spy(), streams(), [])  # the env still works afterwards
+    assert rec["failure"] is None
+
+
+def test_expert_through_the_episode_loop_succeeds(envs):
+    rec = run_episode(envs["close_box"], ExpertPolicy(), streams(task="close_box"), [])
+    assert rec["success"] and rec["success_end"] and rec["steps"] < envs["close_box"].config.horizon
+
+
+def test_same_key_same_record(envs):
+    a = run_episode(envs["pick_cube"], Spy(), streams(3), [])
+    b = run_episode(envs["pick_cube"], Spy(), streams(3), [])
+    assert a["params"] == b["params"] and a["steps"] == b["steps"]
