@@ -31,6 +31,13 @@ class Policy(ABC):
     privileged: ClassVar[bool] = False
     """True for scripted checks that read the simulator (the runner then hands them the env)."""
 
+    @classmethod
+    def summary(cls) -> dict:
+        """What ``sfbench list`` shows, without building any network."""
+        kind = "privileged check" if cls.privileged else "baseline"
+        return {"steps": cls.inference_steps, "T_h": cls.history_steps, "T_p": cls.horizon,
+                "n_action_steps": cls.n_action_steps, "kind": kind}
+
     def reset(self) -> None:
         """Called at the start of every episode, after the scene is reset and perturbed."""
 

@@ -58,6 +58,13 @@ class TorchPolicy(Policy):
         self.model: nn.Module = self.build_model().to(self.device)
         self.model.eval()
 
+    @classmethod
+    def summary(cls) -> dict:
+        c = cls.config_cls()
+        steps = getattr(c, "flow_steps", getattr(c, "steps", 0))
+        return {"steps": steps, "T_h": c.history_steps, "T_p": c.horizon, "n_action_steps": c.n_action_steps,
+                "kind": "trainable"}
+
     def build_model(self) -> nn.Module:
         raise NotImplementedError
 

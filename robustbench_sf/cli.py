@@ -66,12 +66,9 @@ def list_cmd() -> None:
     for col in ("name", "inference steps", "T_h", "T_p", "n_action_steps", "kind"):
         table.add_column(col)
     for name, cls in POLICIES.items():
-        pol = cls() if not hasattr(cls, "build_model") else None
-        steps = getattr(cls.config_cls(), "flow_steps", getattr(cls.config_cls(), "steps", "-")) if pol is None else 0
-        cfg = cls.config_cls() if pol is None else pol
-        kind = "trainable" if pol is None else ("privileged check" if cls.privileged else "baseline")
-        table.add_row(name, str(steps), str(cfg.history_steps if pol is None else pol.history_steps),
-                      str(cfg.horizon), str(cfg.n_action_steps), kind)
+        info = cls.summary()
+        table.add_row(name, str(info["steps"]), str(info["T_h"]), str(info["T_p"]), str(info["n_action_steps"]),
+                      info["kind"])
     console.print(table)
     for registry in (TASKS, PERTURBATIONS, POLICIES):
         for name, error in registry.load_errors.items():

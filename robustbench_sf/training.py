@@ -164,6 +164,7 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
                 f.write(json.dumps({"epoch": epoch, "step": (epoch + 1) * steps_per_epoch, **last,
                                     "lr": sched.get_last_lr()[0], "samples_per_s": rate}) + "\n")
             train_meta = {"task": task, "profile": profile, "dataset": str(data), "dataset_hash": dhash,
+                          "image_size": ds.meta["image_size"],
                           "epochs": epoch + 1, "epochs_planned": epochs, "final_losses": last,
                           "recipe": recipe.__dict__, "versions": software_versions()}
             save_policy(policy, out, state_dict=ema.model.state_dict(), train_meta=train_meta)
