@@ -28,9 +28,7 @@ def main() -> None:
     args = ap.parse_args()
     prof = get_profile(args.profile)
     cls = POLICIES.get(args.policy)
-    fields = set(cls.config_cls.__dataclass_fields__)
-    policy = cls(**{k: v for k, v in prof.model.items() if k in fields}, n_obs_steps=prof.n_obs_steps,
-                 encoder=prof.encoder)
+    policy = cls(**prof.policy_overrides(cls))
     c = policy.config
     ds = DemoDataset(args.data, c.n_obs_steps, c.history_steps, c.horizon)
     policy.action_norm, policy.state_norm = MinMaxNormalizer.fit(ds.actions), MinMaxNormalizer.fit(ds.states)

@@ -225,6 +225,101 @@ def latency(
     console.print(table)
 
 
+def trained_policies(task: str, profile: str) -> list[str]:
+    """Policies with a checkpoint for ``task`` under the profile's default paths."""
+    from robustbench_sf.registry import POLICIES
+    from robustbench_sf.training import default_checkpoint
+
+    return [p for p in TRAINABLE if p in POLICIES.names() and default_checkpoint(task, p, profile).exists()]
+
+
+@app.command()
+@user_errors
+def run(
+    task: str = typer.Option("close_box", help="Task name."),
+    level: List[int] = typer.Option([], "--level", help="Level N = condition levelN (repeatable)."),
+    condition: List[str] = typer.Option([], "--condition", "-c", help="Condition name (repeatable)."),
+    policy: List[str] = typer.Option([], "--policy", help="Policy (repeatable) [default: every trained one]."),
+    seeds: str = typer.Option("42,43,44", help="Comma-separated rollout seeds."),
+    episodes: int = typer.Option(50, help="Episodes per seed."),
+    workers: int = typer.Option(1, help="Parallel worker processes."),
+    checkpoint: Optional[Path] = typer.Option(None, help="Checkpoint (with a single --policy)."),
+    record: int = typer.Option(0, help="Rollout GIFs per (policy, condition)."),
+    results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
+    profile: str = typer.Option("quick", help="Profile of the default checkpoints and --train-missing."),
+    train_missing: bool = typer.Option(False, help="Train policies that have no checkpoint yet."),
+    fail_fast: bool = typer.Option(False, help="Stop at the first failed episode with a fault."),
+    conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),
+) -> None:
+    """Evaluate policies on a task under conditions; resumes, skipping episodes already stored."""
+    from robustbench_sf.profiles import get_profile
+    from robustbench_sf.runner import RunSpec
+    from robustbench_sf.runner import run as run_spec
+
+    get_profile(profile)
+    conds = [f"level{n}" for n in level] + list(condition) or ["level0"]
+    policies = list(policy) or trained_policies(task, profile)
+    if checkpoint and len(policies) != 1:
+        raise SfbenchError("--checkpoint needs exactly one --policy")
+    if train_missing:
+        from robustbench_sf.evaluate import checkpoint_path
+        from robustbench_sf.training import train_policy
+        for name in policies:
+            try:
+                checkpoint_path(name, task, profile, checkpoint)
+            except SfbenchError:
+                train_policy(name, task, profile)
+    spec = RunSpec(task, tuple(conds), tuple(policies), tuple(parse_seeds(seeds)), episodes, profile,
+                   {policies[0]: str(checkpoint)} if checkpoint else {}, str(results), record,
+                   str(conditions_file) if conditions_file else None, fail_fast)
+    out = run_spec(spec, workers=workers)
+    console.print(f"{out['ran']} episodes run, {out['skipped']} already in {results}, {out['failures']} faults")
+    for (pol, cond), rate in sorted(out["success"].items()):
+        console.print(f"  {pol:12s} {cond:14s} success {100 * rate:.0f}% (this run)")
+
+
+@app.command()
+@user_errors
+def table(
+    task: str = typer.Option("close_box", help="Task name."),
+    kind: str = typer.Option("main", help="main or displacement."),
+    fmt: str = typer.Option("md", "--format", help="md, latex or csv."),
+    ci: bool = typer.Option(False, help="Show Wilson 95% intervals and episode counts."),
+    per_seed: bool = typer.Option(False, help="Also print the per-seed success rates."),
+    compare: Optional[str] = typer.Option(None, help="A,B: McNemar's exact test between two policies."),
+    episodes: Optional[int] = typer.Option(None, help="Expected episodes per cell (marks incomplete ones)."),
+    results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
+    out: Optional[Path] = typer.Option(None, help="Also write the table to this file."),
+) -> None:
+    """The paper's tables from the stored episode records."""
+    from robustbench_sf.store import ResultsStore
+    from robustbench_sf.tables import build_table, paired_comparison, to_csv, to_latex, to_markdown
+
+    frame = ResultsStore(results).read()
+    tab = build_table(frame, task, kind, expected=episodes)
+    writers = {"md": lambda: to_markdown(tab, ci), "latex": lambda: to_latex(tab), "csv": lambda: to_csv(tab)}
+    if fmt not in writers:
+        raise SfbenchError(f"unknown --format '{fmt}'; valid: md, latex, csv")
+    text = writers[fmt]()
+    console.print(text, highlight=False, markup=False)
+    if per_seed:
+        for pol, _, cells in tab["rows"]:
+            console.print(f"{pol}: " + "  ".join(
+                f"{col}: " + "/".join(f"{100 * v:.0f}" for v in c.per_seed.values())
+                for col, c in zip(tab["columns"], cells)), markup=False)
+    if compare:
+        names = [x.strip() for x in compare.split(",")]
+        if len(names) != 2:
+            raise SfbenchError(f"--compare takes two policies, got {compare!r}")
+        for r in paired_comparison(frame, task, *names):
+            console.print(f"{r['condition']}: {names[0]} {100 * r['a']:.0f}% vs {names[1]} {100 * r['b']:.0f}% on "
+                          f"{r['pairs']} paired episodes; discordant {r['only_a']}/{r['only_b']}, "
+                          f"McNemar exact p = {r['p']:.3g}", markup=False)
+    if out:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text + "\n")
+
+
 def main() -> None:  # pragma: no cover
     sys.exit(app())
 

@@ -20,15 +20,23 @@ from robustbench_sf.seeding import EpisodeStreams
 from robustbench_sf.training import default_checkpoint
 
 
-def resolve_policy(name: str, task: str, profile: str, checkpoint: str | Path | None = None):
-    """(policy, checkpoint id). Trainable policies load ``checkpoint`` or the profile's default one."""
+def checkpoint_path(name: str, task: str, profile: str, checkpoint: str | Path | None = None) -> Path | None:
+    """The checkpoint a policy is evaluated from (None for policies that need none)."""
     cls = POLICIES.get(name)
     if not hasattr(cls, "build_model"):
-        return cls(), "none"
+        return None
     path = Path(checkpoint) if checkpoint else default_checkpoint(task, name, profile)
     if not path.exists():
         raise SfbenchError(f"no checkpoint for '{name}' on {task} ({path}); train it with: "
                            f"sfbench train --task {task} --policy {name} --profile {profile}")
+    return path
+
+
+def resolve_policy(name: str, task: str, profile: str, checkpoint: str | Path | None = None):
+    """(policy, checkpoint id). Trainable policies load ``checkpoint`` or the profile's default one."""
+    path = checkpoint_path(name, task, profile, checkpoint)
+    if path is None:
+        return POLICIES.get(name)(), "none"
     return load_policy(path, expect=name), file_hash(path)
 
 

@@ -23,9 +23,7 @@ def measure_latency(policies: Sequence[str], profile: str = "quick", repeats: in
     rows = []
     for name in policies:
         cls = POLICIES.get(name)
-        fields = set(cls.config_cls.__dataclass_fields__)
-        policy = cls(**{k: v for k, v in prof.model.items() if k in fields}, n_obs_steps=prof.n_obs_steps,
-                     encoder=prof.encoder)
+        policy = cls(**prof.policy_overrides(cls))
         window = {"images": rng.integers(0, 256, (policy.n_obs_steps, size, size, 3), dtype=np.uint8),
                   "states": rng.normal(size=(policy.n_obs_steps, 7)).astype(np.float32),
                   "history": rng.normal(size=(policy.history_steps, 7)).astype(np.float32)}

@@ -22,13 +22,19 @@ class Profile:
     model: dict = field(default_factory=dict)
     """Policy config overrides (applied to the fields a policy's config has): network widths."""
 
+    def policy_overrides(self, policy_cls) -> dict:
+        """The config fields this profile sets for ``policy_cls`` (only those its config has)."""
+        fields = set(policy_cls.config_cls.__dataclass_fields__)
+        wanted = {**self.model, "n_obs_steps": self.n_obs_steps, "encoder": self.encoder}
+        return {k: v for k, v in wanted.items() if k in fields}
+
 
 PROFILES = {p.name: p for p in [
     Profile("test", image_size=32, n_demos=3, epochs=2, n_obs_steps=2, encoder="cnn", batch_size=16,
             warmup_steps=5, eval_episodes=2,
             model={"feat_dim": 16, "cond_dim": 64, "latent_dim": 64, "dit_dim": 32, "dit_depth": 2,
                    "unet_dims": (32, 64)}),
-    Profile("quick", image_size=84, n_demos=50, epochs=20, n_obs_steps=2, encoder="cnn", warmup_steps=200,
+    Profile("quick", image_size=84, n_demos=50, epochs=10, n_obs_steps=2, encoder="cnn", warmup_steps=200,
             eval_episodes=20),
     Profile("paper", image_size=448, n_demos=99, epochs=100, n_obs_steps=8, encoder="resnet18",
             eval_episodes=50),

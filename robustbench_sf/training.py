@@ -102,9 +102,7 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
     if not (data / "meta.json").exists():
         from robustbench_sf.demos import generate_demos
         generate_demos(task, prof.n_demos, data, image_size=prof.image_size, progress=progress)
-    fields = set(cls.config_cls.__dataclass_fields__)
-    overrides = {k: v for k, v in prof.model.items() if k in fields}
-    overrides.update(n_obs_steps=prof.n_obs_steps, encoder=prof.encoder, **config_overrides)
+    overrides = {**prof.policy_overrides(cls), **config_overrides}
     torch.manual_seed(recipe.seed)
     policy = cls(device=device, **overrides)
     c = policy.config

@@ -12,11 +12,9 @@ the nominal frame (rad), gripper command (-1 open .. +1 closed). Executed by rob
 """
 from __future__ import annotations
 
-import logging
 
 import robustbench_sf  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 
-logging.getLogger("robosuite_logs").setLevel(logging.ERROR)
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402

@@ -29,6 +29,12 @@ def test_list_shows_tasks_and_perturbations():
     (["train", "--task", "pick_cube", "--policy", "a2a", "--epochs", "0"], "--epochs must be positive"),
     (["train", "--task", "pick_cube", "--policy", "random"], "not trainable"),
     (["train", "--task", "pick_cube", "--profile", "huge"], "unknown profile 'huge'"),
+    (["run", "--task", "nope", "--policy", "random"], "unknown task 'nope'"),
+    (["run", "--task", "pick_cube", "--policy", "random", "--episodes", "0"], "--episodes must be positive"),
+    (["run", "--task", "pick_cube", "--policy", "random", "--seeds", "a,b"], "--seeds must be comma-separated"),
+    (["run", "--task", "pick_cube", "--policy", "random", "-c", "level9"], "unknown condition 'level9'"),
+    (["run", "--task", "pick_cube", "--policy", "a2a", "--checkpoint", "/no.safetensors"], "no checkpoint for 'a2a'"),
+    (["table", "--task", "pick_cube", "--kind", "weird", "--results", "tests"], "unknown table kind 'weird'"),
 ])
 def test_bad_input_is_one_line_and_nonzero(args, message):
     res = runner.invoke(app, args)
@@ -65,3 +71,21 @@ def test_train_then_evaluate_end_to_end(tmp_path):
                               "--checkpoint", str(ckpt), "--episodes", "1"])
     assert res.exit_code == 0, res.output
     assert "pick_cube / level0" in res.output
+
+
+def test_table_on_a_corrupt_store_is_one_line(tmp_path):
+    bad = tmp_path / "close_box" / "x.parquet"
+    bad.parent.mkdir(parents=True)
+    bad.write_bytes(b"garbage")
+    res = runner.invoke(app, ["table", "--task", "close_box", "--results", str(tmp_path)])
+    assert res.exit_code == 2 and "corrupt results file" in res.output and "x.parquet" in res.output
+    assert len(res.output.strip().splitlines()) == 1
+
+
+def test_run_then_table(tmp_path):
+    res = runner.invoke(app, ["run", "--task", "pick_cube", "--policy", "random", "--level", "0", "--level", "1",
+                              "--seeds", "42", "--episodes", "1", "--profile", "test", "--results", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(app, ["table", "--task", "pick_cube", "--results", str(tmp_path), "--ci"])
+    assert res.exit_code == 0, res.output
+    assert "| random | 0 |" in res.output and "n=1" in res.output

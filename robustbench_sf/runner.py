@@ -1,0 +1,169 @@
+"""Schedules episode keys over workers, skipping the ones already in the results store.
+
+Every episode runs through ``robustbench_sf.episode.run_episode``. Workers are separate processes
+started with ``spawn`` (MuJoCo and fork do not mix); each builds its own env and loads each
+checkpoint once. Records are a function of the key only, so they are identical whatever the
+worker count or order (wall-clock and inference times aside).
+"""
+from __future__ import annotations
+
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from robustbench_sf.errors import SfbenchError
+from robustbench_sf.store import EpisodeKey, ResultsStore
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    task: str
+    conditions: tuple[str, ...]
+    policies: tuple[str, ...]
+    seeds: tuple[int, ...] = (42, 43, 44)
+    episodes: int = 50
+    profile: str = "quick"
+    checkpoints: dict = field(default_factory=dict)
+    """policy name -> checkpoint path (default: the profile's checkpoint for the task)."""
+    results: str = "results/runs"
+    record: int = 0
+    """Rollout videos per (policy, condition): the first ``record`` episodes of the first seed."""
+    conditions_file: str | None = None
+    fail_fast: bool = False
+
+
+@dataclass(frozen=True)
+class Job:
+    policy: str
+    checkpoint_path: str | None
+    checkpoint_id: str
+    condition: str
+    seed: int
+    episode: int
+
+    def key(self, task: str) -> EpisodeKey:
+        return EpisodeKey(task, self.condition, self.policy, self.checkpoint_id, self.seed, self.episode)
+
+
+def plan(spec: RunSpec) -> list[Job]:
+    """Every job of the run, validated up front (unknown names, missing checkpoints: one error)."""
+    from robustbench_sf.checkpoint import file_hash
+    from robustbench_sf.conditions import get_condition
+    from robustbench_sf.evaluate import checkpoint_path
+
+    from robustbench_sf.registry import TASKS
+
+    TASKS.get(spec.task)
+    if spec.episodes <= 0:
+        raise SfbenchError(f"--episodes must be positive, got {spec.episodes}")
+    if not spec.policies:
+        raise SfbenchError(f"no trained policy found for {spec.task}; train one with: "
+                           f"sfbench train --task {spec.task} --policy a2a --profile {spec.profile}")
+    for c in spec.conditions:
+        get_condition(c, spec.conditions_file)
+    jobs = []
+    for name in spec.policies:
+        path = checkpoint_path(name, spec.task, spec.profile, spec.checkpoints.get(name))
+        ckpt = file_hash(path) if path else "none"
+        for cond in spec.conditions:
+            for seed in spec.seeds:
+                jobs += [Job(name, str(path) if path else None, ckpt, cond, seed, i) for i in range(spec.episodes)]
+    return jobs
+
+
+_CACHE: dict = {}
+
+
+def run_job(spec: RunSpec, job: Job) -> dict:
+    """Run one episode in this process (env, policy and perturbations cached) and store it."""
+    from robustbench_sf.checkpoint import load_policy
+    from robustbench_sf.conditions import get_condition
+    from robustbench_sf.demos import make_task
+    from robustbench_sf.episode import run_episode
+    from robustbench_sf.profiles import get_profile
+    from robustbench_sf.registry import POLICIES
+    from robustbench_sf.seeding import EpisodeStreams
+    from robustbench_sf.versions import software_versions
+
+    pkey = (job.policy, job.checkpoint_path)
+    if pkey not in _CACHE:
+        _CACHE[pkey] = load_policy(job.checkpoint_path, expect=job.policy) if job.checkpoint_path \
+            else POLICIES.get(job.policy)()
+    policy = _CACHE[pkey]
+    size = getattr(policy, "train_meta", {}).get("image_size") or get_profile(spec.profile).image_size
+    ekey = ("env", spec.task, size)
+    if ekey not in _CACHE:
+        _CACHE[ekey] = make_task(spec.task, image_size=size).make_env()
+    ckey = ("condition", job.condition)
+    if ckey not in _CACHE:
+        _CACHE[ckey] = get_condition(job.condition, spec.conditions_file).build()
+    record_video = job.episode < spec.record and job.seed == spec.seeds[0]
+    rec = run_episode(_CACHE[ekey], policy, EpisodeStreams(job.seed, spec.task, job.condition, job.episode),
+                      _CACHE[ckey], record=record_video)
+    rec["versions"] = software_versions()
+    store = ResultsStore(spec.results)
+    key = job.key(spec.task)
+    if record_video:
+        from robustbench_sf.video import write_video
+        outcome = "success" if rec["success"] else "failure"
+        write_video(Path(spec.results).parent / "videos" / spec.task / job.condition /
+                    f"{job.policy}_seed{job.seed}_ep{job.episode}_{outcome}.gif", rec.pop("frames"))
+    store.write(key, rec)
+    return {"policy": job.policy, "condition": job.condition, "success": rec["success"], "failure": rec["failure"]}
+
+
+def run(spec: RunSpec, workers: int = 1, progress: bool = True) -> dict:
+    """Run every missing episode of ``spec``; returns counts {planned, skipped, ran, failures}."""
+    if workers <= 0:
+        raise SfbenchError(f"--workers must be positive, got {workers}")
+    jobs = plan(spec)
+    store = ResultsStore(spec.results)
+    todo = [j for j in jobs if not store.has(j.key(spec.task))]
+    tally: dict = {}
+    bar = _Bar(len(todo), progress)
+    failures = 0
+    try:
+        if workers == 1:
+            for job in todo:
+                out = run_job(spec, job)
+                failures += _account(spec, out, tally, bar)
+        else:
+            ctx = mp.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                futures = [pool.submit(run_job, spec, job) for job in todo]
+                for fut in as_completed(futures):
+                    failures += _account(spec, fut.result(), tally, bar)
+    finally:
+        bar.close()
+    return {"planned": len(jobs), "skipped": len(jobs) - len(todo), "ran": len(todo), "failures": failures,
+            "success": {k: v[0] / v[1] for k, v in tally.items()}}
+
+
+def _account(spec: RunSpec, out: dict, tally: dict, bar) -> int:
+    k = (out["policy"], out["condition"])
+    ok, n = tally.get(k, (0, 0))
+    tally[k] = (ok + bool(out["success"]), n + 1)
+    bar.advance(" ".join(f"{p}/{c} {s}/{m}" for (p, c), (s, m) in sorted(tally.items()))[-150:])
+    if out["failure"] and spec.fail_fast:
+        raise SfbenchError(f"--fail-fast: {out['policy']} on {out['condition']} failed: {out['failure']}")
+    return int(bool(out["failure"]))
+
+
+class _Bar:
+    def __init__(self, total: int, enabled: bool):
+        self.progress = None
+        if enabled and total:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+            self.progress = Progress(TextColumn("[bold]episodes"), BarColumn(), MofNCompleteColumn(),
+                                     TimeRemainingColumn(), TextColumn("{task.fields[info]}"))
+            self.progress.start()
+            self.job = self.progress.add_task("run", total=total, info="")
+
+    def advance(self, info: str) -> None:
+        if self.progress:
+            self.progress.update(self.job, advance=1, info=info)
+
+    def close(self) -> None:
+        if self.progress:
+            self.progress.stop()

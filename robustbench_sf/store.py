@@ -1,0 +1,80 @@
+"""The results store: one parquet file per finished episode, written atomically.
+
+Layout: ``<root>/<task>/<condition>/<policy>/<checkpoint>/seed<seed>/ep<index>.parquet``. A file
+exists only once its episode finished (temp file + rename), so a run killed at any moment, even by
+SIGKILL, resumes by skipping the files that exist: nothing finished is lost or duplicated.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from robustbench_sf.errors import SfbenchError
+
+RECORD_FORMAT = "sfbench-episode-1"
+KEY = ("task", "condition", "policy", "checkpoint", "seed", "episode")
+COLUMNS = KEY + ("success", "success_end", "steps", "wall_s", "infer_ms_mean", "infer_ms_p90", "failure",
+                 "params", "versions", "format")
+
+
+@dataclass(frozen=True)
+class EpisodeKey:
+    task: str
+    condition: str
+    policy: str
+    checkpoint: str
+    seed: int
+    episode: int
+
+
+class ResultsStore:
+    def __init__(self, root: str | Path = "results/runs"):
+        self.root = Path(root)
+
+    def path(self, key: EpisodeKey) -> Path:
+        return (self.root / key.task / key.condition / key.policy.replace(":", "_") / key.checkpoint
+                / f"seed{key.seed}" / f"ep{key.episode:05d}.parquet")
+
+    def has(self, key: EpisodeKey) -> bool:
+        return self.path(key).exists()
+
+    def write(self, key: EpisodeKey, record: dict) -> Path:
+        """Atomically write one episode's record (the key fields are taken from ``key``)."""
+        row = {**{k: record.get(k) for k in COLUMNS}, **key.__dict__, "format": RECORD_FORMAT}
+        row["params"] = json.dumps(record.get("params", {}), sort_keys=True, default=float)
+        row["versions"] = json.dumps(record.get("versions", {}), sort_keys=True)
+        row["failure"] = record.get("failure") or ""
+        path = self.path(key)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        pq.write_table(pa.Table.from_pylist([row]), tmp)
+        os.replace(tmp, path)
+        return path
+
+    def files(self) -> Iterable[Path]:
+        return sorted(p for p in self.root.rglob("*.parquet") if not p.name.startswith("."))
+
+    def read(self, **filters) -> pd.DataFrame:
+        """Every record (optionally filtered by key fields) as a DataFrame, one row per episode.
+        A corrupt or foreign file is a one-line error naming it; other files are not touched."""
+        rows = []
+        for path in self.files():
+            try:
+                table = pq.read_table(path)
+            except (pa.ArrowInvalid, OSError) as exc:
+                raise SfbenchError(f"corrupt results file {path}: {exc}") from exc
+            if "format" not in table.column_names or table.column("format")[0].as_py() != RECORD_FORMAT:
+                raise SfbenchError(f"{path} is not an sfbench episode record (foreign file in the results store)")
+            rows.extend(table.to_pylist())
+        frame = pd.DataFrame(rows, columns=list(COLUMNS))
+        for k, v in filters.items():
+            if v is not None:
+                frame = frame[frame[k].isin(v if isinstance(v, (list, tuple, set)) else [v])]
+        return frame.reset_index(drop=True)

@@ -1,0 +1,129 @@
+"""The paper's tables, computed from episode records only.
+
+A cell is the success rate averaged over rollout seeds, with a Wilson 95 % interval over all its
+episodes and the episode count; a cell with fewer episodes than the others in its table (or than
+``expected``) is marked incomplete ("*"), never silently computed on fewer.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from robustbench_sf.errors import SfbenchError
+from robustbench_sf.stats import mcnemar_exact, wilson
+
+KINDS = {
+    "main": [("level0", "Level 0"), ("level1", "Level 1"), ("level2", "Level 2"), ("level3", "Level 3"),
+             ("pos", "Pos Pert.")],
+    "displacement": [("displace_5cm", "5 cm"), ("displace_10cm", "10 cm"), ("displace_15cm", "15 cm")],
+}
+
+
+@dataclass
+class Cell:
+    rate: float  #: mean over seeds of the per-seed success rate
+    lo: float
+    hi: float
+    n: int
+    per_seed: dict
+    complete: bool = True
+
+    def text(self, ci: bool = False) -> str:
+        if self.n == 0:
+            return "-"
+        s = f"{100 * self.rate:.0f}"
+        if ci:
+            s += f" [{100 * self.lo:.0f}-{100 * self.hi:.0f}] n={self.n}"
+        return s + ("" if self.complete else "*")
+
+
+def cell(frame: pd.DataFrame) -> Cell:
+    if frame.empty:
+        return Cell(float("nan"), float("nan"), float("nan"), 0, {})
+    per_seed = frame.groupby("seed")["success"].mean().to_dict()
+    lo, hi = wilson(int(frame["success"].sum()), len(frame))
+    return Cell(float(np.mean(list(per_seed.values()))), lo, hi, len(frame), per_seed)
+
+
+def build_table(frame: pd.DataFrame, task: str, kind: str = "main", expected: int | None = None) -> dict:
+    """{"columns": [...], "rows": [(policy, steps, [Cell...])]} for ``task``."""
+    from robustbench_sf.registry import POLICIES
+
+    if kind not in KINDS:
+        raise SfbenchError(f"unknown table kind '{kind}'; valid: {', '.join(KINDS)}")
+    frame = frame[frame["task"] == task]
+    if frame.empty:
+        raise SfbenchError(f"no records for task '{task}' in the results store")
+    cols = KINDS[kind]
+    rows = []
+    for policy in sorted(frame["policy"].unique()):
+        sub = frame[frame["policy"] == policy]
+        try:
+            steps = POLICIES.get(policy).summary()["steps"]
+        except SfbenchError:
+            steps = "?"
+        rows.append((policy, steps, [cell(sub[sub["condition"] == c]) for c, _ in cols]))
+    full = expected or max((c.n for _, _, cells in rows for c in cells), default=0)
+    for _, _, cells in rows:
+        for c in cells:
+            c.complete = c.n >= full
+    return {"task": task, "kind": kind, "columns": [label for _, label in cols], "rows": rows}
+
+
+def to_markdown(table: dict, ci: bool = False) -> str:
+    head = "| Method | Steps | " + " | ".join(table["columns"]) + " |"
+    lines = [head, "|" + "---|" * (len(table["columns"]) + 2)]
+    for policy, steps, cells in table["rows"]:
+        lines.append(f"| {policy} | {steps} | " + " | ".join(c.text(ci) for c in cells) + " |")
+    if any(not c.complete for _, _, cells in table["rows"] for c in cells):
+        lines.append("\n\\* incomplete: fewer episodes than the other cells")
+    return "\n".join(lines)
+
+
+def _ranks(values: list[float]) -> tuple[float | None, float | None]:
+    distinct = sorted({v for v in values if not np.isnan(v)}, reverse=True)
+    return (distinct[0] if distinct else None, distinct[1] if len(distinct) > 1 else None)
+
+
+def to_latex(table: dict) -> str:
+    """booktabs table; best per column in bold, second underlined, as in the paper."""
+    n = len(table["columns"])
+    out = ["\\begin{tabular}{ll" + "c" * n + "}", "\\toprule",
+           "Method & Steps & " + " & ".join(table["columns"]) + " \\\\", "\\midrule"]
+    best = [_ranks([cells[j].rate for _, _, cells in table["rows"]]) for j in range(n)]
+    for policy, steps, cells in table["rows"]:
+        parts = []
+        for j, c in enumerate(cells):
+            s = c.text()
+            if c.n and c.rate == best[j][0]:
+                s = f"\\textbf{{{s}}}"
+            elif c.n and c.rate == best[j][1]:
+                s = f"\\underline{{{s}}}"
+            parts.append(s)
+        out.append(f"{policy.replace('_', '-')} & {steps} & " + " & ".join(parts) + " \\\\")
+    out += ["\\bottomrule", "\\end{tabular}"]
+    return "\n".join(out)
+
+
+def to_csv(table: dict) -> str:
+    rows = ["method,steps," + ",".join(f"{c},{c} lo,{c} hi,{c} n" for c in table["columns"])]
+    for policy, steps, cells in table["rows"]:
+        rows.append(f"{policy},{steps}," + ",".join(f"{c.rate:.4f},{c.lo:.4f},{c.hi:.4f},{c.n}" for c in cells))
+    return "\n".join(rows)
+
+
+def paired_comparison(frame: pd.DataFrame, task: str, a: str, b: str) -> list[dict]:
+    """Per condition: McNemar's exact test on the episode keys both policies ran."""
+    key = ["condition", "seed", "episode"]
+    fa = frame[(frame["task"] == task) & (frame["policy"] == a)].set_index(key)["success"]
+    fb = frame[(frame["task"] == task) & (frame["policy"] == b)].set_index(key)["success"]
+    joined = pd.concat([fa.rename("a"), fb.rename("b")], axis=1, join="inner")
+    out = []
+    for cond, g in joined.groupby(level="condition"):
+        only_a = int((g["a"] & ~g["b"]).sum())
+        only_b = int((~g["a"] & g["b"]).sum())
+        out.append({"condition": cond, "pairs": len(g), "a": float(g["a"].mean()), "b": float(g["b"].mean()),
+                    "only_a": only_a, "only_b": only_b, "p": mcnemar_exact(only_a, only_b)})
+    return out

@@ -1,0 +1,109 @@
+"""Runner + store: resumable after SIGKILL, identical records for 1 and 2 workers, tables from records."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pandas as pd
+import pytest
+
+from robustbench_sf.errors import SfbenchError
+from robustbench_sf.runner import RunSpec, run
+from robustbench_sf.store import ResultsStore
+from robustbench_sf.tables import build_table, paired_comparison, to_latex, to_markdown
+
+DETERMINISTIC = ["task", "condition", "policy", "checkpoint", "seed", "episode", "success", "success_end", "steps",
+                 "failure", "params"]
+
+
+def spec(results, **kw):
+    base = dict(task="pick_cube", conditions=("level0", "pos"), policies=("random",), seeds=(42, 43), episodes=2,
+                profile="test", results=str(results))
+    return RunSpec(**{**base, **kw})
+
+
+def frame(results):
+    return ResultsStore(results).read().sort_values(["condition", "seed", "episode"])[DETERMINISTIC].reset_index(
+        drop=True)
+
+
+def test_one_and_two_workers_give_identical_records(tmp_path):
+    a = run(spec(tmp_path / "w1"), workers=1, progress=False)
+    b = run(spec(tmp_path / "w2"), workers=2, progress=False)
+    assert a["ran"] == b["ran"] == 8
+    pd.testing.assert_frame_equal(frame(tmp_path / "w1"), frame(tmp_path / "w2"))
+    again = run(spec(tmp_path / "w1"), workers=1, progress=False)
+    assert again["ran"] == 0 and again["skipped"] == 8
+
+
+def test_sigkilled_run_resumes_without_loss_or_duplicates(tmp_path):
+    ref = tmp_path / "ref"
+    run(spec(ref, conditions=("level0",), episodes=4, seeds=(42,)), progress=False)
+    killed = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "robustbench_sf.cli", "run", "--task", "pick_cube", "--policy", "random",
+           "--condition", "level0", "--seeds", "42", "--episodes", "4", "--profile", "test", "--results", str(killed)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env={**os.environ, "PYTHONPATH": os.getcwd()})
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(ResultsStore(killed).files())) < 1:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = len(list(ResultsStore(killed).files()))
+    assert 1 <= done < 4, f"not interrupted mid-way ({done} episodes stored)"
+    out = run(spec(killed, conditions=("level0",), episodes=4, seeds=(42,)), progress=False)
+    assert out["skipped"] == done and out["ran"] == 4 - done
+    got, want = frame(killed), frame(ref)
+    assert not got.duplicated(["condition", "seed", "episode"]).any()
+    pd.testing.assert_frame_equal(got, want)
+
+
+def test_bad_specs_fail_before_running(tmp_path):
+    with pytest.raises(SfbenchError, match="unknown condition"):
+        run(spec(tmp_path, conditions=("level9",)), progress=False)
+    with pytest.raises(SfbenchError, match="no checkpoint for 'a2a'"):
+        run(spec(tmp_path, policies=("a2a",), checkpoints={"a2a": str(tmp_path / "none.safetensors")}),
+            progress=False)
+    with pytest.raises(SfbenchError, match="--episodes must be positive"):
+        run(spec(tmp_path, episodes=0), progress=False)
+
+
+def fake_records(tmp_path):
+    store = ResultsStore(tmp_path)
+    from robustbench_sf.store import EpisodeKey
+    for policy, rates in {"a2a": {"level0": 1.0, "level1": 0.5}, "fm_dit": {"level0": 0.75, "level1": 0.0}}.items():
+        for cond, rate in rates.items():
+            for seed in (42, 43):
+                for i in range(4):
+                    store.write(EpisodeKey("close_box", cond, policy, "h", seed, i),
+                                {"success": i < 4 * rate, "success_end": i < 4 * rate, "steps": 10, "wall_s": 1.0})
+    return store
+
+
+def test_tables_come_from_records(tmp_path):
+    store = fake_records(tmp_path)
+    tab = build_table(store.read(), "close_box")
+    rows = {p: cells for p, _, cells in tab["rows"]}
+    assert rows["a2a"][0].rate == 1.0 and rows["a2a"][1].rate == 0.5 and rows["fm_dit"][0].rate == 0.75
+    assert rows["a2a"][0].n == 8 and rows["a2a"][2].n == 0
+    md = to_markdown(tab, ci=True)
+    assert "| a2a | 6 | 100 [68-100] n=8 | 50 [22-78] n=8 |" in md
+    latex = to_latex(tab)
+    assert "\\textbf{100}" in latex and "\\underline{75}" in latex
+    tab = build_table(store.read(), "close_box", expected=16)
+    assert not tab["rows"][0][2][0].complete  # 8 of the 16 expected episodes
+    (cmp,) = [r for r in paired_comparison(store.read(), "close_box", "a2a", "fm_dit") if r["condition"] == "level1"]
+    assert cmp["pairs"] == 8 and cmp["only_a"] == 4 and cmp["only_b"] == 0 and cmp["p"] == pytest.approx(0.125)
+
+
+def test_corrupt_or_foreign_files_are_named(tmp_path):
+    store = fake_records(tmp_path)
+    bad = tmp_path / "close_box" / "level0" / "junk.parquet"
+    bad.write_bytes(b"not parquet")
+    with pytest.raises(SfbenchError, match="corrupt results file .*junk.parquet"):
+        store.read()
+    bad.unlink()
+    pd.DataFrame({"x": [1]}).to_parquet(bad)
+    with pytest.raises(SfbenchError, match="junk.parquet is not an sfbench episode record"):
+        store.read()
