@@ -1,4 +1,5 @@
-# Quick start:  make demo   (set up, then record expert demos of close_box and say where they went)
+# Quick start:  make demo   (set up, then reproduce close_box end to end at the `test` profile:
+#                            demos -> train the five baselines -> all eight conditions -> tables)
 #               make test   (set up, then run the test suite)
 PY ?= python3
 VENV ?= .venv
@@ -18,7 +19,7 @@ $(BIN)/sfbench: pyproject.toml
 setup: $(BIN)/sfbench
 
 demo: setup
-	$(BIN)/sfbench demos --task close_box --n 5 --out data/demos/close_box_quickstart
+	$(BIN)/sfbench reproduce --task close_box --profile test
 
 test: setup
 	$(BIN)/python -m pytest

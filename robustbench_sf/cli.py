@@ -320,6 +320,48 @@ def table(
         out.write_text(text + "\n")
 
 
+@app.command()
+@user_errors
+def reproduce(
+    task: str = typer.Option("close_box", help="Task name."),
+    profile: str = typer.Option("quick", help="Budget profile: test, quick or paper."),
+    policy: List[str] = typer.Option([], "--policy", help="Policies [default: the five baselines]."),
+    condition: List[str] = typer.Option([], "--condition", "-c", help="Conditions [default: all eight]."),
+    episodes: Optional[int] = typer.Option(None, help="Episodes per seed [default: the profile's]."),
+    workers: int = typer.Option(1, help="Parallel evaluation workers."),
+    results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
+    out_dir: Path = typer.Option(Path("results"), help="Where the tables and the plot go."),
+) -> None:
+    """demos -> train every baseline -> run every condition -> tables + plot; resumable at every stage."""
+    from robustbench_sf.reproduce import BASELINES
+    from robustbench_sf.reproduce import reproduce as run_all
+
+    out = run_all(task, profile, policies=policy or BASELINES, conditions=condition or None, episodes=episodes, workers=workers,
+                  results=results, out_dir=out_dir, log=console.print)
+    for path in out["files"]:
+        console.print(f"wrote [bold]{path}[/bold]")
+    if out["files"] and out["files"][0].endswith(".md"):
+        console.print(Path(out["files"][0]).read_text(), markup=False, highlight=False)
+    console.print("stage times (s): " + ", ".join(f"{k} {v:.0f}" for k, v in out["timings"].items()))
+
+
+@app.command()
+@user_errors
+def plot(
+    task: str = typer.Option("close_box", help="Task name."),
+    results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
+    out: Path = typer.Option(Path("success.png"), help="PNG to write."),
+) -> None:
+    """Grouped bars: success per condition per policy, with Wilson intervals."""
+    from robustbench_sf.plots import plot_success
+    from robustbench_sf.store import ResultsStore
+
+    frame = ResultsStore(results).read(task=task)
+    if frame.empty:
+        raise SfbenchError(f"no records for task '{task}' in {results}")
+    console.print(f"plot: [bold]{plot_success(frame, task, out)}[/bold]")
+
+
 def main() -> None:  # pragma: no cover
     sys.exit(app())
 

@@ -19,6 +19,7 @@ class Profile:
     batch_size: int = 32
     warmup_steps: int = 500
     eval_episodes: int = 50
+    eval_seeds: tuple[int, ...] = (42, 43, 44)
     model: dict = field(default_factory=dict)
     """Policy config overrides (applied to the fields a policy's config has): network widths."""
 
@@ -31,11 +32,11 @@ class Profile:
 
 PROFILES = {p.name: p for p in [
     Profile("test", image_size=32, n_demos=3, epochs=2, n_obs_steps=2, encoder="cnn", batch_size=16,
-            warmup_steps=5, eval_episodes=2,
+            warmup_steps=5, eval_episodes=2, eval_seeds=(42,),
             model={"feat_dim": 16, "cond_dim": 64, "latent_dim": 64, "dit_dim": 32, "dit_depth": 2,
                    "unet_dims": (32, 64)}),
     Profile("quick", image_size=84, n_demos=50, epochs=10, n_obs_steps=2, encoder="cnn", warmup_steps=200,
-            eval_episodes=20),
+            eval_episodes=20, eval_seeds=(42,)),
     Profile("paper", image_size=448, n_demos=99, epochs=100, n_obs_steps=8, encoder="resnet18",
             eval_episodes=50),
 ]}

@@ -89,3 +89,19 @@ def test_run_then_table(tmp_path):
     res = runner.invoke(app, ["table", "--task", "pick_cube", "--results", str(tmp_path), "--ci"])
     assert res.exit_code == 0, res.output
     assert "| random | 0 |" in res.output and "n=1" in res.output
+
+
+def test_reproduce_test_profile_end_to_end(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # demos and checkpoints go to the default paths under tmp
+    args = ["reproduce", "--task", "pick_cube", "--profile", "test", "-c", "level0", "-c", "pos", "--episodes", "1",
+            "--policy", "a2a", "--policy", "fm_dit"]
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "results" / "pick_cube_test_main.md").exists()
+    assert (tmp_path / "results" / "pick_cube_test_success.png").exists()
+    text = (tmp_path / "results" / "pick_cube_test_main.md").read_text()
+    for name in ("a2a", "fm_dit"):
+        assert f"| {name} |" in text
+    again = runner.invoke(app, args)  # everything is done: nothing is trained or run again
+    assert again.exit_code == 0, again.output
+    assert "0 episodes run, 4 already" in again.output

@@ -1,0 +1,43 @@
+"""Pictures from records: success per condition per policy (grouped bars with Wilson intervals)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from robustbench_sf.stats import wilson
+
+
+def plot_success(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    frame = frame[frame["task"] == task]
+    conditions = [c for c in dict.fromkeys(frame["condition"])]
+    policies = sorted(frame["policy"].unique())
+    fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(conditions) * max(1, len(policies)) / 3), 4))
+    width = 0.8 / max(1, len(policies))
+    x = np.arange(len(conditions))
+    for i, pol in enumerate(policies):
+        rates, los, his = [], [], []
+        for c in conditions:
+            g = frame[(frame["policy"] == pol) & (frame["condition"] == c)]["success"]
+            lo, hi = wilson(int(g.sum()), len(g)) if len(g) else (np.nan, np.nan)
+            rate = g.mean() if len(g) else np.nan
+            rates.append(rate)
+            los.append(rate - lo)
+            his.append(hi - rate)
+        ax.bar(x + i * width - 0.4 + width / 2, np.array(rates) * 100, width,
+               yerr=np.array([los, his]) * 100, capsize=2, label=pol)
+    ax.set_xticks(x)
+    ax.set_xticklabels(conditions, rotation=20)
+    ax.set_ylabel("success (%)")
+    ax.set_ylim(0, 105)
+    ax.set_title(f"{task}: success per condition (Wilson 95% intervals)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+    return Path(png)

@@ -1,0 +1,60 @@
+"""One command for a task's part of the paper: demos -> train every policy -> run every condition ->
+tables and a plot. Every stage skips what is done and resumes what was interrupted."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Sequence
+
+from robustbench_sf.conditions import builtin_conditions
+from robustbench_sf.profiles import get_profile
+from robustbench_sf.runner import RunSpec, run
+from robustbench_sf.store import ResultsStore
+from robustbench_sf.tables import build_table, to_latex, to_markdown
+from robustbench_sf.training import default_checkpoint, default_demo_dir, train_policy
+
+BASELINES = ("a2a", "vita", "fm_dit", "ddpm_dit", "score_unet")
+
+
+def reproduce(task: str, profile: str = "quick", policies: Sequence[str] = BASELINES,
+              conditions: Sequence[str] | None = None, episodes: int | None = None, workers: int = 1,
+              results: str | Path = "results/runs", out_dir: str | Path = "results", progress: bool = True,
+              log=print) -> dict:
+    prof = get_profile(profile)
+    conditions = list(conditions or builtin_conditions())
+    episodes = episodes or prof.eval_episodes
+    timings = {}
+    t0 = time.perf_counter()
+    for name in policies:
+        t = time.perf_counter()
+        train_policy(name, task, profile, progress=progress)  # resumes; a finished run returns at once
+        timings[f"train {name}"] = time.perf_counter() - t
+        log(f"trained {name}: {default_checkpoint(task, name, profile)} ({timings[f'train {name}']:.0f} s)")
+    t = time.perf_counter()
+    spec = RunSpec(task, tuple(conditions), tuple(policies), tuple(prof.eval_seeds), episodes, profile,
+                   results=str(results))
+    summary = run(spec, workers=workers, progress=progress)
+    timings["evaluate"] = time.perf_counter() - t
+    log(f"{summary['ran']} episodes run, {summary['skipped']} already in {results}")
+    frame = ResultsStore(results).read(task=task, policy=list(policies))
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for kind in ("main", "displacement"):
+        if not any(c in conditions for c in _kind_conditions(kind)):
+            continue
+        tab = build_table(frame, task, kind, expected=episodes * len(prof.eval_seeds))
+        for suffix, text in ((".md", to_markdown(tab, ci=True)), (".tex", to_latex(tab))):
+            path = out_dir / f"{task}_{profile}_{kind}{suffix}"
+            path.write_text(text + "\n")
+            written.append(path)
+    from robustbench_sf.plots import plot_success
+    written.append(plot_success(frame, task, out_dir / f"{task}_{profile}_success.png"))
+    timings["total"] = time.perf_counter() - t0
+    return {"demos": str(default_demo_dir(task, profile)), "run": summary, "files": [str(p) for p in written],
+            "timings": timings}
+
+
+def _kind_conditions(kind: str) -> list[str]:
+    from robustbench_sf.tables import KINDS
+    return [c for c, _ in KINDS[kind]]
