@@ -169,34 +169,6 @@ def train(
         console.print(f"loss curve: [bold]{plot_losses(path.with_name(path.stem + '.log.jsonl'), plot)}[/bold]")
 
 
-@app.command()
-@user_errors
-def evaluate(
-    task: str = typer.Option("close_box", help="Task name."),
-    policy: List[str] = typer.Option(["a2a"], "--policy", help="Policy name (repeatable)."),
-    condition: Optional[str] = typer.Option(None, "--condition", "-c", help="Condition [default: level0]."),
-    level: Optional[int] = typer.Option(None, help="Shorthand: --level N is --condition levelN."),
-    episodes: int = typer.Option(20, help="Episodes per seed."),
-    seeds: str = typer.Option("42", help="Comma-separated rollout seeds."),
-    profile: str = typer.Option("quick", help="Profile whose checkpoints and image size to use."),
-    checkpoint: Optional[Path] = typer.Option(None, help="Checkpoint (with a single --policy)."),
-) -> None:
-    """Roll policies out sequentially and print their success rates (no results store)."""
-    from robustbench_sf.evaluate import evaluate as run_eval
-
-    seed_list = parse_seeds(seeds)
-    cond = resolve_condition_name(condition, level)
-    table = Table(title=f"{task} / {cond}")
-    for col in ("policy", "episodes", "success", "per seed", "act ms", "failures"):
-        table.add_column(col)
-    for name in policy:
-        res = run_eval(task, name, cond, episodes, seed_list, profile, str(checkpoint) if checkpoint else None)
-        table.add_row(name, str(res["episodes"]), f"{100 * res['success']:.0f}%",
-                      " ".join(f"{100 * v:.0f}" for v in res["per_seed"].values()), f"{res['infer_ms_mean']:.1f}",
-                      "; ".join(res["failures"])[:60])
-    console.print(table)
-
-
 def parse_seeds(text: str) -> list[int]:
     try:
         return [int(s) for s in text.split(",") if s.strip()]
@@ -262,7 +234,7 @@ def run(
     if checkpoint and len(policies) != 1:
         raise SfbenchError("--checkpoint needs exactly one --policy")
     if train_missing:
-        from robustbench_sf.evaluate import checkpoint_path
+        from robustbench_sf.runner import checkpoint_path
         from robustbench_sf.training import train_policy
         for name in policies:
             try:

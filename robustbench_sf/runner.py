@@ -50,8 +50,6 @@ def plan(spec: RunSpec) -> list[Job]:
     """Every job of the run, validated up front (unknown names, missing checkpoints: one error)."""
     from robustbench_sf.checkpoint import file_hash
     from robustbench_sf.conditions import get_condition
-    from robustbench_sf.evaluate import checkpoint_path
-
     from robustbench_sf.registry import TASKS
 
     TASKS.get(spec.task)
@@ -70,6 +68,20 @@ def plan(spec: RunSpec) -> list[Job]:
             for seed in spec.seeds:
                 jobs += [Job(name, str(path) if path else None, ckpt, cond, seed, i) for i in range(spec.episodes)]
     return jobs
+
+
+def checkpoint_path(name: str, task: str, profile: str, checkpoint: str | Path | None = None) -> Path | None:
+    """The checkpoint a policy is evaluated from (None for policies that need none)."""
+    from robustbench_sf.registry import POLICIES
+    from robustbench_sf.training import default_checkpoint
+
+    if not hasattr(POLICIES.get(name), "build_model"):
+        return None
+    path = Path(checkpoint) if checkpoint else default_checkpoint(task, name, profile)
+    if not path.exists():
+        raise SfbenchError(f"no checkpoint for '{name}' on {task} ({path}); train it with: "
+                           f"sfbench train --task {task} --policy {name} --profile {profile}")
+    return path
 
 
 _CACHE: dict = {}

@@ -22,10 +22,7 @@ def test_list_shows_tasks_and_perturbations():
     (["expert", "--task", "pick_cube", "-p", "wobble", "--episodes", "1"], "unknown perturbation 'wobble'"),
     (["expert", "--task", "pick_cube", "--level", "7"], "unknown condition 'level7'"),
     (["preview", "--task", "pick_cube", "--n", "0"], "--n must be positive"),
-    (["evaluate", "--task", "pick_cube", "--policy", "a2a", "--checkpoint", "/nonexistent.safetensors"],
-     "no checkpoint for 'a2a' on pick_cube"),
-    (["evaluate", "--task", "pick_cube", "--policy", "random", "--seeds", "4x"], "--seeds must be comma-separated"),
-    (["evaluate", "--task", "pick_cube", "--policy", "nobody"], "unknown policy 'nobody'"),
+    (["run", "--task", "pick_cube", "--policy", "nobody"], "unknown policy 'nobody'"),
     (["train", "--task", "pick_cube", "--policy", "a2a", "--epochs", "0"], "--epochs must be positive"),
     (["train", "--task", "pick_cube", "--policy", "random"], "not trainable"),
     (["train", "--task", "pick_cube", "--profile", "huge"], "unknown profile 'huge'"),
@@ -61,16 +58,18 @@ def test_preview_writes_a_grid(tmp_path):
     assert w == 4 * 192  # before/after for 2 episodes
 
 
-def test_train_then_evaluate_end_to_end(tmp_path):
+def test_train_then_run_end_to_end(tmp_path):
     ckpt = tmp_path / "a2a.safetensors"
     res = runner.invoke(app, ["train", "--task", "pick_cube", "--policy", "a2a", "--profile", "test",
                               "--data", str(tmp_path / "demos"), "--out", str(ckpt), "--plot", str(tmp_path / "l.png")])
     assert res.exit_code == 0, res.output
     assert ckpt.exists() and (tmp_path / "l.png").exists()
-    res = runner.invoke(app, ["evaluate", "--task", "pick_cube", "--policy", "a2a", "--profile", "test",
-                              "--checkpoint", str(ckpt), "--episodes", "1"])
+    res = runner.invoke(app, ["run", "--task", "pick_cube", "--policy", "a2a", "--profile", "test", "--seeds", "42",
+                              "--checkpoint", str(ckpt), "--episodes", "1", "--results", str(tmp_path / "runs"),
+                              "--record", "1"])
     assert res.exit_code == 0, res.output
-    assert "pick_cube / level0" in res.output
+    assert "1 episodes run" in res.output
+    assert len(list((tmp_path / "videos" / "pick_cube" / "level0").glob("a2a_seed42_ep0_*.gif"))) == 1
 
 
 def test_table_on_a_corrupt_store_is_one_line(tmp_path):
