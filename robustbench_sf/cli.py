@@ -254,7 +254,7 @@ def run(
 @user_errors
 def table(
     task: str = typer.Option("close_box", help="Task name."),
-    kind: str = typer.Option("main", help="main or displacement."),
+    kind: str = typer.Option("main", help="main, displacement or latency."),
     fmt: str = typer.Option("md", "--format", help="md, latex or csv."),
     ci: bool = typer.Option(False, help="Show Wilson 95% intervals and episode counts."),
     per_seed: bool = typer.Option(False, help="Also print the per-seed success rates."),
@@ -265,9 +265,17 @@ def table(
 ) -> None:
     """The paper's tables from the stored episode records."""
     from robustbench_sf.store import ResultsStore
-    from robustbench_sf.tables import build_table, paired_comparison, to_csv, to_latex, to_markdown
+    from robustbench_sf.tables import (build_table, latency_markdown, latency_table, paired_comparison, to_csv,
+                                       to_latex, to_markdown)
 
     frame = ResultsStore(results).read()
+    if kind == "latency":
+        text = latency_markdown(latency_table(frame, task))
+        console.print(text, highlight=False, markup=False)
+        if out:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(text + "\n")
+        return
     tab = build_table(frame, task, kind, expected=episodes)
     writers = {"md": lambda: to_markdown(tab, ci), "latex": lambda: to_latex(tab), "csv": lambda: to_csv(tab)}
     if fmt not in writers:

@@ -52,7 +52,7 @@ def build_table(frame: pd.DataFrame, task: str, kind: str = "main", expected: in
     from robustbench_sf.registry import POLICIES
 
     if kind not in KINDS:
-        raise SfbenchError(f"unknown table kind '{kind}'; valid: {', '.join(KINDS)}")
+        raise SfbenchError(f"unknown table kind '{kind}'; valid: {', '.join([*KINDS, 'latency'])}")
     frame = frame[frame["task"] == task]
     if frame.empty:
         raise SfbenchError(f"no records for task '{task}' in the results store")
@@ -70,6 +70,32 @@ def build_table(frame: pd.DataFrame, task: str, kind: str = "main", expected: in
         for c in cells:
             c.complete = c.n >= full
     return {"task": task, "kind": kind, "columns": [label for _, label in cols], "rows": rows}
+
+
+def latency_table(frame: pd.DataFrame, task: str) -> dict:
+    """Mean act() time per policy over every stored episode of ``task`` (ms) and its ratio to A2A."""
+    from robustbench_sf.registry import POLICIES
+
+    frame = frame[frame["task"] == task]
+    if frame.empty:
+        raise SfbenchError(f"no records for task '{task}' in the results store")
+    means = frame.groupby("policy")["infer_ms_mean"].mean().to_dict()
+    p90 = frame.groupby("policy")["infer_ms_p90"].median().to_dict()
+    base = means.get("a2a")
+    rows = []
+    for pol in sorted(means, key=means.get):
+        try:
+            steps = POLICIES.get(pol).summary()["steps"]
+        except SfbenchError:
+            steps = "?"
+        rows.append((pol, steps, means[pol], p90[pol], means[pol] / base if base else float("nan")))
+    return {"task": task, "kind": "latency", "rows": rows}
+
+
+def latency_markdown(table: dict) -> str:
+    lines = ["| Method | Steps | act() ms (mean) | p90 ms (median over episodes) | x A2A |", "|---|---|---|---|---|"]
+    lines += [f"| {p} | {s} | {m:.2f} | {q:.2f} | {r:.2f} |" for p, s, m, q, r in table["rows"]]
+    return "\n".join(lines)
 
 
 def to_markdown(table: dict, ci: bool = False) -> str:

@@ -97,6 +97,18 @@ def test_tables_come_from_records(tmp_path):
     assert cmp["pairs"] == 8 and cmp["only_a"] == 4 and cmp["only_b"] == 0 and cmp["p"] == pytest.approx(0.125)
 
 
+def test_latency_table_from_records(tmp_path):
+    from robustbench_sf.store import EpisodeKey
+    from robustbench_sf.tables import latency_table
+    store = ResultsStore(tmp_path)
+    for pol, ms in (("a2a", 2.0), ("ddpm_dit", 30.0)):
+        for i in range(3):
+            store.write(EpisodeKey("close_box", "level0", pol, "h", 42, i),
+                        {"success": True, "infer_ms_mean": ms + i, "infer_ms_p90": ms + 2 * i})
+    rows = {r[0]: r for r in latency_table(store.read(), "close_box")["rows"]}
+    assert rows["a2a"][2] == pytest.approx(3.0) and rows["ddpm_dit"][4] == pytest.approx(31.0 / 3.0)
+
+
 def test_corrupt_or_foreign_files_are_named(tmp_path):
     store = fake_records(tmp_path)
     bad = tmp_path / "close_box" / "level0" / "junk.parquet"
