@@ -15,7 +15,11 @@ def plot_success(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
     import matplotlib.pyplot as plt
 
     frame = frame[frame["task"] == task]
-    conditions = [c for c in dict.fromkeys(frame["condition"])]
+    from robustbench_sf.conditions import builtin_conditions
+
+    order = list(builtin_conditions())
+    present = set(frame["condition"])
+    conditions = [c for c in order if c in present] + sorted(present - set(order))
     policies = sorted(frame["policy"].unique())
     fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(conditions) * max(1, len(policies)) / 3), 4))
     width = 0.8 / max(1, len(policies))
