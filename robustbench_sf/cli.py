@@ -248,6 +248,8 @@ def run(
     console.print(f"{out['ran']} episodes run, {out['skipped']} already in {results}, {out['failures']} faults")
     for (pol, cond), rate in sorted(out["success"].items()):
         console.print(f"  {pol:12s} {cond:14s} success {100 * rate:.0f}% (this run)")
+    for what, n in out["faults"].items():
+        err_console.print(f"[yellow]fault[/yellow] x{n} {what}", highlight=False, soft_wrap=True)
 
 
 @app.command()

@@ -12,6 +12,7 @@ Example:
 """
 from __future__ import annotations
 
+from importlib import import_module
 from importlib.metadata import entry_points
 from typing import Any, Callable, TypeVar
 
@@ -46,8 +47,13 @@ class Registry:
         return deco
 
     def _discover(self) -> dict[str, Any]:
+        """name -> entry point; a name that two distributions both provide maps to the list of them."""
         if self._entry_points is None:
-            self._entry_points = {ep.name: ep for ep in entry_points(group=self.group)}
+            found: dict[str, list] = {}
+            for ep in entry_points(group=self.group):
+                if all(other.value != ep.value for other in found.get(ep.name, [])):
+                    found.setdefault(ep.name, []).append(ep)
+            self._entry_points = {n: eps[0] if len(eps) == 1 else eps for n, eps in found.items()}
         return self._entry_points
 
     def names(self) -> list[str]:
@@ -59,8 +65,14 @@ class Registry:
         if name in self._items:
             return self._items[name]
         ep = self._discover().get(name)
+        if ep is None and ":" in name:
+            return self._import_path(name)
         if ep is None:
             raise SfbenchError(f"unknown {self.kind} '{name}'; valid: {', '.join(self.names()) or '(none)'}")
+        if isinstance(ep, list):
+            who = " and ".join(f"{e.value} ({e.dist.name if e.dist else '?'})" for e in ep)
+            self.load_errors[name] = f"name clash: provided by {who}"
+            raise SfbenchError(f"{self.kind} name clash: '{name}' is provided by {who}")
         try:
             obj = ep.load()
         except Exception as exc:  # a broken plugin is reported by name, in one line
@@ -68,6 +80,16 @@ class Registry:
             raise SfbenchError(f"{self.kind} plugin '{name}' ({ep.value}) failed to load: {exc}") from exc
         self._items.setdefault(name, obj)
         return self._items[name]
+
+    def _import_path(self, path: str) -> Any:
+        """'package.module:Attr' -> that object (a plugin used without registering it)."""
+        module, _, attr = path.partition(":")
+        try:
+            obj = getattr(import_module(module), attr)
+        except (ImportError, AttributeError) as exc:
+            raise SfbenchError(f"{self.kind} '{path}' could not be imported: {exc}") from exc
+        self._items[path] = obj
+        return obj
 
     def items(self) -> list[tuple[str, Any]]:
         """(name, plugin) for every plugin that loads; broken ones are kept in ``load_errors``."""

@@ -75,8 +75,13 @@ def checkpoint_path(name: str, task: str, profile: str, checkpoint: str | Path |
     from robustbench_sf.registry import POLICIES
     from robustbench_sf.training import default_checkpoint
 
-    if not hasattr(POLICIES.get(name), "build_model"):
-        return None
+    cls = POLICIES.get(name)
+    if not hasattr(cls, "build_model"):  # foreign adapters load their own checkpoint format, if any
+        if checkpoint and not Path(checkpoint).exists():
+            raise SfbenchError(f"no checkpoint for '{name}' at {checkpoint}")
+        if checkpoint and not hasattr(cls, "from_checkpoint"):
+            raise SfbenchError(f"policy '{name}' takes no checkpoint (it has no from_checkpoint)")
+        return Path(checkpoint) if checkpoint else None
     path = Path(checkpoint) if checkpoint else default_checkpoint(task, name, profile)
     if not path.exists():
         raise SfbenchError(f"no checkpoint for '{name}' on {task} ({path}); train it with: "
@@ -100,8 +105,13 @@ def run_job(spec: RunSpec, job: Job) -> dict:
 
     pkey = (job.policy, job.checkpoint_path)
     if pkey not in _CACHE:
-        _CACHE[pkey] = load_policy(job.checkpoint_path, expect=job.policy) if job.checkpoint_path \
-            else POLICIES.get(job.policy)()
+        cls = POLICIES.get(job.policy)
+        if job.checkpoint_path is None:
+            _CACHE[pkey] = cls()
+        elif hasattr(cls, "build_model"):
+            _CACHE[pkey] = load_policy(job.checkpoint_path, expect=job.policy)
+        else:
+            _CACHE[pkey] = cls.from_checkpoint(job.checkpoint_path)
     policy = _CACHE[pkey]
     size = getattr(policy, "train_meta", {}).get("image_size") or get_profile(spec.profile).image_size
     ekey = ("env", spec.task, size)
@@ -148,15 +158,21 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True) -> dict:
                     failures += _account(spec, fut.result(), tally, bar)
     finally:
         bar.close()
+    faults = tally.pop("_faults", {})
     return {"planned": len(jobs), "skipped": len(jobs) - len(todo), "ran": len(todo), "failures": failures,
-            "success": {k: v[0] / v[1] for k, v in tally.items()}}
+            "success": {k: v[0] / v[1] for k, v in tally.items()},
+            "faults": {f"{p}/{c}: {reason}": n for ((p, c), reason), n in faults.items()}}
 
 
 def _account(spec: RunSpec, out: dict, tally: dict, bar) -> int:
     k = (out["policy"], out["condition"])
+    if out["failure"]:
+        faults = tally.setdefault("_faults", {})
+        faults[(k, out["failure"])] = faults.get((k, out["failure"]), 0) + 1
     ok, n = tally.get(k, (0, 0))
     tally[k] = (ok + bool(out["success"]), n + 1)
-    bar.advance(" ".join(f"{p}/{c} {s}/{m}" for (p, c), (s, m) in sorted(tally.items()))[-150:])
+    counts = {key: v for key, v in tally.items() if key != "_faults"}
+    bar.advance(" ".join(f"{p}/{c} {s}/{m}" for (p, c), (s, m) in sorted(counts.items()))[-150:])
     if out["failure"] and spec.fail_fast:
         raise SfbenchError(f"--fail-fast: {out['policy']} on {out['condition']} failed: {out['failure']}")
     return int(bool(out["failure"]))

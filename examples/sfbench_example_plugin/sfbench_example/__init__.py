@@ -1,0 +1,1 @@
+"""Example sfbench plugin package: see docs/plugins.md in the sfbench repository."""
