@@ -13,7 +13,7 @@ $(BIN)/sfbench: pyproject.toml
 	$(BIN)/pip install -q --upgrade pip
 	# torch first, pinned: anything else pulls a multi-GB CUDA build
 	$(BIN)/pip install -q torch==2.13.0
-	$(BIN)/pip install -q -e ".[test]"
+	$(BIN)/pip install -q -e ".[test,ray]"
 	touch $@
 
 setup: $(BIN)/sfbench

@@ -214,7 +214,9 @@ def run(
     policy: List[str] = typer.Option([], "--policy", help="Policy (repeatable) [default: every trained one]."),
     seeds: str = typer.Option("42,43,44", help="Comma-separated rollout seeds."),
     episodes: int = typer.Option(50, help="Episodes per seed."),
-    workers: int = typer.Option(1, help="Parallel worker processes."),
+    workers: int = typer.Option(1, help="Parallel worker processes (local) or CPUs of a local Ray instance."),
+    backend: str = typer.Option("local", help="local (processes on this machine) or ray."),
+    address: Optional[str] = typer.Option(None, help="Ray cluster address (with --backend ray)."),
     checkpoint: Optional[Path] = typer.Option(None, help="Checkpoint (with a single --policy)."),
     record: int = typer.Option(0, help="Rollout GIFs per (policy, condition)."),
     results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
@@ -244,7 +246,7 @@ def run(
     spec = RunSpec(task, tuple(conds), tuple(policies), tuple(parse_seeds(seeds)), episodes, profile,
                    {policies[0]: str(checkpoint)} if checkpoint else {}, str(results), record,
                    str(conditions_file) if conditions_file else None, fail_fast)
-    out = run_spec(spec, workers=workers)
+    out = run_spec(spec, workers=workers, backend=backend, address=address)
     console.print(f"{out['ran']} episodes run, {out['skipped']} already in {results}, {out['failures']} faults")
     for (pol, cond), rate in sorted(out["success"].items()):
         console.print(f"  {pol:12s} {cond:14s} success {100 * rate:.0f}% (this run)")

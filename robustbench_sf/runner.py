@@ -92,8 +92,10 @@ def checkpoint_path(name: str, task: str, profile: str, checkpoint: str | Path |
 _CACHE: dict = {}
 
 
-def run_job(spec: RunSpec, job: Job) -> dict:
-    """Run one episode in this process (env, policy and perturbations cached) and store it."""
+def run_job(spec: RunSpec, job: Job, write: bool = True) -> dict:
+    """Run one episode in this process (env, policy and perturbations cached). With ``write`` the
+    record goes to the store here; otherwise it is returned (under "record") for the caller to
+    write: the Ray backend writes on the driver, so workers need no shared filesystem."""
     from robustbench_sf.checkpoint import load_policy
     from robustbench_sf.conditions import get_condition
     from robustbench_sf.demos import make_task
@@ -131,14 +133,25 @@ def run_job(spec: RunSpec, job: Job) -> dict:
         outcome = "success" if rec["success"] else "failure"
         write_video(Path(spec.results).parent / "videos" / spec.task / job.condition /
                     f"{job.policy}_seed{job.seed}_ep{job.episode}_{outcome}.gif", rec.pop("frames"))
-    store.write(key, rec)
-    return {"policy": job.policy, "condition": job.condition, "success": rec["success"], "failure": rec["failure"]}
+    out = {"policy": job.policy, "condition": job.condition, "success": rec["success"], "failure": rec["failure"]}
+    if write:
+        store.write(key, rec)
+    else:
+        out.update(key=key, record=rec)
+    return out
 
 
-def run(spec: RunSpec, workers: int = 1, progress: bool = True) -> dict:
-    """Run every missing episode of ``spec``; returns counts {planned, skipped, ran, failures}."""
+def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "local",
+        address: str | None = None) -> dict:
+    """Run every missing episode of ``spec``; returns counts {planned, skipped, ran, failures}.
+
+    backend "local": ``workers`` spawned processes on this machine. backend "ray": episodes are Ray
+    tasks on the cluster at ``address`` (or a local Ray instance with ``workers`` CPUs); records
+    come back to this process, which writes them, so resume and atomicity are the same."""
     if workers <= 0:
         raise SfbenchError(f"--workers must be positive, got {workers}")
+    if backend not in ("local", "ray"):
+        raise SfbenchError(f"unknown --backend '{backend}'; valid: local, ray")
     jobs = plan(spec)
     store = ResultsStore(spec.results)
     todo = [j for j in jobs if not store.has(j.key(spec.task))]
@@ -146,7 +159,9 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True) -> dict:
     bar = _Bar(len(todo), progress)
     failures = 0
     try:
-        if workers == 1:
+        if backend == "ray" and todo:
+            failures += _run_ray(spec, todo, workers, address, store, tally, bar)
+        elif workers == 1:
             for job in todo:
                 out = run_job(spec, job)
                 failures += _account(spec, out, tally, bar)
@@ -162,6 +177,31 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True) -> dict:
     return {"planned": len(jobs), "skipped": len(jobs) - len(todo), "ran": len(todo), "failures": failures,
             "success": {k: v[0] / v[1] for k, v in tally.items()},
             "faults": {f"{p}/{c}: {reason}": n for ((p, c), reason), n in faults.items()}}
+
+
+def _run_ray(spec: RunSpec, todo: list[Job], workers: int, address: str | None, store: ResultsStore, tally: dict,
+             bar) -> int:
+    try:
+        import ray
+    except ImportError:
+        raise SfbenchError("--backend ray needs Ray: pip install 'sfbench[ray]'") from None
+    started = not ray.is_initialized()
+    if started:
+        ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
+                 log_to_driver=False, configure_logging=False)
+    remote = ray.remote(num_cpus=1)(run_job)
+    failures = 0
+    try:
+        pending = [remote.remote(spec, job, False) for job in todo]
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            out = ray.get(done[0])
+            store.write(out.pop("key"), out.pop("record"))
+            failures += _account(spec, out, tally, bar)
+    finally:
+        if started:
+            ray.shutdown()
+    return failures
 
 
 def _account(spec: RunSpec, out: dict, tally: dict, bar) -> int:

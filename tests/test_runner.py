@@ -119,3 +119,14 @@ def test_corrupt_or_foreign_files_are_named(tmp_path):
     pd.DataFrame({"x": [1]}).to_parquet(bad)
     with pytest.raises(SfbenchError, match="junk.parquet is not an sfbench episode record"):
         store.read()
+
+
+def test_ray_backend_gives_the_local_records(tmp_path):
+    pytest.importorskip("ray")
+    quick = dict(conditions=("pos",), policies=("expert",))  # the expert ends its episodes early
+    run(spec(tmp_path / "local", **quick), workers=1, progress=False)
+    out = run(spec(tmp_path / "ray", **quick), workers=2, progress=False, backend="ray")
+    assert out["ran"] == 4
+    pd.testing.assert_frame_equal(frame(tmp_path / "local"), frame(tmp_path / "ray"))
+    again = run(spec(tmp_path / "ray", **quick), workers=2, progress=False, backend="ray")
+    assert again["ran"] == 0 and again["skipped"] == 4
