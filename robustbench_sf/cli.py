@@ -275,7 +275,7 @@ def table(
     frame = ResultsStore(results).read()
     if kind == "latency":
         text = latency_markdown(latency_table(frame, task))
-        console.print(text, highlight=False, markup=False)
+        console.print(text, highlight=False, markup=False, soft_wrap=True)
         if out:
             out.parent.mkdir(parents=True, exist_ok=True)
             out.write_text(text + "\n")
@@ -285,7 +285,7 @@ def table(
     if fmt not in writers:
         raise SfbenchError(f"unknown --format '{fmt}'; valid: md, latex, csv")
     text = writers[fmt]()
-    console.print(text, highlight=False, markup=False)
+    console.print(text, highlight=False, markup=False, soft_wrap=True)
     if per_seed:
         for pol, _, cells in tab["rows"]:
             console.print(f"{pol}: " + "  ".join(
@@ -325,7 +325,7 @@ def reproduce(
     for path in out["files"]:
         console.print(f"wrote [bold]{path}[/bold]")
     if out["files"] and out["files"][0].endswith(".md"):
-        console.print(Path(out["files"][0]).read_text(), markup=False, highlight=False)
+        console.print(Path(out["files"][0]).read_text(), markup=False, highlight=False, soft_wrap=True)
     console.print("stage times (s): " + ", ".join(f"{k} {v:.0f}" for k, v in out["timings"].items()))
 
 
