@@ -144,9 +144,6 @@ def preview(
     console.print(f"preview: [bold]{path}[/bold]")
 
 
-TRAINABLE = ["a2a", "vita", "fm_dit", "ddpm_dit", "score_unet"]
-
-
 @app.command()
 @user_errors
 def train(
@@ -179,15 +176,16 @@ def parse_seeds(text: str) -> list[int]:
 @app.command()
 @user_errors
 def latency(
-    policy: List[str] = typer.Option(TRAINABLE, "--policy", help="Policies to time (repeatable)."),
+    policy: List[str] = typer.Option([], "--policy", help="Policies to time (repeatable) [default: every trainable]."),
     profile: str = typer.Option("quick", help="Profile (image size, encoder, widths)."),
     repeats: int = typer.Option(20, help="Timed act() calls per policy, after 3 warm-up calls."),
     threads: Optional[int] = typer.Option(None, help="torch threads [default: torch's]."),
 ) -> None:
     """Time act() per policy (median, p90) and print the ratio to A2A, as in the paper's table."""
     from robustbench_sf.latency import measure_latency
+    from robustbench_sf.training import trainable_policies
 
-    rows = measure_latency(policy, profile, repeats, threads=threads)
+    rows = measure_latency(policy or trainable_policies(), profile, repeats, threads=threads)
     table = Table(title=f"act() latency, profile {profile}, {rows[0]['threads']} threads")
     for col in ("policy", "steps", "median ms", "p90 ms", "x A2A", "params (M)"):
         table.add_column(col)
@@ -199,10 +197,9 @@ def latency(
 
 def trained_policies(task: str, profile: str) -> list[str]:
     """Policies with a checkpoint for ``task`` under the profile's default paths."""
-    from robustbench_sf.registry import POLICIES
-    from robustbench_sf.training import default_checkpoint
+    from robustbench_sf.training import default_checkpoint, trainable_policies
 
-    return [p for p in TRAINABLE if p in POLICIES.names() and default_checkpoint(task, p, profile).exists()]
+    return [p for p in trainable_policies() if default_checkpoint(task, p, profile).exists()]
 
 
 @app.command()
@@ -309,7 +306,7 @@ def table(
 def reproduce(
     task: str = typer.Option("close_box", help="Task name."),
     profile: str = typer.Option("quick", help="Budget profile: test, quick or paper."),
-    policy: List[str] = typer.Option([], "--policy", help="Policies [default: the five baselines]."),
+    policy: List[str] = typer.Option([], "--policy", help="Policies [default: every trainable one]."),
     condition: List[str] = typer.Option([], "--condition", "-c", help="Conditions [default: all eight]."),
     episodes: Optional[int] = typer.Option(None, help="Episodes per seed [default: the profile's]."),
     workers: int = typer.Option(1, help="Parallel evaluation workers."),
@@ -317,10 +314,9 @@ def reproduce(
     out_dir: Path = typer.Option(Path("results"), help="Where the tables and the plot go."),
 ) -> None:
     """demos -> train every baseline -> run every condition -> tables + plot; resumable at every stage."""
-    from robustbench_sf.reproduce import BASELINES
     from robustbench_sf.reproduce import reproduce as run_all
 
-    out = run_all(task, profile, policies=policy or BASELINES, conditions=condition or None, episodes=episodes, workers=workers,
+    out = run_all(task, profile, policies=policy or None, conditions=condition or None, episodes=episodes, workers=workers,
                   results=results, out_dir=out_dir, log=console.print)
     for path in out["files"]:
         console.print(f"wrote [bold]{path}[/bold]")

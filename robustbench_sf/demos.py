@@ -16,6 +16,7 @@ from robustbench_sf.conditions import get_condition
 from robustbench_sf.data import Episode, write_dataset
 from robustbench_sf.episode import PerturbedEpisode
 from robustbench_sf.errors import SfbenchError
+from robustbench_sf.progress import progress_bar
 from robustbench_sf.registry import PERTURBATIONS, TASKS
 from robustbench_sf.seeding import EpisodeStreams
 from robustbench_sf.versions import software_versions
@@ -60,7 +61,6 @@ def expert_episode(env, streams: EpisodeStreams, perturbations: Sequence = (), r
             frames["actions"].append(action)
             frames["masks"].append(obs["target_mask"])
             frames["object_poses"].append(obs["object_poses"].ravel())
-        if record:
             obs = env.step(action, privileged=True)
         else:
             env.apply(action)  # the expert reads simulator state: no need to render
@@ -71,15 +71,6 @@ def expert_episode(env, streams: EpisodeStreams, perturbations: Sequence = (), r
     episode.end()
     recorded = Episode(**{k: np.stack(v) for k, v in frames.items()}) if record else None
     return ExpertOutcome(success_at is not None, success_at or horizon, episode.params, recorded)
-
-
-def _progress(total: int, description: str, enabled: bool):
-    if not enabled:
-        return nullcontext(None)
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TextColumn("{task.fields[status]}"), TimeRemainingColumn(), transient=False)
 
 
 def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image_size: int | None = None,
@@ -95,8 +86,9 @@ def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image
     max_attempts = max_attempts or 2 * n + 10
     kept, discarded, attempt = [], 0, 0
     t0 = time.perf_counter()
-    with _progress(n, f"demos {task_name}", progress) as bar:
-        job = bar.add_task(f"demos {task_name}", total=n, status="") if bar else None
+    bar = progress_bar(progress)
+    with bar or nullcontext():
+        job = bar.add_task(f"demos {task_name}", total=n, info="") if bar else None
         while len(kept) < n:
             if attempt >= max_attempts:
                 raise SfbenchError(f"expert solved only {len(kept)} of {attempt} {task_name} episodes")
@@ -108,11 +100,11 @@ def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image
                 discarded += 1
             attempt += 1
             if bar:
-                bar.update(job, completed=len(kept), status=f"discarded {discarded}")
+                bar.update(job, completed=len(kept), info=f"discarded {discarded}")
     env.close()
     elapsed = time.perf_counter() - t0
     meta = {"task": task_name, "task_config": task.config.__dict__, "image_size": task.config.image_size,
-            "state_dim": 7, "action_dim": 7, "seed": seed, "n_kept": len(kept), "n_discarded": discarded,
+            "state_dim": kept[0].states.shape[1], "action_dim": kept[0].actions.shape[1], "seed": seed, "n_kept": len(kept), "n_discarded": discarded,
             "seconds": round(elapsed, 2), "versions": software_versions()}
     path = write_dataset(out, kept, meta)
     size = sum(f.stat().st_size for f in Path(path).iterdir())
@@ -130,14 +122,15 @@ def expert_success(task_name: str, episodes: int, condition: str = "level0", ext
     label = "+".join([condition, *extra])
     env = make_task(task_name).make_env()
     successes, steps = 0, []
-    with _progress(episodes, f"expert {task_name}", progress) as bar:
-        job = bar.add_task(f"expert {task_name} {label}", total=episodes, status="") if bar else None
+    bar = progress_bar(progress)
+    with bar or nullcontext():
+        job = bar.add_task(f"expert {task_name} {label}", total=episodes, info="") if bar else None
         for i in range(episodes):
             out = expert_episode(env, EpisodeStreams(seed, task_name, label, i), perturbations)
             successes += out.success
             steps.append(out.steps)
             if bar:
-                bar.update(job, advance=1, status=f"success {successes}/{i + 1}")
+                bar.update(job, advance=1, info=f"success {successes}/{i + 1}")
     env.close()
     return {"task": task_name, "condition": label, "episodes": episodes, "successes": successes,
             "rate": successes / episodes, "mean_steps": float(np.mean(steps))}

@@ -97,7 +97,7 @@ def run_episode(env, policy, streams: EpisodeStreams, perturbations: Sequence = 
         k += 1
         obs = env.step(action, privileged=False)
         steps = t + 1
-        if _unstable(env, obs):
+        if env.is_unstable():
             failure = "simulation unstable"
             break
         history.append(action)
@@ -110,7 +110,8 @@ def run_episode(env, policy, streams: EpisodeStreams, perturbations: Sequence = 
             if stop_on_success:
                 break
     episode.end()
-    rec = {"success": success, "success_end": (not failure) and env.is_success(), "steps": steps,
+    success_end = success if stop_on_success else env.is_success()
+    rec = {"success": success, "success_end": bool(success_end and not failure), "steps": steps,
            "wall_s": time.perf_counter() - t_start,
            "infer_ms_mean": float(np.mean(infer)) if infer else float("nan"),
            "infer_ms_p90": float(np.percentile(infer, 90)) if infer else float("nan"),
@@ -127,9 +128,3 @@ def _check_chunk(chunk: np.ndarray) -> str | None:
         return "non-finite action"
     return None
 
-
-def _unstable(env, obs) -> bool:
-    import mujoco
-
-    bad = env.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
-    return bool(bad or not np.all(np.isfinite(obs["state"])))

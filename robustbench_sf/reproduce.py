@@ -11,16 +11,15 @@ from robustbench_sf.profiles import get_profile
 from robustbench_sf.runner import RunSpec, run
 from robustbench_sf.store import ResultsStore
 from robustbench_sf.tables import build_table, to_latex, to_markdown
-from robustbench_sf.training import default_checkpoint, default_demo_dir, train_policy
-
-BASELINES = ("a2a", "vita", "fm_dit", "ddpm_dit", "score_unet")
+from robustbench_sf.training import default_checkpoint, default_demo_dir, train_policy, trainable_policies
 
 
-def reproduce(task: str, profile: str = "quick", policies: Sequence[str] = BASELINES,
+def reproduce(task: str, profile: str = "quick", policies: Sequence[str] | None = None,
               conditions: Sequence[str] | None = None, episodes: int | None = None, workers: int = 1,
               results: str | Path = "results/runs", out_dir: str | Path = "results", progress: bool = True,
               log=print) -> dict:
     prof = get_profile(profile)
+    policies = list(policies or trainable_policies())
     conditions = list(conditions or builtin_conditions())
     episodes = episodes or prof.eval_episodes
     timings = {}

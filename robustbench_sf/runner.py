@@ -220,13 +220,12 @@ def _account(spec: RunSpec, out: dict, tally: dict, bar) -> int:
 
 class _Bar:
     def __init__(self, total: int, enabled: bool):
-        self.progress = None
-        if enabled and total:
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-            self.progress = Progress(TextColumn("[bold]episodes"), BarColumn(), MofNCompleteColumn(),
-                                     TimeRemainingColumn(), TextColumn("{task.fields[info]}"))
+        from robustbench_sf.progress import progress_bar
+
+        self.progress = progress_bar(enabled and total > 0)
+        if self.progress:
             self.progress.start()
-            self.job = self.progress.add_task("run", total=total, info="")
+            self.job = self.progress.add_task("episodes", total=total, info="")
 
     def advance(self, info: str) -> None:
         if self.progress:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,6 +25,7 @@ from robustbench_sf.checkpoint import atomic_save, save_policy
 from robustbench_sf.data import DemoDataset, dataset_hash
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.profiles import get_profile
+from robustbench_sf.progress import progress_bar
 from robustbench_sf.registry import POLICIES
 from robustbench_sf.seeding import key_entropy
 from robustbench_sf.versions import software_versions
@@ -67,6 +69,19 @@ def _state_tensors(model, ema: EMA, opt) -> tuple[dict, dict]:
     return tensors, {"param_groups": opt_sd["param_groups"]}
 
 
+def _finished_epochs(path: Path) -> int:
+    """Epochs a training-state file says are done (0 if there is none)."""
+    if not path.exists():
+        return 0
+    with safe_open(str(path), framework="pt") as f:
+        return int(json.loads(f.metadata()["train_state"])["epoch"])
+
+
+def trainable_policies() -> list[str]:
+    """Names of the registered policies the shared training loop can train."""
+    return [name for name, cls in POLICIES.items() if hasattr(cls, "build_model")]
+
+
 def _load_state(path: Path, model, ema: EMA, opt) -> dict:
     tensors = load_file(str(path))
     with safe_open(str(path), framework="pt") as f:
@@ -102,6 +117,11 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
     if not (data / "meta.json").exists():
         from robustbench_sf.demos import generate_demos
         generate_demos(task, prof.n_demos, data, image_size=prof.image_size, progress=progress)
+    out = Path(out) if out else default_checkpoint(task, policy_name, profile)
+    state_path = out.with_name(out.stem + ".train.safetensors")
+    log_path = out.with_name(out.stem + ".log.jsonl")
+    if resume and out.exists() and _finished_epochs(state_path) >= epochs:
+        return out  # nothing left to train: do not even load the dataset
     overrides = {**prof.policy_overrides(cls), **config_overrides}
     torch.manual_seed(recipe.seed)
     policy = cls(device=device, **overrides)
@@ -111,9 +131,6 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
         raise SfbenchError(f"{data} holds {ds.meta['task']} demos, not {task}")
     policy.action_norm = MinMaxNormalizer.fit(ds.actions)
     policy.state_norm = MinMaxNormalizer.fit(ds.states)
-    out = Path(out) if out else default_checkpoint(task, policy_name, profile)
-    state_path = out.with_name(out.stem + ".train.safetensors")
-    log_path = out.with_name(out.stem + ".log.jsonl")
     out.parent.mkdir(parents=True, exist_ok=True)
     model = policy.model.train()
     opt = torch.optim.AdamW(model.parameters(), lr=recipe.lr, weight_decay=recipe.weight_decay, betas=recipe.betas)
@@ -132,12 +149,12 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
     if start > 0 and log_path.exists():  # drop log lines of epochs that will be redone
         keep = [ln for ln in log_path.read_text().splitlines() if json.loads(ln)["epoch"] < start]
         log_path.write_text("".join(ln + "\n" for ln in keep))
-    bar = _progress_bar(progress)
+    bar = progress_bar(progress, speed=True)
     job = bar.add_task(f"train {policy_name} on {task}", total=epochs * steps_per_epoch,
                        completed=start * steps_per_epoch, info="") if bar else None
     dhash = dataset_hash(data)
     last: dict = {}
-    with bar or _null():
+    with bar or nullcontext():
         for epoch in range(start, epochs):
             torch.manual_seed(key_entropy(recipe.seed, "epoch", epoch) % 2**63)
             perm = np.random.default_rng([recipe.seed, epoch]).permutation(len(ds))
@@ -152,10 +169,11 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
                 opt.step()
                 sched.step()
                 ema.update(model)
-                for k, v in {"loss": loss.item(), **parts}.items():
+                value = loss.item()
+                for k, v in {"loss": value, **parts}.items():
                     sums[k] = sums.get(k, 0.0) + v
                 if bar:
-                    bar.update(job, advance=1, info=f"epoch {epoch + 1}/{epochs} loss {loss.item():.4f}")
+                    bar.update(job, advance=1, info=f"epoch {epoch + 1}/{epochs} loss {value:.4f}")
             last = {k: v / steps_per_epoch for k, v in sums.items()}
             rate = steps_per_epoch * batch / (time.perf_counter() - t0)
             with log_path.open("a") as f:
@@ -171,23 +189,6 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
             atomic_save(tensors, {"train_state": json.dumps(meta)}, state_path)
     model.eval()
     return out
-
-
-class _null:
-    def __enter__(self):
-        return None
-
-    def __exit__(self, *a):
-        return False
-
-
-def _progress_bar(enabled: bool):
-    if not enabled:
-        return None
-    from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeElapsedColumn
-
-    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), TaskProgressColumn(show_speed=True),
-                    TextColumn("{task.fields[info]}"), TimeElapsedColumn())
 
 
 def plot_losses(log_path: str | Path, png: str | Path) -> Path:

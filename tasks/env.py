@@ -92,6 +92,11 @@ class SfEnv:
     def is_success(self) -> bool:
         return bool(self.task.is_success(self))
 
+    def is_unstable(self) -> bool:
+        """MuJoCo flagged a bad acceleration, or the state is no longer finite."""
+        bad_qacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
+        return bool(bad_qacc or not np.all(np.isfinite(self.data.qpos)))
+
     def close(self) -> None:
         self.camera.close()
         self.scene.close()

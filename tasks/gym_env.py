@@ -16,6 +16,7 @@ import numpy as np
 from gymnasium import spaces
 
 from robustbench_sf.registry import TASKS
+from tasks.env import ACTION_DIM, PRIVILEGED_KEYS, STATE_DIM
 
 
 def gym_id(task_name: str) -> str:
@@ -33,16 +34,17 @@ class SfbenchGymEnv(gym.Env):
         self.render_mode = render_mode
         self.observation_space = spaces.Dict({
             "image": spaces.Box(0, 255, (size, size, 3), np.uint8),
-            "state": spaces.Box(-np.inf, np.inf, (7,), np.float32),
+            "state": spaces.Box(-np.inf, np.inf, (STATE_DIM,), np.float32),
         })
+        # x, y, z (m, world), rotation vector (rad, relative to the nominal frame), gripper command
         self.action_space = spaces.Box(np.array([-1, -1, 0, -np.pi, -np.pi, -np.pi, -1], np.float32),
                                        np.array([1, 1, 2, np.pi, np.pi, np.pi, 1], np.float32))
+        assert self.action_space.shape == (ACTION_DIM,)
         self._last = None
 
     def _split(self, obs: dict):
         self._last = obs["image"]
-        return {"image": obs["image"], "state": obs["state"]}, {k: v for k, v in obs.items()
-                                                                if k not in ("image", "state")}
+        return {"image": obs["image"], "state": obs["state"]}, {k: obs[k] for k in PRIVILEGED_KEYS if k in obs}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)

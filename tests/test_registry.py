@@ -36,3 +36,9 @@ def test_name_clash_names_both():
 def test_builtins_come_from_entry_points():
     assert {"close_box", "pick_cube", "push_cube"} <= set(TASKS.names())
     assert {"translation", "init_joints"} <= set(PERTURBATIONS.names())
+
+
+def test_trainable_policies_come_from_the_registry():
+    from robustbench_sf.training import trainable_policies
+    assert set(trainable_policies()) >= {"a2a", "vita", "fm_dit", "ddpm_dit", "score_unet"}
+    assert "expert" not in trainable_policies() and "random" not in trainable_policies()
