@@ -85,27 +85,40 @@ class A2AModel(LatentFlowModel):
         self.hist_enc = SequenceEncoder(c.history_steps, channels=c.latent_dim, latent=c.latent_dim)
 
     def start_and_cond(self, batch, generator=None):
-        cond = self.obs(batch["images"], batch["states"])
+        return self.start_point(batch, generator), self.obs(batch["images"], batch["states"])
+
+    def start_point(self, batch, generator=None) -> torch.Tensor:
+        """The flow's start z0 (B, latent) from the encoded history, per ``start_mode``."""
         z_his = self.hist_enc(batch["history"])
         mode = self.c.start_mode
         if mode == "history":
-            z0 = z_his
-        elif mode == "gaussian":
-            z0 = randn(z_his.shape, generator, z_his)
-        elif mode == "gaussian_scaled":
+            return z_his
+        if mode == "gaussian":
+            return randn(z_his.shape, generator, z_his)
+        if mode == "gaussian_scaled":
             rms = z_his.pow(2).mean(dim=-1, keepdim=True).sqrt()
-            z0 = randn(z_his.shape, generator, z_his) * rms
-        elif mode == "zero":
-            z0 = torch.zeros_like(z_his)
-        else:  # shuffle: the history of another sample breaks the history/scene pairing
-            z0 = z_his.roll(1, dims=0) if z_his.shape[0] > 1 else self.hist_enc(batch["history"].flip(1))
-        return z0, cond
+            return randn(z_his.shape, generator, z_his) * rms
+        if mode == "zero":
+            return torch.zeros_like(z_his)
+        # shuffle: the history of another sample breaks the history/scene pairing
+        return z_his.roll(1, dims=0) if z_his.shape[0] > 1 else self.hist_enc(batch["history"].flip(1))
 
 
 @POLICIES.register("a2a")
 class A2APolicy(TorchPolicy):
     name = "a2a"
     config_cls = A2AConfig
+    tables = {"ablation": 0, "controlled": 0}
+    """Rows of the paper's ablation tables (``sfbench table --kind ablation|controlled``), by order."""
+
+    @classmethod
+    def traits(cls) -> dict:
+        """Ablation-table columns: the image backbone (``profile`` = the profile's encoder), the
+        semantic (object slot) and spatial (anchor) conditioning."""
+        c = cls.config_cls(**cls.pinned_config)
+        semantic = getattr(c, "semantic", "none")
+        return {"backbone": cls.pinned_config.get("encoder", "profile"), "semantic": semantic == "slot",
+                "spatial": bool(getattr(c, "spatial", False)), "mask_pooled": semantic == "mask_pooled"}
 
     def build_model(self):
         return A2AModel(self.config)

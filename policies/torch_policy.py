@@ -43,10 +43,12 @@ class TorchPolicy(Policy):
     implement ``build_model``."""
 
     config_cls: ClassVar[type[TorchPolicyConfig]] = TorchPolicyConfig
+    pinned_config: ClassVar[dict] = {}
+    """Config fields a registered variant fixes (applied to the default config; profiles leave them)."""
 
     def __init__(self, config: TorchPolicyConfig | None = None, action_norm: MinMaxNormalizer | None = None,
                  state_norm: MinMaxNormalizer | None = None, device: str = "cpu", **overrides):
-        base = config or self.config_cls()
+        base = config or dataclasses.replace(self.config_cls(), **self.pinned_config)
         self.config = dataclasses.replace(base, **overrides) if overrides else base
         c = self.config
         self.n_obs_steps, self.history_steps, self.horizon = c.n_obs_steps, c.history_steps, c.horizon

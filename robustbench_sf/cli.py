@@ -185,7 +185,7 @@ def latency(
     from robustbench_sf.latency import measure_latency
     from robustbench_sf.training import trainable_policies
 
-    rows = measure_latency(policy or trainable_policies(), profile, repeats, threads=threads)
+    rows = measure_latency(policy or trainable_policies(ablations=False), profile, repeats, threads=threads)
     table = Table(title=f"act() latency, profile {profile}, {rows[0]['threads']} threads")
     for col in ("policy", "steps", "median ms", "p90 ms", "x A2A", "params (M)"):
         table.add_column(col)
@@ -255,11 +255,12 @@ def run(
 @user_errors
 def table(
     task: str = typer.Option("close_box", help="Task name."),
-    kind: str = typer.Option("main", help="main, displacement or latency."),
+    kind: str = typer.Option("main", help="main, displacement, ablation, controlled or latency."),
     fmt: str = typer.Option("md", "--format", help="md, latex or csv."),
     ci: bool = typer.Option(False, help="Show Wilson 95% intervals and episode counts."),
     per_seed: bool = typer.Option(False, help="Also print the per-seed success rates."),
     compare: Optional[str] = typer.Option(None, help="A,B: McNemar's exact test between two policies."),
+    improvement: Optional[str] = typer.Option(None, help="A,B: add a row with A's success minus B's (md)."),
     episodes: Optional[int] = typer.Option(None, help="Expected episodes per cell (marks incomplete ones)."),
     results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
     out: Optional[Path] = typer.Option(None, help="Also write the table to this file."),
@@ -282,6 +283,13 @@ def table(
     if fmt not in writers:
         raise SfbenchError(f"unknown --format '{fmt}'; valid: md, latex, csv")
     text = writers[fmt]()
+    if improvement:
+        pair = [x.strip() for x in improvement.split(",")]
+        if len(pair) != 2 or fmt != "md":
+            raise SfbenchError(f"--improvement takes two policies and --format md, got {improvement!r}")
+        from robustbench_sf.tables import improvement_markdown
+        body, sep, footnote = text.partition("\n\n")  # the row goes above an "incomplete" footnote
+        text = body + "\n" + improvement_markdown(tab, *pair) + sep + footnote
     console.print(text, highlight=False, markup=False, soft_wrap=True)
     if per_seed:
         for pol, _, cells in tab["rows"]:
@@ -299,6 +307,39 @@ def table(
     if out:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(text + "\n")
+
+
+@app.command("cfm-eval")
+@user_errors
+def cfm_eval_cmd(
+    task: str = typer.Option("close_box", help="Task name."),
+    profile: str = typer.Option("quick", help="Profile of the default checkpoint."),
+    checkpoint: Optional[Path] = typer.Option(None, help="A SlotFlow checkpoint or a CFM file "
+                                              "[default: checkpoints/TASK/slotflow_PROFILE.safetensors]."),
+    condition: List[str] = typer.Option([], "--condition", "-c", help="Conditions [default: all eight]."),
+    episodes: int = typer.Option(3, help="Held-out expert episodes per condition."),
+    every: int = typer.Option(10, help="Use every N-th control step's frame."),
+    out: Path = typer.Option(Path("results/cfm_eval.png"), help="Overlay picture to write."),
+    table_out: Optional[Path] = typer.Option(None, "--table", help="Also write the table (markdown) here."),
+    conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),
+) -> None:
+    """The CFM on held-out frames per condition: mask IoU, centroid error (pixels), crop recall, overlays."""
+    from policies.slotflow.evaluate import cfm_eval, to_markdown  # the SlotFlow plugin's own tool
+    from robustbench_sf.conditions import builtin_conditions
+    from robustbench_sf.training import default_checkpoint
+
+    path = checkpoint or default_checkpoint(task, "slotflow", profile)
+    if not Path(path).exists():
+        raise SfbenchError(f"no checkpoint at {path}; make it with `sfbench train --task {task} --policy slotflow "
+                           f"--profile {profile}`")
+    rows = cfm_eval(task, path, condition or builtin_conditions(), episodes=episodes, every=every, picture=out,
+                    conditions_file=str(conditions_file) if conditions_file else None)
+    text = to_markdown(rows)
+    console.print(text, markup=False, highlight=False, soft_wrap=True)
+    console.print(f"overlays: [bold]{out}[/bold]")
+    if table_out:
+        table_out.parent.mkdir(parents=True, exist_ok=True)
+        table_out.write_text(text + "\n")
 
 
 @app.command()
@@ -331,15 +372,19 @@ def plot(
     task: str = typer.Option("close_box", help="Task name."),
     results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
     out: Path = typer.Option(Path("success.png"), help="PNG to write."),
+    kind: str = typer.Option("success", help="success (bars per condition) or recovery (success vs displacement)."),
 ) -> None:
-    """Grouped bars: success per condition per policy, with Wilson intervals."""
-    from robustbench_sf.plots import plot_success
+    """Grouped bars: success per condition per policy, with Wilson intervals; or the recovery curve."""
+    from robustbench_sf.plots import plot_recovery, plot_success
     from robustbench_sf.store import ResultsStore
 
+    plots = {"success": plot_success, "recovery": plot_recovery}
+    if kind not in plots:
+        raise SfbenchError(f"unknown --kind '{kind}'; valid: {', '.join(plots)}")
     frame = ResultsStore(results).read(task=task)
     if frame.empty:
         raise SfbenchError(f"no records for task '{task}' in {results}")
-    console.print(f"plot: [bold]{plot_success(frame, task, out)}[/bold]")
+    console.print(f"plot: [bold]{plots[kind](frame, task, out)}[/bold]")
 
 
 def main() -> None:  # pragma: no cover

@@ -155,7 +155,8 @@ class DemoDataset:
     def window(self, i: int) -> dict[str, np.ndarray]:
         """Training window at global step ``i``:
         images (n_obs, H, W, 3) uint8, states (n_obs, 7), masks (n_obs, H, W) bool,
-        history (T_h, 7) executed actions before t, future (T_p, 7) actions from t."""
+        history (T_h, 7) executed actions before t, future (T_p, 7) actions from t,
+        obs_index (n_obs,) the global step index of each observation frame."""
         e = self.episodes[int(self.episode_ids[i])]
         start, end = e["offset"], e["offset"] + e["length"]
         obs_idx = np.clip(np.arange(i - self.n_obs_steps + 1, i + 1), start, None)
@@ -164,4 +165,4 @@ class DemoDataset:
         hold = hold_action(self.states[start])
         history = np.where((hist_idx >= start)[:, None], self.actions[np.clip(hist_idx, start, None)], hold)
         return {"images": self.images[obs_idx], "states": self.states[obs_idx], "masks": self.masks[obs_idx],
-                "history": history.astype(np.float32), "future": self.actions[fut_idx]}
+                "history": history.astype(np.float32), "future": self.actions[fut_idx], "obs_index": obs_idx}

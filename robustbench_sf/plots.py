@@ -45,3 +45,43 @@ def plot_success(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
     fig.savefig(png, dpi=100)
     plt.close(fig)
     return Path(png)
+
+
+def plot_recovery(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
+    """Success (%) against the mid-rollout displacement distance (cm), one line per policy, with
+    Wilson intervals; 0 cm is level0. Distances are read from the condition names displace_<N>cm."""
+    import re
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from robustbench_sf.errors import SfbenchError
+
+    frame = frame[frame["task"] == task]
+    dist = {c: float(m.group(1)) for c in frame["condition"].unique()
+            if (m := re.fullmatch(r"displace_(\d+(?:\.\d+)?)cm", c))}
+    if not dist:
+        raise SfbenchError(f"no displace_*cm records for task '{task}'")
+    dist["level0"] = 0.0
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for pol in sorted(frame["policy"].unique()):
+        pts = []
+        for c, d in sorted(dist.items(), key=lambda kv: kv[1]):
+            g = frame[(frame["policy"] == pol) & (frame["condition"] == c)]["success"]
+            if len(g):
+                lo, hi = wilson(int(g.sum()), len(g))
+                pts.append((d, 100 * g.mean(), 100 * lo, 100 * hi))
+        if pts:
+            d, r, lo, hi = map(np.array, zip(*pts))
+            ax.plot(d, r, marker="o", label=pol)
+            ax.fill_between(d, lo, hi, alpha=0.12)
+    ax.set_xlabel("object displacement at step 40 (cm)")
+    ax.set_ylabel("success (%)")
+    ax.set_ylim(0, 105)
+    ax.set_title(f"{task}: recovery after mid-rollout displacement")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+    return Path(png)

@@ -25,7 +25,7 @@ class Profile:
 
     def policy_overrides(self, policy_cls) -> dict:
         """The config fields this profile sets for ``policy_cls`` (only those its config has)."""
-        fields = set(policy_cls.config_cls.__dataclass_fields__)
+        fields = set(policy_cls.config_cls.__dataclass_fields__) - set(getattr(policy_cls, "pinned_config", {}))
         wanted = {**self.model, "n_obs_steps": self.n_obs_steps, "encoder": self.encoder}
         return {k: v for k, v in wanted.items() if k in fields}
 
@@ -34,9 +34,10 @@ PROFILES = {p.name: p for p in [
     Profile("test", image_size=32, n_demos=3, epochs=2, n_obs_steps=2, encoder="cnn", batch_size=16,
             warmup_steps=5, eval_episodes=2, eval_seeds=(42,),
             model={"feat_dim": 16, "cond_dim": 64, "latent_dim": 64, "dit_dim": 32, "dit_depth": 2,
-                   "unet_dims": (32, 64)}),
+                   "unet_dims": (32, 64), "slot_dim": 32, "cfm_width": 32,
+                   "decoder_hidden": 16}),
     Profile("quick", image_size=84, n_demos=50, epochs=10, n_obs_steps=2, encoder="cnn", warmup_steps=200,
-            eval_episodes=20, eval_seeds=(42,)),
+            eval_episodes=20, eval_seeds=(42,), model={"cfm_input": 64}),
     Profile("paper", image_size=448, n_demos=99, epochs=100, n_obs_steps=8, encoder="resnet18",
             eval_episodes=50),
 ]}

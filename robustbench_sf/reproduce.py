@@ -19,7 +19,7 @@ def reproduce(task: str, profile: str = "quick", policies: Sequence[str] | None 
               results: str | Path = "results/runs", out_dir: str | Path = "results", progress: bool = True,
               log=print) -> dict:
     prof = get_profile(profile)
-    policies = list(policies or trainable_policies())
+    policies = list(policies or trainable_policies(ablations=False))
     conditions = list(conditions or builtin_conditions())
     episodes = episodes or prof.eval_episodes
     timings = {}

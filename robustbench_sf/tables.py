@@ -18,7 +18,13 @@ KINDS = {
     "main": [("level0", "Level 0"), ("level1", "Level 1"), ("level2", "Level 2"), ("level3", "Level 3"),
              ("pos", "Pos Pert.")],
     "displacement": [("displace_5cm", "5 cm"), ("displace_10cm", "10 cm"), ("displace_15cm", "15 cm")],
+    "ablation": [("level0", "Level 0"), ("level1", "Level 1"), ("level2", "Level 2"), ("level3", "Level 3"),
+                 ("pos", "Pos Pert.")],
+    "controlled": [("level1", "Level 1"), ("level2", "Level 2"), ("level3", "Level 3"), ("pos", "Pos Pert.")],
 }
+SELECTED_ROWS = ("ablation", "controlled")
+"""Kinds whose rows are the policies that declare the kind in their class attribute ``tables``
+({kind: row order}), in that order; the other kinds show every policy in the store."""
 
 
 @dataclass
@@ -57,8 +63,14 @@ def build_table(frame: pd.DataFrame, task: str, kind: str = "main", expected: in
     if frame.empty:
         raise SfbenchError(f"no records for task '{task}' in the results store")
     cols = KINDS[kind]
+    policies = sorted(frame["policy"].unique())
+    if kind in SELECTED_ROWS:
+        order = {p: _table_order(p, kind) for p in policies}
+        policies = sorted((p for p in policies if order[p] is not None), key=order.get)
+        if not policies:
+            raise SfbenchError(f"no records of the policies in the '{kind}' table for task '{task}'")
     rows = []
-    for policy in sorted(frame["policy"].unique()):
+    for policy in policies:
         sub = frame[frame["policy"] == policy]
         try:
             steps = POLICIES.get(policy).summary()["steps"]
@@ -70,6 +82,24 @@ def build_table(frame: pd.DataFrame, task: str, kind: str = "main", expected: in
         for c in cells:
             c.complete = c.n >= full
     return {"task": task, "kind": kind, "columns": [label for _, label in cols], "rows": rows}
+
+
+def _table_order(policy: str, kind: str) -> int | None:
+    from robustbench_sf.registry import POLICIES
+    try:
+        return getattr(POLICIES.get(policy), "tables", {}).get(kind)
+    except SfbenchError:
+        return None
+
+
+def traits(policy: str) -> dict:
+    """What a policy's class says about itself for the ablation table (backbone, semantic, spatial)."""
+    from robustbench_sf.registry import POLICIES
+    try:
+        fn = getattr(POLICIES.get(policy), "traits", None)
+    except SfbenchError:
+        return {}
+    return fn() if fn else {}
 
 
 def latency_table(frame: pd.DataFrame, task: str) -> dict:
@@ -98,11 +128,25 @@ def latency_markdown(table: dict) -> str:
     return "\n".join(lines)
 
 
+TRAIT_COLUMNS = {"ablation": [("backbone", "Backbone"), ("semantic", "Semantic"), ("spatial", "Spatial")]}
+
+
+def _trait_cells(table: dict, policy: str) -> list[str]:
+    t = traits(policy)
+    out = []
+    for key, _ in TRAIT_COLUMNS.get(table["kind"], []):
+        v = t.get(key, "?")
+        out.append(("yes" if v else "-") if isinstance(v, bool) else str(v))
+    return out
+
+
 def to_markdown(table: dict, ci: bool = False) -> str:
-    head = "| Method | Steps | " + " | ".join(table["columns"]) + " |"
-    lines = [head, "|" + "---|" * (len(table["columns"]) + 2)]
+    extra = [label for _, label in TRAIT_COLUMNS.get(table["kind"], [])]
+    head = "| Method | Steps | " + "".join(f"{e} | " for e in extra) + " | ".join(table["columns"]) + " |"
+    lines = [head, "|" + "---|" * (len(table["columns"]) + len(extra) + 2)]
     for policy, steps, cells in table["rows"]:
-        lines.append(f"| {policy} | {steps} | " + " | ".join(c.text(ci) for c in cells) + " |")
+        lines.append(f"| {policy} | {steps} | " + "".join(f"{t} | " for t in _trait_cells(table, policy))
+                     + " | ".join(c.text(ci) for c in cells) + " |")
     if any(not c.complete for _, _, cells in table["rows"] for c in cells):
         lines.append("\n\\* incomplete: fewer episodes than the other cells")
     return "\n".join(lines)
@@ -116,8 +160,10 @@ def _ranks(values: list[float]) -> tuple[float | None, float | None]:
 def to_latex(table: dict) -> str:
     """booktabs table; best per column in bold, second underlined, as in the paper."""
     n = len(table["columns"])
-    out = ["\\begin{tabular}{ll" + "c" * n + "}", "\\toprule",
-           "Method & Steps & " + " & ".join(table["columns"]) + " \\\\", "\\midrule"]
+    extra = [label for _, label in TRAIT_COLUMNS.get(table["kind"], [])]
+    out = ["\\begin{tabular}{ll" + "c" * (len(extra) + n) + "}", "\\toprule",
+           "Method & Steps & " + "".join(f"{e} & " for e in extra) + " & ".join(table["columns"]) + " \\\\",
+           "\\midrule"]
     best = [_ranks([cells[j].rate for _, _, cells in table["rows"]]) for j in range(n)]
     for policy, steps, cells in table["rows"]:
         parts = []
@@ -128,9 +174,22 @@ def to_latex(table: dict) -> str:
             elif c.n and c.rate == best[j][1]:
                 s = f"\\underline{{{s}}}"
             parts.append(s)
-        out.append(f"{policy.replace('_', '-')} & {steps} & " + " & ".join(parts) + " \\\\")
+        marks = [{"yes": "\\checkmark", "-": "--"}.get(t, t.replace("_", "-")) for t in _trait_cells(table, policy)]
+        out.append(f"{policy.replace('_', '-')} & {steps} & " + "".join(f"{m} & " for m in marks)
+                   + " & ".join(parts) + " \\\\")
     out += ["\\bottomrule", "\\end{tabular}"]
     return "\n".join(out)
+
+
+def improvement_markdown(table: dict, a: str, b: str) -> str:
+    """One more markdown row: per column, success of ``a`` minus success of ``b`` (points)."""
+    rows = {p: cells for p, _, cells in table["rows"]}
+    missing = [p for p in (a, b) if p not in rows]
+    if missing:
+        raise SfbenchError(f"--improvement: no records of {', '.join(missing)} in this table")
+    extra = len(TRAIT_COLUMNS.get(table["kind"], []))
+    diffs = [f"{100 * (x.rate - y.rate):+.0f}" if x.n and y.n else "-" for x, y in zip(rows[a], rows[b])]
+    return f"| Improvement ({a} - {b}) | | " + "| " * extra + " | ".join(diffs) + " |"
 
 
 def to_csv(table: dict) -> str:

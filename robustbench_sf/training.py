@@ -59,7 +59,7 @@ def lr_lambda(warmup: int, total: int):
     return f
 
 
-def _state_tensors(model, ema: EMA, opt) -> tuple[dict, dict]:
+def state_tensors(model, ema: EMA, opt) -> tuple[dict, dict]:
     tensors = {f"model.{k}": v for k, v in model.state_dict().items()}
     tensors.update({f"ema.{k}": v for k, v in ema.model.state_dict().items()})
     opt_sd = opt.state_dict()
@@ -77,12 +77,14 @@ def _finished_epochs(path: Path) -> int:
         return int(json.loads(f.metadata()["train_state"])["epoch"])
 
 
-def trainable_policies() -> list[str]:
-    """Names of the registered policies the shared training loop can train."""
-    return [name for name, cls in POLICIES.items() if hasattr(cls, "build_model")]
+def trainable_policies(ablations: bool = True) -> list[str]:
+    """Names of the registered policies the shared training loop can train (without the ablation
+    variants, class attribute ``ablation = True``, when ``ablations`` is False)."""
+    return [name for name, cls in POLICIES.items()
+            if hasattr(cls, "build_model") and (ablations or not getattr(cls, "ablation", False))]
 
 
-def _load_state(path: Path, model, ema: EMA, opt) -> dict:
+def load_state(path: Path, model, ema: EMA, opt) -> dict:
     tensors = load_file(str(path))
     with safe_open(str(path), framework="pt") as f:
         meta = json.loads(f.metadata()["train_state"])
@@ -132,6 +134,10 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
     policy.action_norm = MinMaxNormalizer.fit(ds.actions)
     policy.state_norm = MinMaxNormalizer.fit(ds.states)
     out.parent.mkdir(parents=True, exist_ok=True)
+    dhash = dataset_hash(data)
+    prepare = getattr(policy, "prepare_training", None)
+    if prepare is not None:  # a policy's own stage before the shared loop (SlotFlow: CFM distillation)
+        prepare(ds, out=out, profile=prof, recipe=recipe, progress=progress, dataset_hash=dhash)
     model = policy.model.train()
     opt = torch.optim.AdamW(model.parameters(), lr=recipe.lr, weight_decay=recipe.weight_decay, betas=recipe.betas)
     batch = min(recipe.batch_size, len(ds))
@@ -140,7 +146,7 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
     ema = EMA(model, power=recipe.ema_power)
     start = 0
     if resume and state_path.exists():
-        meta = _load_state(state_path, model, ema, opt)
+        meta = load_state(state_path, model, ema, opt)
         start = meta["epoch"]
         sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_lambda(recipe.warmup_steps, epochs * steps_per_epoch),
                                                   last_epoch=meta["sched_step"] - 1)
@@ -152,7 +158,6 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
     bar = progress_bar(progress, speed=True)
     job = bar.add_task(f"train {policy_name} on {task}", total=epochs * steps_per_epoch,
                        completed=start * steps_per_epoch, info="") if bar else None
-    dhash = dataset_hash(data)
     last: dict = {}
     with bar or nullcontext():
         for epoch in range(start, epochs):
@@ -184,7 +189,7 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
                           "epochs": epoch + 1, "epochs_planned": epochs, "final_losses": last,
                           "recipe": recipe.__dict__, "versions": software_versions()}
             save_policy(policy, out, state_dict=ema.model.state_dict(), train_meta=train_meta)
-            tensors, meta = _state_tensors(model, ema, opt)
+            tensors, meta = state_tensors(model, ema, opt)
             meta.update(epoch=epoch + 1, sched_step=sched.last_epoch, ema_step=ema.step)
             atomic_save(tensors, {"train_state": json.dumps(meta)}, state_path)
     model.eval()

@@ -8,8 +8,9 @@ from robustbench_sf.checkpoint import load_policy, save_policy
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.registry import POLICIES
 
-TRAINABLE = ["a2a", "vita", "fm_dit", "ddpm_dit", "score_unet"]
-TINY = {"feat_dim": 16, "cond_dim": 64, "latent_dim": 64, "dit_dim": 64, "dit_depth": 2, "unet_dims": (32, 64)}
+TRAINABLE = ["a2a", "vita", "fm_dit", "ddpm_dit", "score_unet", "slotflow"]
+TINY = {"feat_dim": 16, "cond_dim": 64, "latent_dim": 64, "dit_dim": 64, "dit_depth": 2, "unet_dims": (32, 64),
+        "slot_dim": 32, "cfm_width": 32, "decoder_hidden": 16}
 
 
 def tiny(name, **extra):
@@ -66,7 +67,7 @@ def test_checkpoint_round_trip_gives_identical_actions(name, tmp_path):
     np.testing.assert_array_equal(a, b)
     assert a.shape == (8, 7) and np.isfinite(a).all()
     c = back.act(w, np.random.default_rng(6))
-    if name != "a2a" and name != "vita":  # the flow from history / vision is deterministic
+    if name not in ("a2a", "vita", "slotflow"):  # the flow from history / vision is deterministic
         assert not np.array_equal(a, c)
 
 

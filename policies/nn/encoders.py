@@ -68,7 +68,28 @@ class ResNet18GN(nn.Module):
         return self.head(self.feature_map(x).mean(dim=(2, 3)))
 
 
-IMAGE_ENCODERS = {"cnn": StridedCNN, "resnet18": ResNet18GN}
+class PretrainedEncoder(nn.Module):
+    """A frozen pretrained feature map (``policies.slotflow.backbones``) + trainable 1x1 conv,
+    GroupNorm, ReLU, global average pool and Linear: the ablation's second backbone."""
+
+    backbone_name = "efficientnet_lite0"
+
+    def __init__(self, out_dim: int = 128, hidden: int = 128):
+        super().__init__()
+        from policies.slotflow.backbones import make_backbone
+        self.backbone = make_backbone(self.backbone_name)
+        self.head = nn.Sequential(nn.Conv2d(self.backbone.out_channels, hidden, 1), nn.GroupNorm(8, hidden),
+                                  nn.ReLU(inplace=True))
+        self.fc = nn.Linear(hidden, out_dim)
+        self.out_dim = out_dim
+
+    def forward(self, x):
+        with torch.no_grad():
+            feats = self.backbone(x)
+        return self.fc(self.head(feats).mean(dim=(2, 3)))
+
+
+IMAGE_ENCODERS = {"cnn": StridedCNN, "resnet18": ResNet18GN, "efficientnet_lite0": PretrainedEncoder}
 
 
 def image_to_tensor(images: torch.Tensor) -> torch.Tensor:

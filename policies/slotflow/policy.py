@@ -1,0 +1,251 @@
+"""SlotFlow: A2A flow matching conditioned on object-centric CFM features, and its ablations.
+
+Condition (every field (B, cond_dim)):
+    c_img   = ImgProj(per-frame image features of the n_obs frames)        global view
+    c_state = StateProj(states of the n_obs frames)                         the real state
+    c_slot  = g * SlotMLP(Adapter(slot)),  g = sigmoid(Gate(slot))          "what" (semantic)
+    c_geo   = SpatialAnchor(centroid)       (zero at initialisation)        "where" (spatial)
+    c_fuse  = FuseMLP([c_img, c_state, c_slot + c_geo])                     the flow net's condition
+The flow starts at the encoded history (A2A). The CFM runs on the newest frame and is frozen in
+stage 2; during training its outputs for every demo frame are computed once
+(``prepare_training``), so stage 2 costs what A2A costs. Modality dropout drops c_img and
+c_slot + c_geo per sample (p = visual_dropout); FuseMLP has dropout fuse_dropout. Extra loss:
+w_gate (1 - mean g)^2 + w_feat mean(c_slot^2).
+
+Variants pin config fields (``pinned_config``), nothing else: see ``VARIANTS``.
+"""
+from __future__ import annotations
+
+from contextlib import nullcontext
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from policies.a2a import A2AConfig, A2AModel, A2APolicy
+from policies.nn.encoders import IMAGE_ENCODERS, image_to_tensor
+from policies.slotflow.anchor import SpatialAnchor
+from policies.slotflow.cfm import CFM, CFMConfig, CFMOutput
+from robustbench_sf.progress import progress_bar
+from robustbench_sf.registry import POLICIES
+
+SEMANTIC_MODES = ("slot", "none", "mask_pooled")
+CACHE_FIELDS = ("slot", "centroid", "pooled")
+
+
+@dataclass(frozen=True)
+class SlotFlowConfig(A2AConfig):
+    # CFM (see CFMConfig)
+    backbone: str = "cnn"
+    """CFM backbone: cnn (CPU default) | resnet18 | efficientnet_lite0 (pretrained, frozen) | dinov3 (local dir)."""
+    backbone_weights: str | None = None
+    cfm_width: int = 128
+    cfm_input: int = 0
+    slot_dim: int = 256
+    n_slots: int = 2
+    slot_iters: int = 3
+    decoder_hidden: int = 64
+    crop_margin_px: float = 30.0
+    crop_min: float = 0.2
+    crop_max: float = 0.7
+    mask_threshold: float = 0.5
+    cfm_epochs: int = 0
+    """Distillation epochs; 0 = the profile's epochs."""
+    # conditioning
+    crop: bool = True
+    """Cascade on (fine stage on the crop); False = single stage on the full image (no_crop)."""
+    semantic: str = "slot"
+    """slot (SlotFlow) | none (spatial-only) | mask_pooled (backbone tokens pooled under the coarse mask)."""
+    spatial: bool = True
+    anchor_freqs: int = 8
+    anchor_max_freq: float = 16.0
+    visual_dropout: float = 0.15
+    fuse_dropout: float = 0.1
+    w_gate: float = 1e-4
+    w_feat: float = 1e-4
+
+    def cfm_config(self) -> CFMConfig:
+        return CFMConfig(backbone=self.backbone, backbone_weights=self.backbone_weights, width=self.cfm_width,
+                         input_size=self.cfm_input, slot_dim=self.slot_dim, n_slots=self.n_slots,
+                         slot_iters=self.slot_iters, decoder_hidden=self.decoder_hidden,
+                         crop_margin_px=self.crop_margin_px, crop_min=self.crop_min, crop_max=self.crop_max,
+                         mask_threshold=self.mask_threshold)
+
+
+def _mlp(i: int, o: int, dropout: float = 0.0) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(i, o), nn.Mish(), nn.Dropout(dropout), nn.Linear(o, o))
+
+
+class ObjectCentricCondition(nn.Module):
+    """(images, states, CFM features) -> c_fuse (B, cond_dim); see the module docstring."""
+
+    def __init__(self, c: SlotFlowConfig, pooled_dim: int):
+        super().__init__()
+        if c.semantic not in SEMANTIC_MODES:
+            raise ValueError(f"semantic must be one of {SEMANTIC_MODES}, got {c.semantic!r}")
+        self.c = c
+        d = c.cond_dim
+        self.image = IMAGE_ENCODERS[c.encoder](out_dim=c.feat_dim)
+        self.img_proj = _mlp(c.n_obs_steps * c.feat_dim, d)
+        self.state_proj = _mlp(c.n_obs_steps * 7, d)
+        if c.semantic == "slot":
+            self.adapter = nn.Sequential(nn.LayerNorm(c.slot_dim), nn.Linear(c.slot_dim, c.slot_dim), nn.GELU())
+            self.gate = nn.Linear(c.slot_dim, 1)
+            self.slot_mlp = _mlp(c.slot_dim, d)
+        elif c.semantic == "mask_pooled":
+            self.pooled_mlp = nn.Sequential(nn.LayerNorm(pooled_dim), _mlp(pooled_dim, d))
+        self.anchor = SpatialAnchor(d, c.anchor_freqs, c.anchor_max_freq) if c.spatial else None
+        self.fuse = _mlp(3 * d, d, c.fuse_dropout)
+        self.aux: dict[str, torch.Tensor] = {}
+
+    def object_term(self, feats: dict[str, torch.Tensor], like: torch.Tensor) -> torch.Tensor:
+        """c_slot + c_geo (B, cond_dim); records the gate and c_slot for the regulariser."""
+        c, out = self.c, torch.zeros_like(like)
+        if c.semantic == "slot":
+            s = self.adapter(feats["slot"])
+            g = torch.sigmoid(self.gate(s))
+            c_slot = g * self.slot_mlp(s)
+            self.aux = {"gate": g, "c_slot": c_slot}
+            out = out + c_slot
+        elif c.semantic == "mask_pooled":
+            c_slot = self.pooled_mlp(feats["pooled"])
+            self.aux = {"c_slot": c_slot}
+            out = out + c_slot
+        if self.anchor is not None:
+            out = out + self.anchor(feats["centroid"])
+        return out
+
+    def forward(self, images, states, feats):
+        b, t = images.shape[:2]
+        f = self.image(image_to_tensor(images.flatten(0, 1))).view(b, -1)
+        c_img, c_state = self.img_proj(f), self.state_proj(states.flatten(1))
+        c_obj = self.object_term(feats, c_img)
+        if self.training and self.c.visual_dropout > 0:
+            keep = (torch.rand(b, 2, device=c_img.device) >= self.c.visual_dropout).to(c_img.dtype)
+            c_img, c_obj = c_img * keep[:, :1], c_obj * keep[:, 1:]
+        return self.fuse(torch.cat([c_img, c_state, c_obj], dim=-1))
+
+
+class SlotFlowModel(A2AModel):
+    def __init__(self, c: SlotFlowConfig):
+        super().__init__(c)
+        del self.obs  # replaced by the object-centric condition
+        self.cfm = CFM(c.cfm_config()).requires_grad_(False)
+        self.cond = ObjectCentricCondition(c, self.cfm.backbone.out_channels)
+
+    def train(self, mode: bool = True):
+        super().train(mode)
+        self.cfm.eval()  # frozen in stage 2
+        return self
+
+    def cfm_features(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Newest frame of images (B, T, H, W, 3) uint8 -> {slot, centroid, pooled}."""
+        out: CFMOutput = self.cfm.encode(images[:, -1], crop=self.c.crop)
+        return {k: getattr(out, k) for k in CACHE_FIELDS}
+
+    def start_and_cond(self, batch, generator=None):
+        feats = batch.get("cfm") or self.cfm_features(batch["images"])
+        return self.start_point(batch, generator), self.cond(batch["images"], batch["states"], feats)
+
+    def loss(self, batch):
+        total, parts = super().loss(batch)
+        aux = self.cond.aux
+        if "gate" in aux:
+            reg = self.c.w_gate * (1 - aux["gate"].mean()).pow(2)
+            parts["gate"] = aux["gate"].mean().item()
+            total = total + reg
+        if "c_slot" in aux:
+            total = total + self.c.w_feat * aux["c_slot"].pow(2).mean()
+        return total, parts
+
+
+class SlotFlowPolicy(A2APolicy):
+    """Full SlotFlow (two-stage training: CFM distillation, then the policy with the CFM frozen)."""
+
+    name = "slotflow"
+    config_cls = SlotFlowConfig
+    tables = {"ablation": 2, "controlled": 9}
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._cache: dict[str, torch.Tensor] | None = None
+
+    def build_model(self):
+        return SlotFlowModel(self.config)
+
+    def prepare_training(self, ds, out: Path, profile, recipe, progress: bool = True, dataset_hash: str = "") -> None:
+        """Stage 1 (distil or reuse the CFM), load it frozen, and cache its outputs per demo frame."""
+        from policies.slotflow.distill import cfm_path, distill_cfm, load_cfm
+
+        c = self.config
+        path = cfm_path(Path(out).parent, c.cfm_config(), profile.name)
+        epochs = c.cfm_epochs or profile.epochs
+        distill_cfm(c.cfm_config(), ds.images, ds.masks, path, epochs, recipe, dataset_hash,
+                    device=str(self.device), progress=progress)
+        self.model.cfm.load_state_dict(load_cfm(path, str(self.device)).state_dict())
+        self.model.cfm.requires_grad_(False).eval()
+        self._cache = self.cfm_cache(ds.images, progress)
+
+    @torch.no_grad()
+    def cfm_cache(self, images: np.ndarray, progress: bool = True, batch: int = 64) -> dict[str, torch.Tensor]:
+        """CFM features of every frame (N, H, W, 3) -> {field: (N, ...)} on the device."""
+        chunks: dict[str, list] = {k: [] for k in CACHE_FIELDS}
+        bar = progress_bar(progress)
+        with bar or nullcontext():
+            job = bar.add_task("CFM features of the demo frames", total=len(images), info="") if bar else None
+            for s in range(0, len(images), batch):
+                ims = torch.as_tensor(images[s:s + batch], device=self.device)[:, None]
+                for k, v in self.model.cfm_features(ims).items():
+                    chunks[k].append(v)
+                if bar:
+                    bar.update(job, advance=len(ims))
+        return {k: torch.cat(v) for k, v in chunks.items()}
+
+    def to_batch(self, windows: dict) -> dict:
+        batch = super().to_batch(windows)
+        if self._cache is not None and "obs_index" in windows:
+            idx = torch.as_tensor(np.asarray(windows["obs_index"])[:, -1], device=self.device)
+            batch["cfm"] = {k: v[idx] for k, v in self._cache.items()}
+        return batch
+
+
+TABLE_ROWS = {"slotflow_semantic_only": {"ablation": 1}, "slotflow_effnet": {"ablation": 4},
+              "slotflow_gaussian_init": {"controlled": 1}, "a2a_mask_pooled": {"controlled": 2},
+              "slotflow_spatial_only": {"controlled": 3}, "slotflow_no_crop": {"controlled": 4}}
+"""Where each variant sits in the paper's ablation tables (a2a, slotflow and a2a_effnet declare theirs)."""
+
+VARIANTS: dict[str, dict] = {
+    "slotflow_gaussian_init": {"start_mode": "gaussian"},
+    "slotflow_spatial_only": {"semantic": "none"},
+    "slotflow_semantic_only": {"spatial": False},
+    "slotflow_no_crop": {"crop": False},
+    "a2a_mask_pooled": {"semantic": "mask_pooled", "spatial": False, "crop": False},
+    "slotflow_effnet": {"encoder": "efficientnet_lite0"},
+}
+"""Variant name -> the SlotFlowConfig fields it changes (and nothing else)."""
+
+
+def _variant(name: str, pinned: dict) -> type[SlotFlowPolicy]:
+    cls = type(f"SlotFlow_{name}", (SlotFlowPolicy,), {"name": name, "pinned_config": pinned, "ablation": True,
+                                                       "tables": TABLE_ROWS.get(name, {}),
+                                                       "__doc__": f"SlotFlow ablation {name}: {pinned}"})
+    cls.__module__ = __name__
+    globals()[cls.__name__] = cls
+    return POLICIES.register(name)(cls)
+
+
+POLICIES.register("slotflow")(SlotFlowPolicy)
+for _name, _pinned in VARIANTS.items():
+    _variant(_name, _pinned)
+
+
+@POLICIES.register("a2a_effnet")
+class A2AEffNetPolicy(A2APolicy):
+    """A2A on the second backbone (frozen ImageNet EfficientNet-lite0 features + trainable head)."""
+
+    name = "a2a_effnet"
+    ablation = True
+    tables = {"ablation": 3}
+    pinned_config = {"encoder": "efficientnet_lite0"}
