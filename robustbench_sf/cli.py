@@ -83,12 +83,13 @@ def demos(
     out: Optional[Path] = typer.Option(None, help="Dataset directory [default: data/demos/TASK]."),
     seed: int = typer.Option(0, help="Seed of the demo scenes."),
     image_size: Optional[int] = typer.Option(None, help="Camera side in pixels [default: the task's]."),
+    train_jitter: Optional[float] = typer.Option(None, help="Placement jitter half-width (m) [default: the task's, 0.02]."),
 ) -> None:
     """Record scripted-expert demonstrations (successful episodes only) to a dataset directory."""
     from robustbench_sf.demos import generate_demos
 
     out = out or Path("data/demos") / task
-    s = generate_demos(task, n, out, seed=seed, image_size=image_size)
+    s = generate_demos(task, n, out, seed=seed, image_size=image_size, train_jitter=train_jitter)
     console.print(f"wrote {s['kept']} episodes ({s['steps']} steps, {s['discarded']} discarded) to "
                   f"[bold]{s['path']}[/bold]: {s['bytes'] / 1e6:.1f} MB in {s['seconds']:.1f} s")
 
@@ -156,14 +157,40 @@ def train(
     data: Optional[Path] = typer.Option(None, help="Demo dataset [default: data/demos/TASK_PROFILE, generated if missing]."),
     plot: Optional[Path] = typer.Option(None, help="Also plot the loss curve to this PNG."),
     fresh: bool = typer.Option(False, help="Ignore an interrupted run's state and start over."),
+    set_: List[str] = typer.Option([], "--set", help="Policy config field, KEY=VALUE (repeatable), e.g. "
+                                   "--set backbone=dinov3 --set backbone_weights=/models/dinov3-vits16"),
 ) -> None:
     """Train a policy on a task's demos (resumes an interrupted run unless --fresh)."""
     from robustbench_sf.training import plot_losses, train_policy
 
-    path = train_policy(policy, task, profile, epochs=epochs, device=device, out=out, data=data, resume=not fresh)
+    path = train_policy(policy, task, profile, epochs=epochs, device=device, out=out, data=data, resume=not fresh,
+                        **parse_config_overrides(policy, set_))
     console.print(f"checkpoint: [bold]{path}[/bold]")
     if plot:
         console.print(f"loss curve: [bold]{plot_losses(path.with_name(path.stem + '.log.jsonl'), plot)}[/bold]")
+
+
+def parse_config_overrides(policy: str, items: List[str]) -> dict:
+    """["key=value", ...] -> {key: value} for fields of ``policy``'s config (JSON values, else strings)."""
+    import json
+
+    from robustbench_sf.registry import POLICIES
+
+    if not items:
+        return {}
+    fields = getattr(POLICIES.get(policy), "config_cls", None)
+    known = set(getattr(fields, "__dataclass_fields__", {}))
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or key not in known:
+            raise SfbenchError(f"--set {item!r}: expected KEY=VALUE with KEY one of {policy}'s config fields "
+                               f"({', '.join(sorted(known)) or 'none'})")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+    return out
 
 
 def parse_seeds(text: str) -> list[int]:

@@ -74,14 +74,19 @@ def expert_episode(env, streams: EpisodeStreams, perturbations: Sequence = (), r
 
 
 def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image_size: int | None = None,
-                   max_attempts: int | None = None, progress: bool = True) -> dict:
+                   max_attempts: int | None = None, progress: bool = True, train_jitter: float | None = None) -> dict:
     """Run the expert until ``n`` successful episodes are recorded; write them to ``out``.
 
     Episode i's scene comes from ``EpisodeStreams(seed, task, "level0", i, purpose="demos")``.
     """
     if n <= 0:
         raise SfbenchError(f"--n must be positive, got {n}")
-    task = make_task(task_name, **({"image_size": image_size} if image_size else {}))
+    if train_jitter is not None and train_jitter < 0:
+        raise SfbenchError(f"--train-jitter must be >= 0, got {train_jitter}")
+    overrides = {"image_size": image_size} if image_size else {}
+    if train_jitter is not None:
+        overrides["train_jitter"] = train_jitter  # wider placement spread than the task's default
+    task = make_task(task_name, **overrides)
     env = task.make_env()
     max_attempts = max_attempts or 2 * n + 10
     kept, discarded, attempt = [], 0, 0

@@ -211,3 +211,51 @@ def test_two_stage_training_reuses_the_cfm_and_round_trips(tmp_path):
     np.testing.assert_array_equal(a, b)
     meta = json.loads((tmp_path / "slotflow_test.log.jsonl").read_text().splitlines()[-1])
     assert "gate" in meta and 0 < meta["gate"] < 1
+
+
+def _records(rates: dict) -> "pd.DataFrame":
+    import pandas as pd
+    rows = []
+    for (policy, condition), successes in rates.items():
+        rows += [{"task": "close_box", "policy": policy, "condition": condition, "seed": 42, "episode": i,
+                  "success": bool(s)} for i, s in enumerate(successes)]
+    return pd.DataFrame(rows)
+
+
+def test_ablation_and_controlled_tables_pick_and_order_their_rows():
+    from robustbench_sf.tables import build_table, improvement_markdown, to_latex, to_markdown
+    frame = _records({("a2a", "level1"): [1, 0], ("slotflow", "level1"): [1, 1], ("vita", "level1"): [1, 1],
+                      ("slotflow_gaussian_init", "level1"): [0, 1], ("slotflow_semantic_only", "level0"): [1, 1]})
+    controlled = build_table(frame, "close_box", "controlled")
+    assert [r[0] for r in controlled["rows"]] == ["a2a", "slotflow_gaussian_init", "slotflow"]
+    ablation = build_table(frame, "close_box", "ablation")
+    assert [r[0] for r in ablation["rows"]] == ["a2a", "slotflow_semantic_only", "slotflow"]
+    md = to_markdown(ablation)
+    assert "| Method | Steps | Backbone | Semantic | Spatial | Level 0 |" in md
+    assert "| slotflow_semantic_only | 6 | profile | yes | - | 100 |" in md
+    assert "\\checkmark" in to_latex(ablation)
+    assert improvement_markdown(controlled, "slotflow", "a2a").startswith("| Improvement (slotflow - a2a) | | +50 |")
+    with pytest.raises(SfbenchError, match="no records of the policies"):
+        build_table(_records({("vita", "level1"): [1]}), "close_box", "controlled")
+
+
+def test_cfm_eval_command_reports_and_draws(tmp_path):
+    from typer.testing import CliRunner
+
+    from robustbench_sf.cli import app
+    runner = CliRunner()
+    res = runner.invoke(app, ["cfm-eval", "--checkpoint", str(tmp_path / "none.safetensors")])
+    assert res.exit_code == 2 and "no checkpoint" in res.output
+    ckpt = tmp_path / "sf.safetensors"
+    res = runner.invoke(app, ["train", "--task", "close_box", "--policy", "slotflow", "--profile", "test",
+                              "--data", str(tmp_path / "demos"), "--out", str(ckpt), "--set", "crop_min=0.3"])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(app, ["cfm-eval", "--checkpoint", str(ckpt), "-c", "level0", "-c", "pos", "--episodes", "1",
+                              "--every", "15", "--out", str(tmp_path / "o.png"), "--table", str(tmp_path / "t.md")])
+    assert res.exit_code == 0, res.output
+    lines = (tmp_path / "t.md").read_text().splitlines()
+    assert lines[2].startswith("| level0 |") and lines[3].startswith("| pos |")
+    iou = float(lines[2].split("|")[3])
+    assert 0.0 <= iou <= 1.0 and (tmp_path / "o.png").exists()
+    res = runner.invoke(app, ["train", "--policy", "slotflow", "--set", "nope=1"])
+    assert res.exit_code == 2 and "config fields" in res.output

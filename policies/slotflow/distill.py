@@ -29,8 +29,10 @@ from robustbench_sf.seeding import key_entropy
 FORMAT = "sfbench-cfm-1"
 
 
-def cfm_path(directory: str | Path, config: CFMConfig, profile: str) -> Path:
-    return Path(directory) / f"cfm_{config.backbone}_{config.key()}_{profile}.safetensors"
+def cfm_path(directory: str | Path, config: CFMConfig, profile: str, dataset_hash: str = "") -> Path:
+    """Where the CFM for (config, demo dataset, profile) lives: one file name per combination."""
+    data = f"_{dataset_hash[:6]}" if dataset_hash else ""
+    return Path(directory) / f"cfm_{config.backbone}_{config.key()}{data}_{profile}.safetensors"
 
 
 def read_cfm_meta(path: str | Path) -> dict:

@@ -107,7 +107,7 @@ def cfm_eval(task: str, checkpoint: str | Path, conditions: Sequence[str], episo
                 for k, v in frame_metrics(out, masks).items():
                     parts.setdefault(k, []).append(v)
                 if len(shown) < tiles_per_condition:
-                    j = len(keep) // 2
+                    j = (3 * len(keep)) // 4  # late enough to show a mid-rollout displacement
                     shown.append(overlay(ep.images[keep[j]], out, j, ep.masks[keep[j]]))
                 if bar:
                     bar.update(job, advance=1, info=name)

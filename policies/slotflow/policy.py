@@ -180,7 +180,7 @@ class SlotFlowPolicy(A2APolicy):
         from policies.slotflow.distill import cfm_path, distill_cfm, load_cfm
 
         c = self.config
-        path = cfm_path(Path(out).parent, c.cfm_config(), profile.name)
+        path = cfm_path(Path(out).parent, c.cfm_config(), profile.name, dataset_hash)
         epochs = c.cfm_epochs or profile.epochs
         distill_cfm(c.cfm_config(), ds.images, ds.masks, path, epochs, recipe, dataset_hash,
                     device=str(self.device), progress=progress)
