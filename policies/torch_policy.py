@@ -65,7 +65,7 @@ class TorchPolicy(Policy):
         c = cls.config_cls()
         steps = getattr(c, "flow_steps", getattr(c, "steps", 0))
         return {"steps": steps, "T_h": c.history_steps, "T_p": c.horizon, "n_action_steps": c.n_action_steps,
-                "kind": "trainable"}
+                "kind": "ablation" if getattr(cls, "ablation", False) else "trainable"}
 
     def build_model(self) -> nn.Module:
         raise NotImplementedError

@@ -63,7 +63,8 @@ def list_cmd() -> None:
         table.add_row(name, cond.description, cond.summary())
     console.print(table)
     table = Table(title="policies")
-    for col in ("name", "inference steps", "T_h", "T_p", "n_action_steps", "kind"):
+    table.add_column("name", no_wrap=True)
+    for col in ("steps", "T_h", "T_p", "n_action_steps", "kind"):
         table.add_column(col)
     for name, cls in POLICIES.items():
         info = cls.summary()

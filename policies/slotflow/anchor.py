@@ -14,8 +14,9 @@ from torch import nn
 
 
 class SpatialAnchor(nn.Module):
-    def __init__(self, out_dim: int = 512, n_freqs: int = 8, max_freq: float = 16.0):
+    def __init__(self, out_dim: int = 512, n_freqs: int = 8, max_freq: float = 16.0, gain: float = 1.0):
         super().__init__()
+        self.gain = gain  # effective scale = gain * scale: under Adam the scale moves ~lr per step, gain x faster
         freqs = torch.logspace(0, math.log10(max_freq), n_freqs)
         self.register_buffer("freqs", freqs, persistent=False)
         self.proj = nn.Linear(4 * n_freqs, out_dim)
@@ -27,4 +28,4 @@ class SpatialAnchor(nn.Module):
         return torch.cat([ang.sin(), ang.cos()], dim=-1).flatten(1)
 
     def forward(self, p: torch.Tensor) -> torch.Tensor:
-        return self.scale * self.proj(self.encode(p))
+        return (self.gain * self.scale) * self.proj(self.encode(p))

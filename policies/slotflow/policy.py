@@ -61,6 +61,10 @@ class SlotFlowConfig(A2AConfig):
     spatial: bool = True
     anchor_freqs: int = 8
     anchor_max_freq: float = 16.0
+    anchor_gain: float = 1.0
+    """The anchor's zero-initialised scale enters as gain * scale. 1 = the paper. Adam moves a
+    parameter by about lr per step, so at lr 1e-4 the scale cannot pass ~0.1 in a CPU budget of
+    ~1k steps; a larger gain lets the spatial branch grow within a short budget."""
     visual_dropout: float = 0.15
     fuse_dropout: float = 0.1
     w_gate: float = 1e-4
@@ -96,7 +100,7 @@ class ObjectCentricCondition(nn.Module):
             self.slot_mlp = _mlp(c.slot_dim, d)
         elif c.semantic == "mask_pooled":
             self.pooled_mlp = nn.Sequential(nn.LayerNorm(pooled_dim), _mlp(pooled_dim, d))
-        self.anchor = SpatialAnchor(d, c.anchor_freqs, c.anchor_max_freq) if c.spatial else None
+        self.anchor = SpatialAnchor(d, c.anchor_freqs, c.anchor_max_freq, c.anchor_gain) if c.spatial else None
         self.fuse = _mlp(3 * d, d, c.fuse_dropout)
         self.aux: dict[str, torch.Tensor] = {}
 
