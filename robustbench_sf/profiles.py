@@ -39,7 +39,7 @@ PROFILES = {p.name: p for p in [
     Profile("quick", image_size=84, n_demos=50, epochs=10, n_obs_steps=2, encoder="cnn", warmup_steps=200,
             eval_episodes=20, eval_seeds=(42,), model={"cfm_input": 64}),
     Profile("paper", image_size=448, n_demos=99, epochs=100, n_obs_steps=8, encoder="resnet18",
-            eval_episodes=50),
+            eval_episodes=50, model={"cfm_input": 224, "backbone": "resnet18"}),
 ]}
 
 

@@ -259,3 +259,12 @@ def test_cfm_eval_command_reports_and_draws(tmp_path):
     assert 0.0 <= iou <= 1.0 and (tmp_path / "o.png").exists()
     res = runner.invoke(app, ["train", "--policy", "slotflow", "--set", "nope=1"])
     assert res.exit_code == 2 and "config fields" in res.output
+
+
+def test_recovery_plot_from_displacement_records(tmp_path):
+    from robustbench_sf.plots import plot_recovery
+    frame = _records({("a2a", "level0"): [1, 1], ("a2a", "displace_5cm"): [1, 0], ("a2a", "displace_15cm"): [0, 0],
+                      ("slotflow", "displace_15cm"): [1, 0]})
+    assert plot_recovery(frame, "close_box", tmp_path / "r.png").stat().st_size > 1000
+    with pytest.raises(SfbenchError, match="no displace"):
+        plot_recovery(_records({("a2a", "level0"): [1]}), "close_box", tmp_path / "x.png")
