@@ -80,7 +80,7 @@ def build_table(frame: pd.DataFrame, task: str, kind: str = "main", expected: in
     full = expected or max((c.n for _, _, cells in rows for c in cells), default=0)
     for _, _, cells in rows:
         for c in cells:
-            c.complete = c.n >= full
+            c.complete = c.n == 0 or c.n >= full  # an empty cell shows "-" on its own
     return {"task": task, "kind": kind, "columns": [label for _, label in cols], "rows": rows}
 
 
