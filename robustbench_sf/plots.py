@@ -20,7 +20,9 @@ def plot_success(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
     order = list(builtin_conditions())
     present = set(frame["condition"])
     conditions = [c for c in order if c in present] + sorted(present - set(order))
+    from robustbench_sf.tables import _is_ablation
     policies = sorted(frame["policy"].unique())
+    policies = [p for p in policies if not _is_ablation(p)] or policies  # variants: the ablation tables
     fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(conditions) * max(1, len(policies)) / 3), 4))
     width = 0.8 / max(1, len(policies))
     x = np.arange(len(conditions))
@@ -65,7 +67,8 @@ def plot_recovery(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
         raise SfbenchError(f"no displace_*cm records for task '{task}'")
     dist["level0"] = 0.0
     fig, ax = plt.subplots(figsize=(6, 4))
-    for pol in sorted(frame["policy"].unique()):
+    from robustbench_sf.tables import _is_ablation
+    for pol in [p for p in sorted(frame["policy"].unique()) if not _is_ablation(p)]:
         pts = []
         for c, d in sorted(dist.items(), key=lambda kv: kv[1]):
             g = frame[(frame["policy"] == pol) & (frame["condition"] == c)]["success"]

@@ -69,6 +69,8 @@ def build_table(frame: pd.DataFrame, task: str, kind: str = "main", expected: in
         policies = sorted((p for p in policies if order[p] is not None), key=order.get)
         if not policies:
             raise SfbenchError(f"no records of the policies in the '{kind}' table for task '{task}'")
+    else:  # the ablation variants have their own tables
+        policies = [p for p in policies if not _is_ablation(p)] or policies
     rows = []
     for policy in policies:
         sub = frame[frame["policy"] == policy]
@@ -90,6 +92,14 @@ def _table_order(policy: str, kind: str) -> int | None:
         return getattr(POLICIES.get(policy), "tables", {}).get(kind)
     except SfbenchError:
         return None
+
+
+def _is_ablation(policy: str) -> bool:
+    from robustbench_sf.registry import POLICIES
+    try:
+        return bool(getattr(POLICIES.get(policy), "ablation", False))
+    except SfbenchError:
+        return False
 
 
 def traits(policy: str) -> dict:
