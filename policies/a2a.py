@@ -115,10 +115,7 @@ class A2APolicy(TorchPolicy):
     def traits(cls) -> dict:
         """Ablation-table columns: the image backbone (``profile`` = the profile's encoder), the
         semantic (object slot) and spatial (anchor) conditioning."""
-        c = cls.config_cls(**cls.pinned_config)
-        semantic = getattr(c, "semantic", "none")
-        return {"backbone": cls.pinned_config.get("encoder", "profile"), "semantic": semantic == "slot",
-                "spatial": bool(getattr(c, "spatial", False)), "mask_pooled": semantic == "mask_pooled"}
+        return {"backbone": cls.pinned_config.get("encoder", "profile"), "semantic": False, "spatial": False}
 
     def build_model(self):
         return A2AModel(self.config)

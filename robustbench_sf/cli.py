@@ -11,6 +11,7 @@ from rich.console import Console
 from rich.table import Table
 
 import robustbench_sf  # noqa: F401  (MUJOCO_GL=egl before anything imports mujoco)
+from robustbench_sf.cli_args import parse_config_overrides, parse_seeds, resolve_condition_name
 from robustbench_sf.errors import SfbenchError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
@@ -95,12 +96,6 @@ def demos(
                   f"[bold]{s['path']}[/bold]: {s['bytes'] / 1e6:.1f} MB in {s['seconds']:.1f} s")
 
 
-def resolve_condition_name(condition: Optional[str], level: Optional[int]) -> str:
-    if condition and level is not None:
-        raise SfbenchError("give --condition or --level, not both")
-    return f"level{level}" if level is not None else (condition or "level0")
-
-
 @app.command()
 @user_errors
 def expert(
@@ -169,36 +164,6 @@ def train(
     console.print(f"checkpoint: [bold]{path}[/bold]")
     if plot:
         console.print(f"loss curve: [bold]{plot_losses(path.with_name(path.stem + '.log.jsonl'), plot)}[/bold]")
-
-
-def parse_config_overrides(policy: str, items: List[str]) -> dict:
-    """["key=value", ...] -> {key: value} for fields of ``policy``'s config (JSON values, else strings)."""
-    import json
-
-    from robustbench_sf.registry import POLICIES
-
-    if not items:
-        return {}
-    fields = getattr(POLICIES.get(policy), "config_cls", None)
-    known = set(getattr(fields, "__dataclass_fields__", {}))
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or key not in known:
-            raise SfbenchError(f"--set {item!r}: expected KEY=VALUE with KEY one of {policy}'s config fields "
-                               f"({', '.join(sorted(known)) or 'none'})")
-        try:
-            out[key] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key] = value
-    return out
-
-
-def parse_seeds(text: str) -> list[int]:
-    try:
-        return [int(s) for s in text.split(",") if s.strip()]
-    except ValueError:
-        raise SfbenchError(f"--seeds must be comma-separated integers, got {text!r}") from None
 
 
 @app.command()

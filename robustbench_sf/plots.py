@@ -9,6 +9,15 @@ import pandas as pd
 from robustbench_sf.stats import wilson
 
 
+def success_ci(frame: pd.DataFrame, policy: str, condition: str) -> tuple[float, float, float]:
+    """(success rate, Wilson 95 % low, high) of ``policy`` under ``condition``; NaNs without records."""
+    g = frame[(frame["policy"] == policy) & (frame["condition"] == condition)]["success"]
+    if not len(g):
+        return np.nan, np.nan, np.nan
+    lo, hi = wilson(int(g.sum()), len(g))
+    return float(g.mean()), lo, hi
+
+
 def plot_success(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
     import matplotlib
     matplotlib.use("Agg")
@@ -20,18 +29,16 @@ def plot_success(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
     order = list(builtin_conditions())
     present = set(frame["condition"])
     conditions = [c for c in order if c in present] + sorted(present - set(order))
-    from robustbench_sf.tables import _is_ablation
+    from robustbench_sf.tables import is_ablation
     policies = sorted(frame["policy"].unique())
-    policies = [p for p in policies if not _is_ablation(p)] or policies  # variants: the ablation tables
+    policies = [p for p in policies if not is_ablation(p)] or policies  # variants: the ablation tables
     fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(conditions) * max(1, len(policies)) / 3), 4))
     width = 0.8 / max(1, len(policies))
     x = np.arange(len(conditions))
     for i, pol in enumerate(policies):
         rates, los, his = [], [], []
         for c in conditions:
-            g = frame[(frame["policy"] == pol) & (frame["condition"] == c)]["success"]
-            lo, hi = wilson(int(g.sum()), len(g)) if len(g) else (np.nan, np.nan)
-            rate = g.mean() if len(g) else np.nan
+            rate, lo, hi = success_ci(frame, pol, c)
             rates.append(rate)
             los.append(rate - lo)
             his.append(hi - rate)
@@ -67,14 +74,13 @@ def plot_recovery(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
         raise SfbenchError(f"no displace_*cm records for task '{task}'")
     dist["level0"] = 0.0
     fig, ax = plt.subplots(figsize=(6, 4))
-    from robustbench_sf.tables import _is_ablation
-    for pol in [p for p in sorted(frame["policy"].unique()) if not _is_ablation(p)]:
+    from robustbench_sf.tables import is_ablation
+    for pol in [p for p in sorted(frame["policy"].unique()) if not is_ablation(p)]:
         pts = []
         for c, d in sorted(dist.items(), key=lambda kv: kv[1]):
-            g = frame[(frame["policy"] == pol) & (frame["condition"] == c)]["success"]
-            if len(g):
-                lo, hi = wilson(int(g.sum()), len(g))
-                pts.append((d, 100 * g.mean(), 100 * lo, 100 * hi))
+            rate, lo, hi = success_ci(frame, pol, c)
+            if not np.isnan(rate):
+                pts.append((d, 100 * rate, 100 * lo, 100 * hi))
         if pts:
             d, r, lo, hi = map(np.array, zip(*pts))
             ax.plot(d, r, marker="o", label=pol)

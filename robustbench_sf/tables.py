@@ -55,8 +55,6 @@ def cell(frame: pd.DataFrame) -> Cell:
 
 def build_table(frame: pd.DataFrame, task: str, kind: str = "main", expected: int | None = None) -> dict:
     """{"columns": [...], "rows": [(policy, steps, [Cell...])]} for ``task``."""
-    from robustbench_sf.registry import POLICIES
-
     if kind not in KINDS:
         raise SfbenchError(f"unknown table kind '{kind}'; valid: {', '.join([*KINDS, 'latency'])}")
     frame = frame[frame["task"] == task]
@@ -70,15 +68,11 @@ def build_table(frame: pd.DataFrame, task: str, kind: str = "main", expected: in
         if not policies:
             raise SfbenchError(f"no records of the policies in the '{kind}' table for task '{task}'")
     else:  # the ablation variants have their own tables
-        policies = [p for p in policies if not _is_ablation(p)] or policies
+        policies = [p for p in policies if not is_ablation(p)] or policies
     rows = []
     for policy in policies:
         sub = frame[frame["policy"] == policy]
-        try:
-            steps = POLICIES.get(policy).summary()["steps"]
-        except SfbenchError:
-            steps = "?"
-        rows.append((policy, steps, [cell(sub[sub["condition"] == c]) for c, _ in cols]))
+        rows.append((policy, _steps(policy), [cell(sub[sub["condition"] == c]) for c, _ in cols]))
     full = expected or max((c.n for _, _, cells in rows for c in cells), default=0)
     for _, _, cells in rows:
         for c in cells:
@@ -86,36 +80,37 @@ def build_table(frame: pd.DataFrame, task: str, kind: str = "main", expected: in
     return {"task": task, "kind": kind, "columns": [label for _, label in cols], "rows": rows}
 
 
-def _table_order(policy: str, kind: str) -> int | None:
+def _policy_class(policy: str):
+    """The registered class of ``policy``, or None for a name no longer registered (old records)."""
     from robustbench_sf.registry import POLICIES
     try:
-        return getattr(POLICIES.get(policy), "tables", {}).get(kind)
+        return POLICIES.get(policy)
     except SfbenchError:
         return None
 
 
-def _is_ablation(policy: str) -> bool:
-    from robustbench_sf.registry import POLICIES
-    try:
-        return bool(getattr(POLICIES.get(policy), "ablation", False))
-    except SfbenchError:
-        return False
+def _steps(policy: str):
+    cls = _policy_class(policy)
+    return cls.summary()["steps"] if cls is not None else "?"
+
+
+def _table_order(policy: str, kind: str) -> int | None:
+    return getattr(_policy_class(policy), "tables", {}).get(kind)
+
+
+def is_ablation(policy: str) -> bool:
+    """True for the ablation variants (class attribute ``ablation``): they have their own tables."""
+    return bool(getattr(_policy_class(policy), "ablation", False))
 
 
 def traits(policy: str) -> dict:
     """What a policy's class says about itself for the ablation table (backbone, semantic, spatial)."""
-    from robustbench_sf.registry import POLICIES
-    try:
-        fn = getattr(POLICIES.get(policy), "traits", None)
-    except SfbenchError:
-        return {}
+    fn = getattr(_policy_class(policy), "traits", None)
     return fn() if fn else {}
 
 
 def latency_table(frame: pd.DataFrame, task: str) -> dict:
     """Mean act() time per policy over every stored episode of ``task`` (ms) and its ratio to A2A."""
-    from robustbench_sf.registry import POLICIES
-
     frame = frame[frame["task"] == task]
     if frame.empty:
         raise SfbenchError(f"no records for task '{task}' in the results store")
@@ -124,11 +119,7 @@ def latency_table(frame: pd.DataFrame, task: str) -> dict:
     base = means.get("a2a")
     rows = []
     for pol in sorted(means, key=means.get):
-        try:
-            steps = POLICIES.get(pol).summary()["steps"]
-        except SfbenchError:
-            steps = "?"
-        rows.append((pol, steps, means[pol], p90[pol], means[pol] / base if base else float("nan")))
+        rows.append((pol, _steps(pol), means[pol], p90[pol], means[pol] / base if base else float("nan")))
     return {"task": task, "kind": "latency", "rows": rows}
 
 

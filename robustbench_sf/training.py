@@ -69,7 +69,7 @@ def state_tensors(model, ema: EMA, opt) -> tuple[dict, dict]:
     return tensors, {"param_groups": opt_sd["param_groups"]}
 
 
-def _finished_epochs(path: Path) -> int:
+def finished_epochs(path: Path) -> int:
     """Epochs a training-state file says are done (0 if there is none)."""
     if not path.exists():
         return 0
@@ -122,7 +122,7 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
     out = Path(out) if out else default_checkpoint(task, policy_name, profile)
     state_path = out.with_name(out.stem + ".train.safetensors")
     log_path = out.with_name(out.stem + ".log.jsonl")
-    if resume and out.exists() and _finished_epochs(state_path) >= epochs:
+    if resume and out.exists() and finished_epochs(state_path) >= epochs:
         return out  # nothing left to train: do not even load the dataset
     overrides = {**prof.policy_overrides(cls), **config_overrides}
     torch.manual_seed(recipe.seed)

@@ -12,7 +12,7 @@ from policies.slotflow.backbones import make_backbone
 from policies.slotflow.cascade import crop_resize, crop_to_global, mask_boxes, mask_centroid
 from policies.slotflow.cfm import CFM, CFMConfig
 from policies.slotflow.distill import distill_cfm, load_cfm
-from policies.slotflow.policy import VARIANTS, SlotFlowConfig
+from policies.slotflow.policy import VARIANTS
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.registry import POLICIES
 from robustbench_sf.training import Recipe
@@ -203,7 +203,6 @@ def test_two_stage_training_reuses_the_cfm_and_round_trips(tmp_path):
                  data=data, progress=False)
     assert cfm_files[0].stat().st_mtime_ns == stamp  # same CFM config + data: reused, not re-distilled
     policy = load_policy(ckpt, expect="slotflow")
-    trained = POLICIES.get("slotflow")  # noqa: F841
     window = {"images": np.zeros((2, 32, 32, 3), np.uint8), "states": np.zeros((2, 7), np.float32),
               "history": np.zeros((8, 7), np.float32)}
     a = policy.act(window, np.random.default_rng(0))

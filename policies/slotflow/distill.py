@@ -56,15 +56,13 @@ def load_cfm(path: str | Path, device: str = "cpu") -> CFM:
 def distill_cfm(config: CFMConfig, images: np.ndarray, masks: np.ndarray, path: str | Path, epochs: int,
                 recipe, dataset_hash: str = "", device: str = "cpu", progress: bool = True) -> Path:
     """Train a CFM on frames ``images`` (N, H, W, 3) uint8 with ``masks`` (N, H, W) bool; returns ``path``."""
-    from robustbench_sf.training import load_state, lr_lambda, state_tensors
+    from robustbench_sf.training import finished_epochs, load_state, lr_lambda, state_tensors
 
     path = Path(path)
     state_path = path.with_name(path.stem + ".train.safetensors")
     log_path = path.with_name(path.stem + ".log.jsonl")
-    if path.exists() and state_path.exists():
-        with safe_open(str(state_path), framework="pt") as f:
-            if json.loads(f.metadata()["train_state"])["epoch"] >= epochs:
-                return path
+    if path.exists() and finished_epochs(state_path) >= epochs:
+        return path
     path.parent.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(recipe.seed)
     cfm = CFM(config).to(device).train()

@@ -16,6 +16,7 @@ Variants pin config fields (``pinned_config``), nothing else: see ``VARIANTS``.
 """
 from __future__ import annotations
 
+import dataclasses
 from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
@@ -178,6 +179,11 @@ class SlotFlowPolicy(A2APolicy):
 
     def build_model(self):
         return SlotFlowModel(self.config)
+
+    @classmethod
+    def traits(cls) -> dict:
+        c = dataclasses.replace(cls.config_cls(), **cls.pinned_config)
+        return {**super().traits(), "semantic": c.semantic == "slot", "spatial": c.spatial}
 
     def prepare_training(self, ds, out: Path, profile, recipe, progress: bool = True, dataset_hash: str = "") -> None:
         """Stage 1 (distil or reuse the CFM), load it frozen, and cache its outputs per demo frame."""
