@@ -44,7 +44,7 @@ def robosuite_default(size: int | None):
 
 def ours(task_name: str, size: int | None, mask: bool = False):
     from robustbench_sf.registry import TASKS
-    from tasks.env import SfEnv
+    from robustbench_sf.tasks.env import SfEnv
 
     task = TASKS.get(task_name)()
     env = SfEnv(task, image_size=size or 84)

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 import robustbench_sf  # noqa: F401
-from policies.nn.normalizer import MinMaxNormalizer
+from robustbench_sf.policies.nn.normalizer import MinMaxNormalizer
 from robustbench_sf.data import DemoDataset
 from robustbench_sf.profiles import get_profile
 from robustbench_sf.registry import POLICIES

@@ -5,8 +5,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from perturbations.base import Perturbation
-from perturbations.textures import draw_params, make_texture
+from robustbench_sf.perturbations.base import Perturbation
+from robustbench_sf.perturbations.textures import draw_params, make_texture
 from robustbench_sf.registry import PERTURBATIONS
 
 

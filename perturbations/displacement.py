@@ -5,8 +5,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from perturbations.base import Perturbation
-from perturbations.placement import place_by_draws
+from robustbench_sf.perturbations.base import Perturbation
+from robustbench_sf.perturbations.placement import place_by_draws
 from robustbench_sf.registry import PERTURBATIONS
 
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from perturbations.base import Perturbation
+from robustbench_sf.perturbations.base import Perturbation
 from robustbench_sf.registry import PERTURBATIONS
 
 

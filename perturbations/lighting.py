@@ -6,7 +6,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from perturbations.base import Perturbation
+from robustbench_sf.perturbations.base import Perturbation
 from robustbench_sf.registry import PERTURBATIONS
 
 _FIELDS = ("light_dir", "light_pos", "light_diffuse", "light_ambient", "light_specular")

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from perturbations.base import Perturbation
-from perturbations.placement import place_by_draws
+from robustbench_sf.perturbations.base import Perturbation
+from robustbench_sf.perturbations.placement import place_by_draws
 from robustbench_sf.registry import PERTURBATIONS
 
 

@@ -13,10 +13,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from policies.nn.action_codec import ChunkDecoder, SequenceEncoder
-from policies.nn.encoders import ObsEncoder
-from policies.nn.flow_net import SimpleFlowNet
-from policies.torch_policy import TorchPolicy, TorchPolicyConfig, randn
+from robustbench_sf.policies.nn.action_codec import ChunkDecoder, SequenceEncoder
+from robustbench_sf.policies.nn.encoders import ObsEncoder
+from robustbench_sf.policies.nn.flow_net import SimpleFlowNet
+from robustbench_sf.policies.torch_policy import TorchPolicy, TorchPolicyConfig, randn
 from robustbench_sf.registry import POLICIES
 
 START_MODES = ("history", "gaussian", "gaussian_scaled", "zero", "shuffle")

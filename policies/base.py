@@ -2,7 +2,7 @@
 
 A policy sees only what the runner hands it, one ``window`` per re-plan:
     images   uint8   (n_obs_steps, H, W, 3)   the last n_obs_steps camera frames, oldest first
-    states   float32 (n_obs_steps, 7)         proprioception for the same steps (see tasks.env)
+    states   float32 (n_obs_steps, 7)         proprioception for the same steps (see robustbench_sf.tasks.env)
     history  float32 (T_h, 7)                 the last T_h executed actions, oldest first (the
                                               runner owns this buffer; padded with "hold" actions)
 and returns a chunk (T_p, 7) of absolute eef pose + gripper actions; the runner executes the

@@ -7,11 +7,11 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from policies.fm_dit import DiTConfig
-from policies.nn.dit import DiT
-from policies.nn.encoders import ObsEncoder
-from policies.nn.schedules import DDPMSchedule
-from policies.torch_policy import TorchPolicy, randn
+from robustbench_sf.policies.fm_dit import DiTConfig
+from robustbench_sf.policies.nn.dit import DiT
+from robustbench_sf.policies.nn.encoders import ObsEncoder
+from robustbench_sf.policies.nn.schedules import DDPMSchedule
+from robustbench_sf.policies.torch_policy import TorchPolicy, randn
 from robustbench_sf.registry import POLICIES
 
 

@@ -8,9 +8,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from policies.nn.dit import DiT
-from policies.nn.encoders import ObsEncoder
-from policies.torch_policy import TorchPolicy, TorchPolicyConfig, randn
+from robustbench_sf.policies.nn.dit import DiT
+from robustbench_sf.policies.nn.encoders import ObsEncoder
+from robustbench_sf.policies.torch_policy import TorchPolicy, TorchPolicyConfig, randn
 from robustbench_sf.registry import POLICIES
 
 

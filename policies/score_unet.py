@@ -11,10 +11,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from policies.nn.encoders import ObsEncoder
-from policies.nn.schedules import VPSDE
-from policies.nn.unet1d import ConditionalUnet1D
-from policies.torch_policy import TorchPolicy, TorchPolicyConfig, randn
+from robustbench_sf.policies.nn.encoders import ObsEncoder
+from robustbench_sf.policies.nn.schedules import VPSDE
+from robustbench_sf.policies.nn.unet1d import ConditionalUnet1D
+from robustbench_sf.policies.torch_policy import TorchPolicy, TorchPolicyConfig, randn
 from robustbench_sf.registry import POLICIES
 
 

@@ -16,8 +16,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from policies.base import ACTION_DIM, STATE_DIM, Policy
-from policies.nn.normalizer import MinMaxNormalizer
+from robustbench_sf.policies.base import ACTION_DIM, STATE_DIM, Policy
+from robustbench_sf.policies.nn.normalizer import MinMaxNormalizer
 
 
 @dataclass(frozen=True)

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from policies.a2a import A2AConfig, LatentFlowModel
-from policies.torch_policy import TorchPolicy
+from robustbench_sf.policies.a2a import A2AConfig, LatentFlowModel
+from robustbench_sf.policies.torch_policy import TorchPolicy
 from robustbench_sf.registry import POLICIES
 
 

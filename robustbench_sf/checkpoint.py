@@ -16,7 +16,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, safe_open, save_file
 
-from policies.nn.normalizer import MinMaxNormalizer
+from robustbench_sf.policies.nn.normalizer import MinMaxNormalizer
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.registry import POLICIES
 

@@ -85,7 +85,7 @@ def demos(
     out: Optional[Path] = typer.Option(None, help="Dataset directory [default: data/demos/TASK]."),
     seed: int = typer.Option(0, help="Seed of the demo scenes."),
     image_size: Optional[int] = typer.Option(None, help="Camera side in pixels [default: the task's]."),
-    train_jitter: Optional[float] = typer.Option(None, help="Placement jitter half-width (m) [default: the task's, 0.02]."),
+    train_jitter: Optional[float] = typer.Option(None, help="Placement jitter half-width (m) [default: the task's, 0.08]."),
 ) -> None:
     """Record scripted-expert demonstrations (successful episodes only) to a dataset directory."""
     from robustbench_sf.demos import generate_demos
@@ -317,7 +317,7 @@ def cfm_eval_cmd(
     conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),
 ) -> None:
     """The CFM on held-out frames per condition: mask IoU, centroid error (pixels), crop recall, overlays."""
-    from policies.slotflow.evaluate import cfm_eval, to_markdown  # the SlotFlow plugin's own tool
+    from robustbench_sf.policies.slotflow.evaluate import cfm_eval, to_markdown  # the SlotFlow plugin's own tool
     from robustbench_sf.conditions import builtin_conditions
     from robustbench_sf.training import default_checkpoint
 

@@ -19,8 +19,8 @@ import numpy as np
 import torch
 from safetensors.torch import load_file, safe_open
 
-from policies.nn.ema import EMA
-from policies.nn.normalizer import MinMaxNormalizer
+from robustbench_sf.policies.nn.ema import EMA
+from robustbench_sf.policies.nn.normalizer import MinMaxNormalizer
 from robustbench_sf.checkpoint import atomic_save, save_policy
 from robustbench_sf.data import DemoDataset, dataset_hash
 from robustbench_sf.errors import SfbenchError

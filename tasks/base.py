@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Sequence
 import numpy as np
 
 if TYPE_CHECKING:
-    from tasks.env import SfEnv
+    from robustbench_sf.tasks.env import SfEnv
 
 
 @dataclass(frozen=True)
@@ -29,7 +29,7 @@ class TaskConfig:
     """Control steps per second (Hz)."""
     nominal_xy: tuple[float, float] = (0.0, 0.0)
     """Target object's nominal table-plane position (m, world frame)."""
-    train_jitter: float = 0.02
+    train_jitter: float = 0.08
     """Half-width (m) of the uniform jitter added per axis to the nominal placement at every reset."""
     workspace: tuple[float, float, float, float] = (-0.17, 0.17, -0.17, 0.17)
     """(x_min, x_max, y_min, y_max) in m: where perturbations may put the target object's centre."""
@@ -80,7 +80,7 @@ class Task(ABC):
 
     def make_env(self, image_size: int | None = None) -> "SfEnv":
         """Build this task's simulator env (the core reaches envs only through this)."""
-        from tasks.env import SfEnv
+        from robustbench_sf.tasks.env import SfEnv
 
         return SfEnv(self, image_size=image_size)
 

@@ -1,5 +1,8 @@
 """close_box: shut a hinged box lid that starts open at ~70 degrees.
 
+The box's yaw is drawn per episode (the hinge may face the robot or either side), so the direction
+of the closing sweep has to be read from the image: a fixed motion cannot close it from anywhere.
+
 Success: hinge angle below 0.1 rad (5.7 deg): the lid's free edge is then within 1.6 cm of the
 rim, i.e. visibly shut, while the lid resting on the walls reads ~0 rad (contact margins), so the
 threshold never fires on a lid that is still falling or held open by the gripper above ~6 deg.
@@ -13,7 +16,7 @@ import numpy as np
 from robosuite.models.objects import MujocoXMLObject
 
 from robustbench_sf.registry import TASKS
-from tasks.base import Expert, Task, TaskConfig, jittered, step_toward
+from robustbench_sf.tasks.base import Expert, Task, TaskConfig, jittered, step_toward
 
 LID_LENGTH = 0.16  #: m, hinge to free edge
 BOX_HEIGHT = 0.07  #: m, box bottom to hinge axis
@@ -31,6 +34,9 @@ class CloseBoxConfig(TaskConfig):
     """Half-width (rad) of the uniform jitter of the initial lid angle."""
     success_angle: float = 0.10
     """Lid counts as closed below this hinge angle (rad)."""
+    yaw_range: float = 1.5708
+    """Half-width (rad) of the uniform box yaw drawn per episode; 0 = hinge on the robot side,
+    +-pi/2 = hinge on the left/right side. The arm cannot reach round a hinge facing away."""
 
 
 @TASKS.register("close_box")
@@ -41,16 +47,18 @@ class CloseBox(Task):
     hinge_joint = "box_hinge"
 
     def build_objects(self):
-        path = str(files("tasks") / "assets" / "hinged_box.xml")
+        path = str(files("robustbench_sf.tasks") / "assets" / "hinged_box.xml")
         return [MujocoXMLObject(path, name="box", joints=[dict(type="free", damping="0.0005")],
                                 obj_type="all", duplicate_collision_geoms=True)]
 
     def reset_scene(self, env, rng):
         xy = jittered(self.config.nominal_xy, self.config.train_jitter, rng)
         angle = float(self.config.open_angle + rng.uniform(-self.config.open_jitter, self.config.open_jitter))
-        env.set_object_pose("box", np.array([xy[0], xy[1], env.rest_height("box")]), np.array([1.0, 0, 0, 0]))
+        yaw = float(rng.uniform(-self.config.yaw_range, self.config.yaw_range))
+        quat = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+        env.set_object_pose("box", np.array([xy[0], xy[1], env.rest_height("box")]), quat)
         env.set_joint_qpos(self.hinge_joint, angle)
-        return {"box_xy": xy.tolist(), "lid_angle": angle}
+        return {"box_xy": xy.tolist(), "lid_angle": angle, "box_yaw": yaw}
 
     def lid_angle(self, env) -> float:
         return env.joint_qpos(self.hinge_joint)
@@ -58,10 +66,17 @@ class CloseBox(Task):
     def is_success(self, env) -> bool:
         return self.lid_angle(env) < self.config.success_angle
 
-    def hinge_pos(self, env) -> np.ndarray:
-        """World position (m) of the hinge axis centre (front top edge of the box)."""
+    def hinge_frame(self, env) -> tuple[np.ndarray, np.ndarray]:
+        """World position (m) of the hinge axis centre (the hinged top edge of the box) and the unit
+        table-plane direction from the hinge across the closed lid."""
         box = env.body_pose("box")
-        return box[:3] + np.array([-0.08, 0.0, BOX_HEIGHT])
+        w, _, _, z = box[3:]
+        yaw = 2.0 * np.arctan2(z, w)  # the box only ever turns about world z
+        across = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+        return box[:3] - 0.08 * across + np.array([0.0, 0.0, BOX_HEIGHT]), across
+
+    def hinge_pos(self, env) -> np.ndarray:
+        return self.hinge_frame(env)[0]
 
     def make_expert(self):
         return CloseBoxExpert(self)
@@ -86,7 +101,7 @@ class CloseBoxExpert(Expert):
 
     def act(self, env):
         eef = env.eef_pos()
-        hinge = self.task.hinge_pos(env)
+        hinge, across = self.task.hinge_frame(env)
         lid = self.task.lid_angle(env)
         if np.linalg.norm(hinge - self.last_hinge) > 0.01:  # the box was moved: back off, start over
             self.phase = -1
@@ -97,7 +112,7 @@ class CloseBoxExpert(Expert):
                 self.phase = 0
 
         def arc(phi, r=self.radius):
-            return hinge + np.array([r * np.cos(phi), 0.0, r * np.sin(phi) + 0.012])
+            return hinge + r * np.cos(phi) * across + np.array([0.0, 0.0, r * np.sin(phi) + 0.012])
 
         if self.phase == 0:  # above the lid's outer side, clear of its free edge
             goal = arc(max(lid, 1.0) + 0.45, self.radius + 0.04)

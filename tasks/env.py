@@ -3,7 +3,7 @@
 Observation (dict of numpy arrays):
     image        uint8 (H, W, 3) upright RGB from ``config.camera``.
     state        float32 (7,): eef position (m, world), eef rotation vector relative to the
-                 nominal down-pointing frame (rad, see ``tasks.rotations``), gripper opening (m).
+                 nominal down-pointing frame (rad, see ``robustbench_sf.tasks.rotations``), gripper opening (m).
   privileged (never for a policy at evaluation time; the runner strips them):
     target_mask  bool (H, W): pixels of the target object, from the renderer's segmentation.
     object_poses float32 (n_objects, 7): position (m) + quaternion (w, x, y, z) per scene object.
@@ -19,10 +19,10 @@ import robustbench_sf  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from tasks.base import Task  # noqa: E402
-from tasks.render import Camera, apply_fast_visuals  # noqa: E402
-from tasks.rotations import to_rel_rotvec, to_world_rotvec  # noqa: E402
-from tasks.scene import BACKGROUND_MATERIALS, TABLE_TOP_Z, TableScene  # noqa: E402
+from robustbench_sf.tasks.base import Task  # noqa: E402
+from robustbench_sf.tasks.render import Camera, apply_fast_visuals  # noqa: E402
+from robustbench_sf.tasks.rotations import to_rel_rotvec, to_world_rotvec  # noqa: E402
+from robustbench_sf.tasks.scene import BACKGROUND_MATERIALS, TABLE_TOP_Z, TableScene  # noqa: E402
 
 STATE_DIM = 7
 ACTION_DIM = 7

@@ -1,11 +1,11 @@
-"""Gymnasium wrappers: ``gymnasium.make("sfbench/CloseBox-v0")`` after ``import tasks.gym_env``.
+"""Gymnasium wrappers: ``gymnasium.make("sfbench/CloseBox-v0")`` after ``import robustbench_sf.tasks.gym_env``.
 
 Observation: Dict(image uint8 (H, W, 3), state float32 (7,)); privileged fields go to ``info``.
-Action: Box(7,) absolute eef pose target + gripper (see ``tasks.env``). Reward: 1.0 on success
+Action: Box(7,) absolute eef pose target + gripper (see ``robustbench_sf.tasks.env``). Reward: 1.0 on success
 (the episode then terminates), else 0.0; truncation at the task's horizon.
 
 Example:
-    >>> import gymnasium, tasks.gym_env
+    >>> import gymnasium, robustbench_sf.tasks.gym_env
     >>> env = gymnasium.make("sfbench/PickCube-v0")
     >>> obs, info = env.reset(seed=0)
 """
@@ -16,7 +16,7 @@ import numpy as np
 from gymnasium import spaces
 
 from robustbench_sf.registry import TASKS
-from tasks.env import ACTION_DIM, PRIVILEGED_KEYS, STATE_DIM
+from robustbench_sf.tasks.env import ACTION_DIM, PRIVILEGED_KEYS, STATE_DIM
 
 
 def gym_id(task_name: str) -> str:
@@ -70,7 +70,7 @@ def register_all() -> list[str]:
     for name, cls in TASKS.items():
         env_id = gym_id(name)
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point="tasks.gym_env:SfbenchGymEnv", kwargs={"task": name},
+            gym.register(id=env_id, entry_point="robustbench_sf.tasks.gym_env:SfbenchGymEnv", kwargs={"task": name},
                          max_episode_steps=cls.config_cls().horizon)
         ids.append(env_id)
     return ids

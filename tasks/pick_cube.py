@@ -11,7 +11,7 @@ import numpy as np
 from robosuite.models.objects import BoxObject
 
 from robustbench_sf.registry import TASKS
-from tasks.base import Expert, Task, TaskConfig, jittered, step_toward
+from robustbench_sf.tasks.base import Expert, Task, TaskConfig, jittered, step_toward
 
 CUBE_HALF = 0.02  #: m
 

@@ -12,9 +12,9 @@ import numpy as np
 from robosuite.models.objects import BoxObject
 
 from robustbench_sf.registry import TASKS
-from tasks.base import Expert, Task, TaskConfig, jittered, step_toward
-from tasks.rotations import yaw_rotvec
-from tasks.scene import TABLE_TOP_Z
+from robustbench_sf.tasks.base import Expert, Task, TaskConfig, jittered, step_toward
+from robustbench_sf.tasks.rotations import yaw_rotvec
+from robustbench_sf.tasks.scene import TABLE_TOP_Z
 
 CUBE_HALF = 0.02  #: m
 

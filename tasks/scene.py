@@ -20,10 +20,12 @@ TABLE_SIZE = (0.8, 0.8, 0.05)  #: table top full size (m)
 TABLE_TOP_Z = 0.8  #: table surface height (m); table centre is at world (0, 0)
 BACKGROUND_MATERIALS = ("floorplane", "walls_mat", "table_ceramic", "table_legs_metal")
 """The arena's materials for floor, walls, table top and legs: what a background swap re-textures."""
-CAMERA_NAME = "front"  #: sfbench's policy camera: facing the robot across the table, wide enough
-CAMERA_POS = (0.75, 0.0, 1.32)  #: m, world   for the whole +-0.17 m workspace and the arm
-CAMERA_TARGET = (-0.08, 0.0, 0.86)  #: m, the point the camera looks at
-CAMERA_FOVY = 48.0  #: degrees
+CAMERA_NAME = "front"  #: sfbench's policy camera: high across the table, facing the robot
+CAMERA_POS = (0.35, 0.0, 1.6)  #: m, world; 68 deg elevation, so both table axes read in the image
+CAMERA_TARGET = (0.0, 0.0, 0.8)  #: m, the point the camera looks at (table centre)
+CAMERA_FOVY = 32.0  #: degrees: the table top fills the frame; at 84 px a target on the table moves
+#: >= 1.47 px per cm along x and >= 1.6 px per cm along y anywhere in the +-0.17 m workspace
+#: (``benchmarks/camera_resolution.py``); the old 48 deg view gave 0.5-1 px per cm
 
 
 def look_at_camera(name: str, pos, target, fovy: float) -> ET.Element:

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from perturbations.displacement import Displacement
-from policies.base import ExpertPolicy, Policy
+from robustbench_sf.perturbations.displacement import Displacement
+from robustbench_sf.policies.base import ExpertPolicy, Policy
 from robustbench_sf.episode import run_episode
 from robustbench_sf.seeding import EpisodeStreams
 

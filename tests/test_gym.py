@@ -1,7 +1,7 @@
 import gymnasium
 import numpy as np
 
-import tasks.gym_env  # noqa: F401  (registers sfbench/* ids)
+import robustbench_sf.tasks.gym_env  # noqa: F401  (registers sfbench/* ids)
 
 
 def test_gym_make_reset_step():

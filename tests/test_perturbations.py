@@ -3,11 +3,11 @@ import numpy as np
 import pytest
 
 from conftest import TASK_NAMES
-from perturbations.background import Background
-from perturbations.displacement import Displacement
-from perturbations.init_joints import InitJoints, arm_in_contact
-from perturbations.lighting import Lighting
-from perturbations.translation import Translation
+from robustbench_sf.perturbations.background import Background
+from robustbench_sf.perturbations.displacement import Displacement
+from robustbench_sf.perturbations.init_joints import InitJoints, arm_in_contact
+from robustbench_sf.perturbations.lighting import Lighting
+from robustbench_sf.perturbations.translation import Translation
 from robustbench_sf.conditions import get_condition
 from robustbench_sf.episode import PerturbedEpisode
 from robustbench_sf.seeding import EpisodeStreams

@@ -68,7 +68,7 @@ def fake_registry(monkeypatch, eps):
 def test_broken_plugin_is_one_line_and_others_still_load(monkeypatch):
     reg = fake_registry(monkeypatch, [
         md.EntryPoint("broken", "no_such_module_xyz:Thing", "sfbench.policies"),
-        md.EntryPoint("random", "policies.base:RandomPolicy", "sfbench.policies")])
+        md.EntryPoint("random", "robustbench_sf.policies.base:RandomPolicy", "sfbench.policies")])
     with pytest.raises(SfbenchError, match="policy plugin 'broken' .* failed to load"):
         reg.get("broken")
     assert [n for n, _ in reg.items()] == ["random"]
@@ -77,16 +77,16 @@ def test_broken_plugin_is_one_line_and_others_still_load(monkeypatch):
 
 def test_name_clash_names_both(monkeypatch):
     reg = fake_registry(monkeypatch, [
-        md.EntryPoint("random", "policies.base:RandomPolicy", "sfbench.policies"),
+        md.EntryPoint("random", "robustbench_sf.policies.base:RandomPolicy", "sfbench.policies"),
         md.EntryPoint("random", "mypkg.policies:Mine", "sfbench.policies")])
-    with pytest.raises(SfbenchError, match="name clash: 'random' is provided by policies.base:RandomPolicy .* and "
+    with pytest.raises(SfbenchError, match="name clash: 'random' is provided by robustbench_sf.policies.base:RandomPolicy .* and "
                                            "mypkg.policies:Mine"):
         reg.get("random")
 
 
 def test_wrong_shape_plugin_policy_is_a_recorded_fault(tmp_path):
     bad = tmp_path / "badpol.py"
-    bad.write_text("import numpy as np\nfrom policies.base import Policy\n"
+    bad.write_text("import numpy as np\nfrom robustbench_sf.policies.base import Policy\n"
                    "class Bad(Policy):\n    name = 'bad'\n    def act(self, window, rng):\n"
                    "        return np.zeros((8, 5), np.float32)\n")
     res = subprocess.run([sys.executable, "-m", "robustbench_sf.cli", "run", "--task", "pick_cube", "--policy",

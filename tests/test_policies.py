@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import torch
 
-from policies.nn.normalizer import MinMaxNormalizer
+from robustbench_sf.policies.nn.normalizer import MinMaxNormalizer
 from robustbench_sf.checkpoint import load_policy, save_policy
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.registry import POLICIES

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 import torch
 
-from policies.slotflow.anchor import SpatialAnchor
-from policies.slotflow.backbones import make_backbone
-from policies.slotflow.cascade import crop_resize, crop_to_global, mask_boxes, mask_centroid
-from policies.slotflow.cfm import CFM, CFMConfig
-from policies.slotflow.distill import distill_cfm, load_cfm
-from policies.slotflow.policy import VARIANTS
+from robustbench_sf.policies.slotflow.anchor import SpatialAnchor
+from robustbench_sf.policies.slotflow.backbones import make_backbone
+from robustbench_sf.policies.slotflow.cascade import crop_resize, crop_to_global, mask_boxes, mask_centroid
+from robustbench_sf.policies.slotflow.cfm import CFM, CFMConfig
+from robustbench_sf.policies.slotflow.distill import distill_cfm, load_cfm
+from robustbench_sf.policies.slotflow.policy import VARIANTS
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.registry import POLICIES
 from robustbench_sf.training import Recipe
@@ -44,7 +44,7 @@ def test_slot_attention_gives_the_foreground_slot_the_masked_object(tmp_path):
     cfm = load_cfm(path)
     test_images, test_masks = synthetic(16, seed=1)
     x = torch.as_tensor(test_images)
-    from policies.nn.encoders import image_to_tensor
+    from robustbench_sf.policies.nn.encoders import image_to_tensor
     tok = cfm.backbone(image_to_tensor(x))
     with torch.no_grad():
         _, attn = cfm.coarse(tok)

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from conftest import TASK_NAMES, rng
-from tasks.scene import TABLE_TOP_Z
+from robustbench_sf.tasks.scene import TABLE_TOP_Z
 
 
 @pytest.mark.parametrize("name", TASK_NAMES)

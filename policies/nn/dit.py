@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from policies.nn.flow_net import TimeEmbedding
+from robustbench_sf.policies.nn.flow_net import TimeEmbedding
 
 
 class DiTBlock(nn.Module):

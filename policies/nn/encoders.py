@@ -69,14 +69,14 @@ class ResNet18GN(nn.Module):
 
 
 class PretrainedEncoder(nn.Module):
-    """A frozen pretrained feature map (``policies.slotflow.backbones``) + trainable 1x1 conv,
+    """A frozen pretrained feature map (``robustbench_sf.policies.slotflow.backbones``) + trainable 1x1 conv,
     GroupNorm, ReLU, global average pool and Linear: the ablation's second backbone."""
 
     backbone_name = "efficientnet_lite0"
 
     def __init__(self, out_dim: int = 128, hidden: int = 128):
         super().__init__()
-        from policies.slotflow.backbones import make_backbone
+        from robustbench_sf.policies.slotflow.backbones import make_backbone
         self.backbone = make_backbone(self.backbone_name)
         self.head = nn.Sequential(nn.Conv2d(self.backbone.out_channels, hidden, 1), nn.GroupNorm(8, hidden),
                                   nn.ReLU(inplace=True))

@@ -12,7 +12,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from policies.nn.encoders import ResNet18GN
+from robustbench_sf.policies.nn.encoders import ResNet18GN
 from robustbench_sf.errors import SfbenchError
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)

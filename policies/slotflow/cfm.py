@@ -21,12 +21,12 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from policies.nn.encoders import image_to_tensor
-from policies.slotflow import augment
-from policies.slotflow.backbones import make_backbone
-from policies.slotflow.cascade import crop_resize, crop_to_global, mask_boxes, mask_centroid
-from policies.slotflow.mask_decoder import MaskDecoder
-from policies.slotflow.slot_attention import SlotAttention
+from robustbench_sf.policies.nn.encoders import image_to_tensor
+from robustbench_sf.policies.slotflow import augment
+from robustbench_sf.policies.slotflow.backbones import make_backbone
+from robustbench_sf.policies.slotflow.cascade import crop_resize, crop_to_global, mask_boxes, mask_centroid
+from robustbench_sf.policies.slotflow.mask_decoder import MaskDecoder
+from robustbench_sf.policies.slotflow.slot_attention import SlotAttention
 
 REFERENCE_SIDE = 448.0  #: the image side the paper's 30 px crop margin refers to
 

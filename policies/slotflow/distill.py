@@ -19,8 +19,8 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, safe_open
 
-from policies.nn.ema import EMA
-from policies.slotflow.cfm import CFM, CFMConfig
+from robustbench_sf.policies.nn.ema import EMA
+from robustbench_sf.policies.slotflow.cfm import CFM, CFMConfig
 from robustbench_sf.checkpoint import atomic_save
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.progress import progress_bar

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from PIL import Image, ImageDraw
 
-from policies.slotflow.cascade import mask_centroid
+from robustbench_sf.policies.slotflow.cascade import mask_centroid
 from robustbench_sf.conditions import get_condition
 from robustbench_sf.demos import expert_episode, make_task
 from robustbench_sf.errors import SfbenchError
@@ -32,7 +32,7 @@ TILE = 168  #: pixels per overlay tile
 
 def load_any_cfm(path: str | Path):
     """A SlotFlow policy checkpoint or a CFM file -> (cfm, use_crop, image_size or None)."""
-    from policies.slotflow.distill import load_cfm, read_cfm_meta
+    from robustbench_sf.policies.slotflow.distill import load_cfm, read_cfm_meta
     from robustbench_sf.checkpoint import load_policy, read_meta
 
     try:

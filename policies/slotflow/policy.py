@@ -25,10 +25,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from policies.a2a import A2AConfig, A2AModel, A2APolicy
-from policies.nn.encoders import IMAGE_ENCODERS, image_to_tensor
-from policies.slotflow.anchor import SpatialAnchor
-from policies.slotflow.cfm import CFM, CFMConfig, CFMOutput
+from robustbench_sf.policies.a2a import A2AConfig, A2AModel, A2APolicy
+from robustbench_sf.policies.nn.encoders import IMAGE_ENCODERS, image_to_tensor
+from robustbench_sf.policies.slotflow.anchor import SpatialAnchor
+from robustbench_sf.policies.slotflow.cfm import CFM, CFMConfig, CFMOutput
 from robustbench_sf.progress import progress_bar
 from robustbench_sf.registry import POLICIES
 
@@ -187,7 +187,7 @@ class SlotFlowPolicy(A2APolicy):
 
     def prepare_training(self, ds, out: Path, profile, recipe, progress: bool = True, dataset_hash: str = "") -> None:
         """Stage 1 (distil or reuse the CFM), load it frozen, and cache its outputs per demo frame."""
-        from policies.slotflow.distill import cfm_path, distill_cfm, load_cfm
+        from robustbench_sf.policies.slotflow.distill import cfm_path, distill_cfm, load_cfm
 
         c = self.config
         path = cfm_path(Path(out).parent, c.cfm_config(), profile.name, dataset_hash)

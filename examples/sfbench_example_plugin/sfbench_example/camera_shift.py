@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from perturbations.base import Perturbation
+from robustbench_sf.perturbations.base import Perturbation
 
 
 @dataclass(frozen=True)
