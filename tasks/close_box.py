@@ -1,7 +1,9 @@
-"""close_box: shut a hinged box lid that starts open at ~70 degrees.
+"""close_box: shut a hinged box lid that starts open just past upright (~96 degrees).
 
-The box's yaw is drawn per episode (the hinge may face the robot or either side), so the direction
-of the closing sweep has to be read from the image: a fixed motion cannot close it from anywhere.
+The box's yaw is drawn per episode (the hinge faces the robot, the left or the right), and the lid
+only shuts when pushed over from its hinge side, so the direction of the closing sweep has to be
+read from the image: a fixed motion closes about a third of the boxes at best
+(``benchmarks/blind_motion.py``).
 
 Success: hinge angle below 0.1 rad (5.7 deg): the lid's free edge is then within 1.6 cm of the
 rim, i.e. visibly shut, while the lid resting on the walls reads ~0 rad (contact margins), so the
@@ -25,18 +27,23 @@ BOX_HEIGHT = 0.07  #: m, box bottom to hinge axis
 @dataclass(frozen=True)
 class CloseBoxConfig(TaskConfig):
     horizon: int = 200
-    nominal_xy: tuple[float, float] = (0.04, 0.0)
-    workspace: tuple[float, float, float, float] = (-0.08, 0.19, -0.17, 0.17)
-    """Box centre range (m); nearer the robot the open lid would start inside the gripper's path."""
-    open_angle: float = 1.22
-    """Initial lid angle (rad); ~70 deg, where hinge friction holds it open."""
+    nominal_xy: tuple[float, float] = (0.10, 0.0)
+    train_jitter: float = 0.06
+    workspace: tuple[float, float, float, float] = (0.0, 0.19, -0.17, 0.17)
+    """Box centre range (m); nearer the robot the open lid would start against the gripper."""
+    open_angle: float = 1.68
+    """Initial lid angle (rad); ~96 deg, just past upright: pressing down on the box does not shut
+    it, only a push on the lid's outer face from the hinge side does. Hinge friction holds the lid
+    at any angle (it never falls shut by itself)."""
     open_jitter: float = 0.05
     """Half-width (rad) of the uniform jitter of the initial lid angle."""
     success_angle: float = 0.10
     """Lid counts as closed below this hinge angle (rad)."""
-    yaw_range: float = 1.5708
-    """Half-width (rad) of the uniform box yaw drawn per episode; 0 = hinge on the robot side,
-    +-pi/2 = hinge on the left/right side. The arm cannot reach round a hinge facing away."""
+    hinge_sides: tuple[float, ...] = (0.0, 1.5708, -1.5708)
+    """Box yaws (rad) drawn with equal probability per episode: 0 = hinge on the robot side,
+    +-pi/2 = hinge on the left/right side (the arm cannot reach round a hinge facing away)."""
+    yaw_jitter: float = 0.25
+    """Half-width (rad) of the uniform jitter added to the drawn yaw."""
 
 
 @TASKS.register("close_box")
@@ -54,7 +61,8 @@ class CloseBox(Task):
     def reset_scene(self, env, rng):
         xy = jittered(self.config.nominal_xy, self.config.train_jitter, rng)
         angle = float(self.config.open_angle + rng.uniform(-self.config.open_jitter, self.config.open_jitter))
-        yaw = float(rng.uniform(-self.config.yaw_range, self.config.yaw_range))
+        sides = self.config.hinge_sides
+        yaw = float(sides[rng.integers(len(sides))] + rng.uniform(-self.config.yaw_jitter, self.config.yaw_jitter))
         quat = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
         env.set_object_pose("box", np.array([xy[0], xy[1], env.rest_height("box")]), quat)
         env.set_joint_qpos(self.hinge_joint, angle)
@@ -84,7 +92,7 @@ class CloseBox(Task):
 
 class CloseBoxExpert(Expert):
     """Come in above the hinge, then sweep the closed gripper down along an arc that rides on the
-    lid's outer face, pushing it past the angle where gravity takes over; finish pressed down."""
+    lid's outer face, pushing it all the way down (hinge friction holds it wherever it is left)."""
 
     radius = 0.13  #: m, arc radius about the hinge where the fingertips touch the lid
     speed = 0.02  #: m per control step (0.4 m/s at 20 Hz)
@@ -93,6 +101,7 @@ class CloseBoxExpert(Expert):
         self.task = task
 
     clearance = 0.24  #: m above the hinge to retreat to when the box has moved
+    transit = 0.21  #: m above the hinge for moves across the box (the open lid's top is ~0.15 up)
 
     def reset(self, env):
         self.phase = 0
@@ -116,6 +125,8 @@ class CloseBoxExpert(Expert):
 
         if self.phase == 0:  # above the lid's outer side, clear of its free edge
             goal = arc(max(lid, 1.0) + 0.45, self.radius + 0.04)
+            if np.linalg.norm((goal - eef)[:2]) > 0.03:  # travel above the open lid, never through it
+                goal = np.array([goal[0], goal[1], max(goal[2], hinge[2] + self.transit)])
             if np.linalg.norm(goal - eef) < 0.015:
                 self.phase, self.phi = 1, max(lid, 1.0) + 0.35
         if self.phase == 1:  # sweep: follow the arc downward, never ahead of the contact by much
