@@ -44,7 +44,7 @@ class LatentFlowModel(nn.Module):
             raise ValueError(f"start_mode must be one of {START_MODES}, got {c.start_mode!r}")
         self.c = c
         self.inference_steps = c.flow_steps
-        self.obs = ObsEncoder(c.n_obs_steps, c.encoder, c.feat_dim, cond_dim=c.cond_dim)
+        self.obs = ObsEncoder(c.n_obs_steps, c.encoder, c.feat_dim, cond_dim=c.cond_dim, pool=c.pool)
         self.chunk_enc = SequenceEncoder(c.horizon, channels=c.latent_dim, latent=c.latent_dim)
         self.chunk_dec = ChunkDecoder(c.horizon, latent=c.latent_dim)
         self.flow = SimpleFlowNet(c.latent_dim, c.cond_dim, hidden=4 * c.latent_dim)
@@ -119,3 +119,14 @@ class A2APolicy(TorchPolicy):
 
     def build_model(self):
         return A2AModel(self.config)
+
+
+@POLICIES.register("a2a_blind")
+class A2ABlindPolicy(A2APolicy):
+    """Vision-necessity control: A2A trained and evaluated on constant grey images (any trainable
+    policy becomes one with ``--set blind=true``). A task it solves can be solved without looking."""
+
+    name = "a2a_blind"
+    pinned_config = {"blind": True}
+    control = True
+    tables: dict = {}

@@ -41,6 +41,13 @@ class Policy(ABC):
     def reset(self) -> None:
         """Called at the start of every episode, after the scene is reset and perturbed."""
 
+    def pad_action(self, state: np.ndarray) -> np.ndarray:
+        """(7,) action that fills the executed-action history at episode start, from the first
+        ``state`` (7,). Default: hold the measured pose, gripper open. Trained policies pad with
+        their training actions' mid-range (what their demos were padded with)."""
+        from robustbench_sf.data import hold_action
+        return hold_action(state)
+
     @abstractmethod
     def act(self, window: dict, rng: np.random.Generator) -> np.ndarray:
         """(T_p, 7) float32 action chunk for ``window`` (see module docstring); noise from ``rng``."""

@@ -26,7 +26,7 @@ class DDPMDiTModel(nn.Module):
         self.c = c
         self.inference_steps = c.steps
         self.schedule = DDPMSchedule(c.steps)
-        self.obs = ObsEncoder(c.n_obs_steps, c.encoder, c.feat_dim, cond_dim=c.cond_dim)
+        self.obs = ObsEncoder(c.n_obs_steps, c.encoder, c.feat_dim, cond_dim=c.cond_dim, pool=c.pool)
         # time input is the step index / steps, so the embedding sees [0, 1) like the flow models
         self.net = DiT(c.horizon, cond_dim=c.cond_dim, dim=c.dit_dim, depth=c.dit_depth, heads=c.dit_heads)
 

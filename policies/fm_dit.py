@@ -28,7 +28,7 @@ class FlowDiTModel(nn.Module):
         super().__init__()
         self.c = c
         self.inference_steps = c.steps
-        self.obs = ObsEncoder(c.n_obs_steps, c.encoder, c.feat_dim, cond_dim=c.cond_dim)
+        self.obs = ObsEncoder(c.n_obs_steps, c.encoder, c.feat_dim, cond_dim=c.cond_dim, pool=c.pool)
         self.net = DiT(c.horizon, cond_dim=c.cond_dim, dim=c.dit_dim, depth=c.dit_depth, heads=c.dit_heads)
 
     def loss(self, batch):

@@ -35,7 +35,7 @@ class ScoreUnetModel(nn.Module):
         self.c = c
         self.inference_steps = c.steps
         self.sde = VPSDE(c.beta_min, c.beta_max)
-        self.obs = ObsEncoder(c.n_obs_steps, c.encoder, c.feat_dim, cond_dim=c.cond_dim)
+        self.obs = ObsEncoder(c.n_obs_steps, c.encoder, c.feat_dim, cond_dim=c.cond_dim, pool=c.pool)
         self.net = ConditionalUnet1D(cond_dim=c.cond_dim, dims=tuple(c.unet_dims))
 
     def loss(self, batch):

@@ -19,6 +19,8 @@ from torch import nn
 from robustbench_sf.policies.base import ACTION_DIM, STATE_DIM, Policy
 from robustbench_sf.policies.nn.normalizer import MinMaxNormalizer
 
+BLIND_GREY = 128  #: the uint8 value of every pixel a blind policy sees
+
 
 @dataclass(frozen=True)
 class TorchPolicyConfig:
@@ -36,6 +38,13 @@ class TorchPolicyConfig:
     """Per-frame image feature size."""
     cond_dim: int = 512
     """Observation condition size."""
+    pool: str = "spatial_softmax"
+    """How an image encoder turns its feature map into a vector: 'spatial_softmax' (keypoints:
+    expected x, y of 32 learned feature maps, as robomimic / Diffusion Policy observers do; keeps
+    where things are) or 'avg' (global average pooling: discards position)."""
+    blind: bool = False
+    """Vision-necessity control: every image is replaced by a constant grey frame, at training and
+    at evaluation; everything else is identical."""
 
 
 class TorchPolicy(Policy):
@@ -65,7 +74,8 @@ class TorchPolicy(Policy):
         c = cls.config_cls()
         steps = getattr(c, "flow_steps", getattr(c, "steps", 0))
         return {"steps": steps, "T_h": c.history_steps, "T_p": c.horizon, "n_action_steps": c.n_action_steps,
-                "kind": "ablation" if getattr(cls, "ablation", False) else "trainable"}
+                "kind": "control" if getattr(cls, "control", False) else
+                "ablation" if getattr(cls, "ablation", False) else "trainable"}
 
     def build_model(self) -> nn.Module:
         raise NotImplementedError
@@ -74,9 +84,17 @@ class TorchPolicy(Policy):
     def inference_steps(self) -> int:  # type: ignore[override]
         return int(getattr(self.model, "inference_steps", 0))
 
+    def pad_action(self, state: np.ndarray) -> np.ndarray:
+        from robustbench_sf.data import hold_action
+        return hold_action(state, self.action_norm.center)
+
     def to_batch(self, windows: dict) -> dict[str, torch.Tensor]:
-        """Stacked numpy windows (leading batch dim) -> normalised tensors on the device."""
-        out = {"images": torch.as_tensor(windows["images"], device=self.device),
+        """Stacked numpy windows (leading batch dim) -> normalised tensors on the device
+        (images replaced by constant grey when the config is ``blind``)."""
+        images = windows["images"]
+        if self.config.blind:
+            images = np.full_like(images, BLIND_GREY)
+        out = {"images": torch.as_tensor(images, device=self.device),
                "states": torch.as_tensor(self.state_norm.normalize(windows["states"]), dtype=torch.float32,
                                          device=self.device),
                "history": torch.as_tensor(self.action_norm.normalize(windows["history"]), dtype=torch.float32,

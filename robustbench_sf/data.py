@@ -6,8 +6,8 @@ Layout of a dataset directory:
                    object_poses (flat float32), image (PNG bytes, lossless), target_mask (packbits)
 A window at (episode, t) holds the n_obs_steps observations ending at t, the T_h executed actions
 before t, and the T_p actions from t (see ``DemoDataset.window``). Episode starts are padded with
-the first observation and with "hold" actions (the initial eef pose, gripper open); ends with the
-last action.
+the first observation and with "hold" actions (the initial eef position, rotation and gripper at the
+mid-range of the training actions, exactly what the runner pads with); ends with the last action.
 """
 from __future__ import annotations
 
@@ -30,9 +30,14 @@ FORMAT_VERSION = 1
 GRIPPER_OPEN = -1.0
 
 
-def hold_action(state: np.ndarray) -> np.ndarray:
-    """The action that holds the robot where ``state`` (7,) says it is, gripper open: (7,) float32."""
-    return np.concatenate([state[:6], [GRIPPER_OPEN]]).astype(np.float32)
+def hold_action(state: np.ndarray, action_center: np.ndarray | None = None) -> np.ndarray:
+    """(7,) float32 history padding for an episode starting at ``state`` (7,): the eef position,
+    and rotation + gripper from ``action_center`` (the mid-range of the training actions, so the
+    padding lies inside the training distribution); without it, the measured rotation and an open
+    gripper (scripted policies)."""
+    if action_center is None:
+        return np.concatenate([state[:6], [GRIPPER_OPEN]]).astype(np.float32)
+    return np.concatenate([state[:3], np.asarray(action_center)[3:7]]).astype(np.float32)
 
 
 def encode_png(image: np.ndarray) -> bytes:
@@ -136,6 +141,8 @@ class DemoDataset:
         self.masks = np.stack([np.unpackbits(np.frombuffer(b, np.uint8), count=size * size).reshape(size, size)
                                for b in table.column("target_mask").to_pylist()]).astype(bool)
         self.episodes = self.meta["episodes"]
+        self.action_center = (self.actions.min(axis=0) + self.actions.max(axis=0)) / 2
+        """(7,) mid-range of the actions: the history padding (= the fitted normaliser's centre)."""
 
     def __len__(self) -> int:
         """Number of training windows (one per recorded step)."""
@@ -162,7 +169,7 @@ class DemoDataset:
         obs_idx = np.clip(np.arange(i - self.n_obs_steps + 1, i + 1), start, None)
         fut_idx = np.clip(np.arange(i, i + self.horizon), None, end - 1)
         hist_idx = np.arange(i - self.history, i)
-        hold = hold_action(self.states[start])
+        hold = hold_action(self.states[start], self.action_center)
         history = np.where((hist_idx >= start)[:, None], self.actions[np.clip(hist_idx, start, None)], hold)
         return {"images": self.images[obs_idx], "states": self.states[obs_idx], "masks": self.masks[obs_idx],
                 "history": history.astype(np.float32), "future": self.actions[fut_idx], "obs_index": obs_idx}

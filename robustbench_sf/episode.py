@@ -13,7 +13,6 @@ from typing import Sequence
 
 import numpy as np
 
-from robustbench_sf.data import hold_action
 from robustbench_sf.seeding import EpisodeStreams
 
 ACTION_DIM = 7
@@ -71,7 +70,7 @@ def run_episode(env, policy, streams: EpisodeStreams, perturbations: Sequence = 
     policy.reset()
     images = deque([obs["image"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
     states = deque([obs["state"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
-    history = deque([hold_action(obs["state"])] * policy.history_steps, maxlen=policy.history_steps)
+    history = deque([policy.pad_action(obs["state"])] * policy.history_steps, maxlen=policy.history_steps)
     rng = streams.policy()
     frames = [obs["image"]] if record else None
     chunk, k, success, failure, infer = None, 0, False, None, []

@@ -103,6 +103,17 @@ def is_ablation(policy: str) -> bool:
     return bool(getattr(_policy_class(policy), "ablation", False))
 
 
+def row_label(policy: str) -> str:
+    """The policy's name as a table row: controls (class attribute ``control``, e.g. the blind
+    policy) and privileged checks (``privileged``, e.g. the expert) say what they are."""
+    cls = _policy_class(policy)
+    if getattr(cls, "control", False):
+        return f"{policy} (control)"
+    if getattr(cls, "privileged", False):
+        return f"{policy} (privileged)"
+    return policy
+
+
 def traits(policy: str) -> dict:
     """What a policy's class says about itself for the ablation table (backbone, semantic, spatial)."""
     fn = getattr(_policy_class(policy), "traits", None)
@@ -146,7 +157,7 @@ def to_markdown(table: dict, ci: bool = False) -> str:
     head = "| Method | Steps | " + "".join(f"{e} | " for e in extra) + " | ".join(table["columns"]) + " |"
     lines = [head, "|" + "---|" * (len(table["columns"]) + len(extra) + 2)]
     for policy, steps, cells in table["rows"]:
-        lines.append(f"| {policy} | {steps} | " + "".join(f"{t} | " for t in _trait_cells(table, policy))
+        lines.append(f"| {row_label(policy)} | {steps} | " + "".join(f"{t} | " for t in _trait_cells(table, policy))
                      + " | ".join(c.text(ci) for c in cells) + " |")
     if any(not c.complete for _, _, cells in table["rows"] for c in cells):
         lines.append("\n\\* incomplete: fewer episodes than the other cells")
@@ -176,7 +187,7 @@ def to_latex(table: dict) -> str:
                 s = f"\\underline{{{s}}}"
             parts.append(s)
         marks = [{"yes": "\\checkmark", "-": "--"}.get(t, t.replace("_", "-")) for t in _trait_cells(table, policy)]
-        out.append(f"{policy.replace('_', '-')} & {steps} & " + "".join(f"{m} & " for m in marks)
+        out.append(f"{row_label(policy).replace('_', '-')} & {steps} & " + "".join(f"{m} & " for m in marks)
                    + " & ".join(parts) + " \\\\")
     out += ["\\bottomrule", "\\end{tabular}"]
     return "\n".join(out)
@@ -196,7 +207,7 @@ def improvement_markdown(table: dict, a: str, b: str) -> str:
 def to_csv(table: dict) -> str:
     rows = ["method,steps," + ",".join(f"{c},{c} lo,{c} hi,{c} n" for c in table["columns"])]
     for policy, steps, cells in table["rows"]:
-        rows.append(f"{policy},{steps}," + ",".join(f"{c.rate:.4f},{c.lo:.4f},{c.hi:.4f},{c.n}" for c in cells))
+        rows.append(f"{row_label(policy)},{steps}," + ",".join(f"{c.rate:.4f},{c.lo:.4f},{c.hi:.4f},{c.n}" for c in cells))
     return "\n".join(rows)
 
 

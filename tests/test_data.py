@@ -33,7 +33,7 @@ def test_windows_pad_at_episode_edges(tmp_path):
     w = ds.window(5)  # first step of episode 1
     assert w["images"].shape == (3, 16, 16, 3) and w["history"].shape == (2, 7) and w["future"].shape == (4, 7)
     np.testing.assert_array_equal(w["images"], np.repeat(eps[1].images[:1], 3, axis=0))
-    np.testing.assert_array_equal(w["history"], np.stack([hold_action(eps[1].states[0])] * 2))
+    np.testing.assert_array_equal(w["history"], np.stack([hold_action(eps[1].states[0], ds.action_center)] * 2))
     np.testing.assert_array_equal(w["future"], eps[1].actions[:4])
     w = ds.window(8)  # last step of episode 1: future padded with its last action
     np.testing.assert_array_equal(w["future"], np.repeat(eps[1].actions[3:4], 4, axis=0))
@@ -58,3 +58,32 @@ def test_generated_demos_are_successful_expert_episodes(tmp_path):
     # the recorded lift: the cube ends well above where it started
     first, last = ds.episode(0).object_poses[0], ds.episode(0).object_poses[-1]
     assert last[2] - first[2] > 0.04
+
+
+def test_history_padding_stays_inside_the_training_distribution(tmp_path):
+    """Demo actions with a constant rotation (0) and a constant closed gripper (+1), while the
+    measured eef rotation at episode start is not 0: the padded history must normalise like the
+    actions do (it normalised to about -254 and -4000 when padded with the measured rotation and an
+    open gripper, with the constant dims scaled by the 1e-3 minimum range)."""
+    from robustbench_sf.policies.nn.normalizer import MinMaxNormalizer
+
+    eps = [synthetic_episode(6, seed=s) for s in range(3)]
+    for ep in eps:
+        ep.actions[:, 3:6] = 0.0
+        ep.actions[:, 6] = 1.0
+        ep.states[:, 3:6] = np.array([0.12, -0.25, 0.3], np.float32)  # a tilted start (init_joints)
+    write_dataset(tmp_path / "d", eps, {"image_size": 16})
+    ds = DemoDataset(tmp_path / "d", n_obs_steps=1, history=4, horizon=2)
+    norm = MinMaxNormalizer.fit(ds.actions)
+    padded = norm.normalize(ds.window(6)["history"])  # first step of episode 1: all padding
+    assert np.all(np.abs(padded) <= 1.0 + 1e-6), padded
+    np.testing.assert_array_equal(padded[:, 3:], 0.0)  # constant dims map to 0, not to +-thousands
+
+
+def test_normalizer_maps_constant_dims_to_zero_and_back():
+    from robustbench_sf.policies.nn.normalizer import MinMaxNormalizer
+
+    data = np.array([[0.0, 1.0], [2.0, 1.0]], np.float32)
+    norm = MinMaxNormalizer.fit(data)
+    np.testing.assert_allclose(norm.normalize(np.array([[1.0, 5.0]])), [[0.0, 0.0]])
+    np.testing.assert_allclose(norm.unnormalize(np.array([[1.0, 3.0]])), [[2.0, 1.0]])

@@ -8,17 +8,52 @@ import torch
 from torch import nn
 
 
-class StridedCNN(nn.Module):
-    """Small strided CNN (CPU default): 32-64-128-128 channels, stride 2, GroupNorm, global avg pool."""
+POOLS = ("spatial_softmax", "avg")
 
-    def __init__(self, out_dim: int = 128, widths=(32, 64, 128, 128)):
+
+class SpatialSoftmax(nn.Module):
+    """Feature map -> keypoints: (N, C, h, w) -> (N, 2K), the expected (x, y) in [-1, 1] of each of
+    K learned 1x1-conv maps under a softmax over positions (Levine et al. 2016; robomimic)."""
+
+    def __init__(self, channels: int, keypoints: int = 32):
+        super().__init__()
+        self.proj = nn.Conv2d(channels, keypoints, 1)
+        self.out_dim = 2 * keypoints
+
+    def forward(self, feats: torch.Tensor) -> torch.Tensor:
+        n, _, h, w = feats.shape
+        attn = torch.softmax(self.proj(feats).flatten(2), dim=-1)  # (N, K, h*w)
+        ys, xs = torch.meshgrid(torch.linspace(-1, 1, h, device=feats.device),
+                                torch.linspace(-1, 1, w, device=feats.device), indexing="ij")
+        grid = torch.stack([xs.flatten(), ys.flatten()], dim=-1)  # (h*w, 2)
+        return (attn @ grid).flatten(1)
+
+
+class Pool(nn.Module):
+    """(N, C, h, w) -> (N, out_dim): spatial-softmax keypoints or global average, then Linear."""
+
+    def __init__(self, channels: int, out_dim: int, pool: str = "spatial_softmax"):
+        super().__init__()
+        if pool not in POOLS:
+            raise ValueError(f"pool must be one of {POOLS}, got {pool!r}")
+        self.keypoints = SpatialSoftmax(channels) if pool == "spatial_softmax" else None
+        self.fc = nn.Linear(self.keypoints.out_dim if self.keypoints else channels, out_dim)
+
+    def forward(self, feats: torch.Tensor) -> torch.Tensor:
+        return self.fc(self.keypoints(feats) if self.keypoints is not None else feats.mean(dim=(2, 3)))
+
+
+class StridedCNN(nn.Module):
+    """Small strided CNN (CPU default): 32-64-128-128 channels, stride 2, GroupNorm, then ``pool``."""
+
+    def __init__(self, out_dim: int = 128, widths=(32, 64, 128, 128), pool: str = "spatial_softmax"):
         super().__init__()
         layers, c = [], 3
         for w in widths:
             layers += [nn.Conv2d(c, w, 3, stride=2, padding=1), nn.GroupNorm(8, w), nn.ReLU(inplace=True)]
             c = w
         self.body = nn.Sequential(*layers)
-        self.head = nn.Linear(c, out_dim)
+        self.head = Pool(c, out_dim, pool)
         self.out_dim = out_dim
 
     def feature_map(self, x: torch.Tensor) -> torch.Tensor:
@@ -26,7 +61,7 @@ class StridedCNN(nn.Module):
         return self.body(x)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.head(self.body(x).mean(dim=(2, 3)))
+        return self.head(self.body(x))
 
 
 class _BasicBlock(nn.Module):
@@ -49,7 +84,7 @@ class _BasicBlock(nn.Module):
 class ResNet18GN(nn.Module):
     """ResNet18 with GroupNorm in place of BatchNorm (Diffusion Policy's observer), plain torch."""
 
-    def __init__(self, out_dim: int = 512):
+    def __init__(self, out_dim: int = 512, pool: str = "spatial_softmax"):
         super().__init__()
         self.stem = nn.Sequential(nn.Conv2d(3, 64, 7, 2, 3, bias=False), nn.GroupNorm(4, 64), nn.ReLU(inplace=True),
                                   nn.MaxPool2d(3, 2, 1))
@@ -58,14 +93,14 @@ class ResNet18GN(nn.Module):
             blocks += [_BasicBlock(c, w, s), _BasicBlock(w, w, 1)]
             c = w
         self.layers = nn.Sequential(*blocks)
-        self.head = nn.Linear(512, out_dim)
+        self.head = Pool(512, out_dim, pool)
         self.out_dim = out_dim
 
     def feature_map(self, x):
         return self.layers(self.stem(x))
 
     def forward(self, x):
-        return self.head(self.feature_map(x).mean(dim=(2, 3)))
+        return self.head(self.feature_map(x))
 
 
 class PretrainedEncoder(nn.Module):
@@ -74,19 +109,19 @@ class PretrainedEncoder(nn.Module):
 
     backbone_name = "efficientnet_lite0"
 
-    def __init__(self, out_dim: int = 128, hidden: int = 128):
+    def __init__(self, out_dim: int = 128, hidden: int = 128, pool: str = "spatial_softmax"):
         super().__init__()
         from robustbench_sf.policies.slotflow.backbones import make_backbone
         self.backbone = make_backbone(self.backbone_name)
         self.head = nn.Sequential(nn.Conv2d(self.backbone.out_channels, hidden, 1), nn.GroupNorm(8, hidden),
                                   nn.ReLU(inplace=True))
-        self.fc = nn.Linear(hidden, out_dim)
+        self.fc = Pool(hidden, out_dim, pool)
         self.out_dim = out_dim
 
     def forward(self, x):
         with torch.no_grad():
             feats = self.backbone(x)
-        return self.fc(self.head(feats).mean(dim=(2, 3)))
+        return self.fc(self.head(feats))
 
 
 IMAGE_ENCODERS = {"cnn": StridedCNN, "resnet18": ResNet18GN, "efficientnet_lite0": PretrainedEncoder}
@@ -105,9 +140,9 @@ class ObsEncoder(nn.Module):
     concatenated and projected (the A2A/SlotFlow condition path)."""
 
     def __init__(self, n_obs_steps: int, encoder: str = "cnn", feat_dim: int = 128, state_dim: int = 7,
-                 cond_dim: int = 512):
+                 cond_dim: int = 512, pool: str = "spatial_softmax"):
         super().__init__()
-        self.image = IMAGE_ENCODERS[encoder](out_dim=feat_dim)
+        self.image = IMAGE_ENCODERS[encoder](out_dim=feat_dim, pool=pool)
         self.proj = nn.Sequential(nn.Linear(n_obs_steps * (feat_dim + state_dim), cond_dim), nn.Mish(),
                                   nn.Linear(cond_dim, cond_dim))
         self.cond_dim = cond_dim

@@ -92,7 +92,7 @@ class ObjectCentricCondition(nn.Module):
             raise ValueError(f"semantic must be one of {SEMANTIC_MODES}, got {c.semantic!r}")
         self.c = c
         d = c.cond_dim
-        self.image = IMAGE_ENCODERS[c.encoder](out_dim=c.feat_dim)
+        self.image = IMAGE_ENCODERS[c.encoder](out_dim=c.feat_dim, pool=c.pool)
         self.img_proj = _mlp(c.n_obs_steps * c.feat_dim, d)
         self.state_proj = _mlp(c.n_obs_steps * 7, d)
         if c.semantic == "slot":
