@@ -9,10 +9,10 @@ CONDITIONS = {c.name: c for c in [
               (("background", {}), ("lighting", {}), ("init_joints", {}))),
     Condition("pos", "target translated uniformly within +-0.15 m per table axis",
               (("translation", {"max_offset": 0.15}),)),
-    Condition("displace_5cm", "target moved 5 cm at step 40 (history full)",
+    Condition("displace_5cm", "target moved 5 cm before the first contact (history full)",
               (("displacement", {"distance": 0.05}),)),
-    Condition("displace_10cm", "target moved 10 cm at step 40 (history full)",
+    Condition("displace_10cm", "target moved 10 cm before the first contact (history full)",
               (("displacement", {"distance": 0.10}),)),
-    Condition("displace_15cm", "target moved 15 cm at step 40 (history full)",
+    Condition("displace_15cm", "target moved 15 cm before the first contact (history full)",
               (("displacement", {"distance": 0.15}),)),
 ]}

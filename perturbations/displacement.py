@@ -13,14 +13,15 @@ from robustbench_sf.registry import PERTURBATIONS
 @PERTURBATIONS.register("displacement")
 @dataclass(frozen=True)
 class Displacement(Perturbation):
-    """At control step ``trigger_step`` the target object jumps ``distance`` m in the table plane,
+    """At control step ``trigger_step`` (default: the task's ``displace_step``) the target object jumps ``distance`` m in the table plane,
     in a direction drawn uniformly (or ``direction`` rad if set), redrawn while the new place is
     outside the workspace or touches the robot; velocities zeroed. The runner's executed-action history is left as it is (stale)."""
 
     distance: float = 0.10
     """Jump length (m)."""
-    trigger_step: int = 40
-    """Control step at which the object moves (the paper: policy step 40, history full)."""
+    trigger_step: int | None = None
+    """Control step at which the object moves; None = the task's ``displace_step`` (history full,
+    before the first contact; the paper moves it at policy step 40)."""
     direction: float | None = None
     """Fixed direction (rad, world frame, 0 = +x) instead of a random one."""
     max_redraws: int = 1000
@@ -30,7 +31,8 @@ class Displacement(Perturbation):
     acts_mid_rollout = True
 
     def on_step(self, env, t, rng):
-        if t != self.trigger_step:
+        trigger = env.task.config.displace_step if self.trigger_step is None else self.trigger_step
+        if t != trigger:
             return {}
         start = env.body_pose(env.task.target_object)[:2]
         angles = []

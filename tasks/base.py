@@ -33,6 +33,10 @@ class TaskConfig:
     """Half-width (m) of the uniform jitter added per axis to the nominal placement at every reset."""
     workspace: tuple[float, float, float, float] = (-0.17, 0.17, -0.17, 0.17)
     """(x_min, x_max, y_min, y_max) in m: where perturbations may put the target object's centre."""
+    displace_step: int = 40
+    """Control step at which the mid-rollout displacement moves the target: after the history is
+    full, at a re-plan boundary (a multiple of 8), before the expert's first contact with the
+    target in any episode, so the jump always changes what the policy has to do."""
 
 
 class Expert(ABC):

@@ -31,6 +31,8 @@ class CloseBoxConfig(TaskConfig):
     train_jitter: float = 0.06
     workspace: tuple[float, float, float, float] = (0.0, 0.19, -0.17, 0.17)
     """Box centre range (m); nearer the robot the open lid would start against the gripper."""
+    displace_step: int = 16
+    """The expert first touches a robot-side lid at step 22 (``benchmarks/expert_conditions.py``)."""
     open_angle: float = 1.68
     """Initial lid angle (rad); ~96 deg, just past upright: pressing down on the box does not shut
     it, only a push on the lid's outer face from the hinge side does. Hinge friction holds the lid

@@ -29,6 +29,8 @@ class PushCubeConfig(TaskConfig):
     """Radius (m) of the marked disc."""
     success_radius: float = 0.03
     """Success when the cube centre is this close (m) to the target centre."""
+    displace_step: int = 32
+    """The expert first moves the cube at step 38 at the earliest."""
     min_start_distance: float = 0.09
     """Placements closer than this (m) to the target are invalid (the task would be solved already)."""
 

@@ -40,7 +40,8 @@ def test_wheel_runs_beside_a_users_own_tasks_and_policies(wheel, tmp_path):
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
     site = Path(subprocess.run([str(venv / "bin" / "python"), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
                                check=True, capture_output=True, text=True).stdout.strip())
-    (site / "deps.pth").write_text(sysconfig.get_path("purelib") + "\n")
+    deps = [p for p in sys.path if p.endswith("site-packages")] or [sysconfig.get_path("purelib")]
+    (site / "deps.pth").write_text("".join(p + "\n" for p in deps))
     subprocess.run([sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"), "install", "-q",
                     "--no-deps", "--no-index", str(wheel)], check=True, capture_output=True)
     user = tmp_path / "project"

@@ -86,6 +86,26 @@ def test_displacement_moves_target_once_at_trigger(envs, name):
     assert not ep.before_step(4)
 
 
+@pytest.mark.parametrize("name", TASK_NAMES)
+def test_displacement_fires_before_the_decisive_contact_so_the_expert_must_replan(envs, name):
+    """At the task's own trigger step the expert has not touched the target yet, and on the same
+    scenes the displaced episodes take the expert longer (it re-plans): a jump after the decisive
+    contact (close_box's lid at step 40 used to be) would change nothing."""
+    from robustbench_sf.demos import expert_episode
+
+    env = envs[name]
+    cond = get_condition("displace_10cm")
+    steps = []
+    for i in range(3):
+        plain = expert_episode(env, EpisodeStreams(42, name, "displace_10cm", i))
+        moved = expert_episode(env, EpisodeStreams(42, name, "displace_10cm", i), cond.build())
+        assert plain.success and moved.success
+        assert moved.params["displacement"]["steps"][0]["step"] == env.task.config.displace_step
+        assert moved.steps != plain.steps, i  # the jump changed the episode
+        steps.append((plain.steps, moved.steps))
+    assert sum(m for _, m in steps) > sum(p for p, _ in steps) + 10, steps
+
+
 def test_same_key_same_scene_bit_for_bit_other_index_other_draw(envs):
     env = envs["close_box"]
     perts = get_condition("level3").build() + [Translation()]
