@@ -36,7 +36,7 @@ def main() -> None:
     env = make_task(args.task, image_size=84).make_env()
     with tempfile.TemporaryDirectory() as tmp:
         spec = RunSpec(args.task, ("level0",), ("expert",), (42,), args.episodes, "quick", results=tmp)
-        run_job(spec, Job("expert", None, "none", "level0", 42, 0))  # warm-up: builds the runner's env
+        run_job(spec, Job("expert", None, "none", "level0", "bench", 42, 0))  # warm-up: builds the runner's env
         bare_rates, runner_rates = [], []
         for r in range(args.repeats):
             t0 = time.perf_counter()
@@ -44,7 +44,7 @@ def main() -> None:
             bare_rates.append(steps / (time.perf_counter() - t0))
             t0 = time.perf_counter()
             for i in range(args.episodes):
-                run_job(spec, Job("expert", None, f"r{r}", "level0", 42, i))
+                run_job(spec, Job("expert", None, f"r{r}", "level0", "bench", 42, i))
             runner_rates.append(steps / (time.perf_counter() - t0))
     b, h = statistics.median(bare_rates), statistics.median(runner_rates)
     print(f"{args.task}, 84 px, expert, {args.episodes} episodes x {args.repeats} repeats (median)")

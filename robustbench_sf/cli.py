@@ -11,7 +11,7 @@ from rich.console import Console
 from rich.table import Table
 
 import robustbench_sf  # noqa: F401  (MUJOCO_GL=egl before anything imports mujoco)
-from robustbench_sf.cli_args import parse_config_overrides, parse_seeds, resolve_condition_name
+from robustbench_sf.cli_args import parse_config_overrides, parse_pairs, parse_seeds, resolve_condition_name
 from robustbench_sf.errors import SfbenchError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
@@ -257,13 +257,18 @@ def table(
     episodes: Optional[int] = typer.Option(None, help="Expected episodes per cell (marks incomplete ones)."),
     results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
     out: Optional[Path] = typer.Option(None, help="Also write the table to this file."),
+    conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),
+    checkpoint: List[str] = typer.Option([], "--checkpoint", help="POLICY=ID: table this checkpoint id of a "
+                                         "policy (repeatable) [default: the one with the newest records]."),
 ) -> None:
-    """The paper's tables from the stored episode records."""
-    from robustbench_sf.store import ResultsStore
+    """The paper's tables from the stored episode records (one checkpoint per policy and the current
+    definition of each condition: older records are left out, and the footer says so)."""
+    from robustbench_sf.conditions import read_current
     from robustbench_sf.tables import (build_table, latency_markdown, latency_table, paired_comparison, to_csv,
                                        to_latex, to_markdown)
 
-    frame = ResultsStore(results).read()
+    named = dict(parse_pairs(checkpoint, "--checkpoint"))
+    frame, chosen = read_current(results, conditions_file, named)
     if kind == "latency":
         text = latency_markdown(latency_table(frame, task))
         console.print(text, highlight=False, markup=False, soft_wrap=True)
@@ -284,6 +289,10 @@ def table(
         body, sep, footnote = text.partition("\n\n")  # the row goes above an "incomplete" footnote
         text = body + "\n" + improvement_markdown(tab, *pair) + sep + footnote
     console.print(text, highlight=False, markup=False, soft_wrap=True)
+    ckpts = ", ".join(f"{p}={c}" for (t, p), c in sorted(chosen["checkpoints"].items()) if t == task)
+    console.print(f"checkpoints: {ckpts}" + (f"; {chosen['dropped']} records of other checkpoints or older "
+                                             f"condition definitions left out" if chosen["dropped"] else ""),
+                  markup=False, style="dim")
     if per_seed:
         for pol, _, cells in tab["rows"]:
             console.print(f"{pol}: " + "  ".join(
@@ -368,13 +377,13 @@ def plot(
     kind: str = typer.Option("success", help="success (bars per condition) or recovery (success vs displacement)."),
 ) -> None:
     """Grouped bars: success per condition per policy, with Wilson intervals; or the recovery curve."""
+    from robustbench_sf.conditions import read_current
     from robustbench_sf.plots import plot_recovery, plot_success
-    from robustbench_sf.store import ResultsStore
 
     plots = {"success": plot_success, "recovery": plot_recovery}
     if kind not in plots:
         raise SfbenchError(f"unknown --kind '{kind}'; valid: {', '.join(plots)}")
-    frame = ResultsStore(results).read(task=task)
+    frame, _ = read_current(results, task=task)
     if frame.empty:
         raise SfbenchError(f"no records for task '{task}' in {results}")
     console.print(f"plot: [bold]{plots[kind](frame, task, out)}[/bold]")

@@ -39,3 +39,14 @@ def parse_seeds(text: str) -> list[int]:
         return [int(s) for s in text.split(",") if s.strip()]
     except ValueError:
         raise SfbenchError(f"--seeds must be comma-separated integers, got {text!r}") from None
+
+
+def parse_pairs(items: List[str], option: str) -> list[tuple[str, str]]:
+    """["A=x", "B=y"] -> [("A", "x"), ("B", "y")]; one-line error for anything else."""
+    out = []
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip() or not value.strip():
+            raise SfbenchError(f"{option} takes NAME=VALUE, got {item!r}")
+        out.append((key.strip(), value.strip()))
+    return out

@@ -9,6 +9,9 @@ Condition); users add their own from a TOML file:
 """
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import json
 import tomllib
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
@@ -38,6 +41,17 @@ class Condition:
     def summary(self) -> str:
         parts = [f"{n}({', '.join(f'{k}={v}' for k, v in p.items())})" if p else n for n, p in self.perturbations]
         return " + ".join(parts) or "(nothing)"
+
+
+def definition_id(condition: Condition, task: str) -> str:
+    """12-hex id of what an episode under ``condition`` on ``task`` does: the perturbations with their
+    parameters and the task's scene config (image size aside: that belongs to the checkpoint).
+    Records are keyed by it, so editing a condition or a task never reuses old episodes."""
+    from robustbench_sf.registry import TASKS
+
+    scene = {k: v for k, v in dataclasses.asdict(TASKS.get(task)().config).items() if k != "image_size"}
+    doc = {"perturbations": [[n, p] for n, p in condition.perturbations], "task": task, "scene": scene}
+    return hashlib.blake2b(json.dumps(doc, sort_keys=True, default=str).encode(), digest_size=6).hexdigest()
 
 
 def builtin_conditions() -> dict[str, Condition]:
@@ -83,3 +97,21 @@ def get_condition(name: str, extra_file: str | Path | None = None) -> Condition:
     if name not in table:
         raise SfbenchError(f"unknown condition '{name}'; valid: {', '.join(table)}")
     return table[name]
+
+
+def current_definitions(frame, extra_file: str | Path | None = None) -> dict[tuple[str, str], str]:
+    """(task, condition) -> the definition id the condition has today, for every pair in records
+    ``frame`` whose condition is still defined (built in or in ``extra_file``)."""
+    table = all_conditions(extra_file)
+    pairs = frame[["task", "condition"]].drop_duplicates().itertuples(index=False) if len(frame) else []
+    return {(t, c): definition_id(table[c], t) for t, c in pairs if c in table}
+
+
+def read_current(results: str | Path, extra_file: str | Path | None = None, checkpoints: dict | None = None,
+                 **filters):
+    """The results store's records with one condition definition and one checkpoint per cell
+    (``store.select_current``), and what was chosen."""
+    from robustbench_sf.store import ResultsStore, select_current
+
+    frame = ResultsStore(results).read(**filters)
+    return select_current(frame, current_definitions(frame, extra_file), checkpoints)

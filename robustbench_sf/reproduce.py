@@ -6,10 +6,9 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from robustbench_sf.conditions import builtin_conditions
+from robustbench_sf.conditions import builtin_conditions, read_current
 from robustbench_sf.profiles import get_profile
 from robustbench_sf.runner import RunSpec, run
-from robustbench_sf.store import ResultsStore
 from robustbench_sf.tables import build_table, to_latex, to_markdown
 from robustbench_sf.training import default_checkpoint, default_demo_dir, train_policy, trainable_policies
 
@@ -35,7 +34,7 @@ def reproduce(task: str, profile: str = "quick", policies: Sequence[str] | None 
     summary = run(spec, workers=workers, progress=progress)
     timings["evaluate"] = time.perf_counter() - t
     log(f"{summary['ran']} episodes run, {summary['skipped']} already in {results}")
-    frame = ResultsStore(results).read(task=task, policy=list(policies))
+    frame, _ = read_current(results, task=task, policy=list(policies))
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []

@@ -39,17 +39,19 @@ class Job:
     checkpoint_path: str | None
     checkpoint_id: str
     condition: str
+    definition: str
     seed: int
     episode: int
 
     def key(self, task: str) -> EpisodeKey:
-        return EpisodeKey(task, self.condition, self.policy, self.checkpoint_id, self.seed, self.episode)
+        return EpisodeKey(task, self.condition, self.definition, self.policy, self.checkpoint_id, self.seed,
+                          self.episode)
 
 
 def plan(spec: RunSpec) -> list[Job]:
     """Every job of the run, validated up front (unknown names, missing checkpoints: one error)."""
     from robustbench_sf.checkpoint import file_hash
-    from robustbench_sf.conditions import get_condition
+    from robustbench_sf.conditions import definition_id, get_condition
     from robustbench_sf.registry import TASKS
 
     TASKS.get(spec.task)
@@ -58,15 +60,15 @@ def plan(spec: RunSpec) -> list[Job]:
     if not spec.policies:
         raise SfbenchError(f"no trained policy found for {spec.task}; train one with: "
                            f"sfbench train --task {spec.task} --policy a2a --profile {spec.profile}")
-    for c in spec.conditions:
-        get_condition(c, spec.conditions_file)
+    defs = {c: definition_id(get_condition(c, spec.conditions_file), spec.task) for c in spec.conditions}
     jobs = []
     for name in spec.policies:
         path = checkpoint_path(name, spec.task, spec.profile, spec.checkpoints.get(name))
         ckpt = file_hash(path) if path else "none"
         for cond in spec.conditions:
             for seed in spec.seeds:
-                jobs += [Job(name, str(path) if path else None, ckpt, cond, seed, i) for i in range(spec.episodes)]
+                jobs += [Job(name, str(path) if path else None, ckpt, cond, defs[cond], seed, i)
+                         for i in range(spec.episodes)]
     return jobs
 
 

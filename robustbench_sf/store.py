@@ -1,6 +1,8 @@
 """The results store: one parquet file per finished episode, written atomically.
 
-Layout: ``<root>/<task>/<condition>/<policy>/<checkpoint>/seed<seed>/ep<index>.parquet``. A file
+Layout: ``<root>/<task>/<condition>/<definition>/<policy>/<checkpoint>/seed<seed>/ep<index>.parquet``
+(``definition``: the id of what the condition and the task config do, ``conditions.definition_id``;
+``checkpoint``: the checkpoint file's content hash). A file
 exists only once its episode finished (temp file + rename), so a run killed at any moment, even by
 SIGKILL, resumes by skipping the files that exist: nothing finished is lost or duplicated.
 """
@@ -18,8 +20,8 @@ import pyarrow.parquet as pq
 
 from robustbench_sf.errors import SfbenchError
 
-RECORD_FORMAT = "sfbench-episode-1"
-KEY = ("task", "condition", "policy", "checkpoint", "seed", "episode")
+RECORD_FORMAT = "sfbench-episode-2"
+KEY = ("task", "condition", "definition", "policy", "checkpoint", "seed", "episode")
 COLUMNS = KEY + ("success", "success_end", "steps", "wall_s", "infer_ms_mean", "infer_ms_p90", "failure",
                  "params", "versions", "format")
 
@@ -28,6 +30,7 @@ COLUMNS = KEY + ("success", "success_end", "steps", "wall_s", "infer_ms_mean", "
 class EpisodeKey:
     task: str
     condition: str
+    definition: str
     policy: str
     checkpoint: str
     seed: int
@@ -39,7 +42,7 @@ class ResultsStore:
         self.root = Path(root)
 
     def path(self, key: EpisodeKey) -> Path:
-        return (self.root / key.task / key.condition / key.policy.replace(":", "_") / key.checkpoint
+        return (self.root / key.task / key.condition / key.definition / key.policy.replace(":", "_") / key.checkpoint
                 / f"seed{key.seed}" / f"ep{key.episode:05d}.parquet")
 
     def has(self, key: EpisodeKey) -> bool:
@@ -64,7 +67,7 @@ class ResultsStore:
     def read(self, **filters) -> pd.DataFrame:
         """Every record (optionally filtered by key fields) as a DataFrame, one row per episode.
         A corrupt or foreign file is a one-line error naming it; other files are not touched."""
-        rows = []
+        rows, written = [], []
         for path in self.files():
             try:
                 table = pq.read_table(path)
@@ -73,8 +76,34 @@ class ResultsStore:
             if "format" not in table.column_names or table.column("format")[0].as_py() != RECORD_FORMAT:
                 raise SfbenchError(f"{path} is not an sfbench episode record (foreign file in the results store)")
             rows.extend(table.to_pylist())
+            written.append(path.stat().st_mtime)
         frame = pd.DataFrame(rows, columns=list(COLUMNS))
+        frame["written"] = written  # file mtime (s): which checkpoint / definition is the newest
         for k, v in filters.items():
             if v is not None:
                 frame = frame[frame[k].isin(v if isinstance(v, (list, tuple, set)) else [v])]
         return frame.reset_index(drop=True)
+
+
+def select_current(frame: pd.DataFrame, definitions: dict[tuple[str, str], str] | None = None,
+                   checkpoints: dict[str, str] | None = None) -> tuple[pd.DataFrame, dict]:
+    """One condition definition per (task, condition) and one checkpoint per (task, policy), so a
+    cell never pools episodes of an edited condition or of a retrained policy.
+
+    ``definitions``: (task, condition) -> the definition id to keep (the current one); a condition
+    not in it keeps its newest definition. ``checkpoints``: policy -> checkpoint id to keep; other
+    policies keep the checkpoint with the newest record. Returns the kept rows and what was chosen:
+    {"definitions": {(task, condition): id}, "checkpoints": {(task, policy): id}, "dropped": n}."""
+    if frame.empty:
+        return frame, {"definitions": {}, "checkpoints": {}, "dropped": 0}
+    definitions, checkpoints = definitions or {}, checkpoints or {}
+    chosen_defs, chosen_ckpts = {}, {}
+    for (task, cond), g in frame.groupby(["task", "condition"]):
+        want = definitions.get((task, cond))
+        chosen_defs[task, cond] = want if want is not None else g.groupby("definition")["written"].max().idxmax()
+    for (task, pol), g in frame.groupby(["task", "policy"]):
+        chosen_ckpts[task, pol] = checkpoints.get(pol) or g.groupby("checkpoint")["written"].max().idxmax()
+    keep = frame.apply(lambda r: r["definition"] == chosen_defs[r["task"], r["condition"]]
+                       and r["checkpoint"] == chosen_ckpts[r["task"], r["policy"]], axis=1)
+    out = frame[keep].reset_index(drop=True)
+    return out, {"definitions": chosen_defs, "checkpoints": chosen_ckpts, "dropped": int(len(frame) - len(out))}

@@ -13,7 +13,7 @@ from robustbench_sf.runner import RunSpec, run
 from robustbench_sf.store import ResultsStore
 from robustbench_sf.tables import build_table, paired_comparison, to_latex, to_markdown
 
-DETERMINISTIC = ["task", "condition", "policy", "checkpoint", "seed", "episode", "success", "success_end", "steps",
+DETERMINISTIC = ["task", "condition", "definition", "policy", "checkpoint", "seed", "episode", "success", "success_end", "steps",
                  "failure", "params"]
 
 
@@ -76,7 +76,7 @@ def fake_records(tmp_path):
         for cond, rate in rates.items():
             for seed in (42, 43):
                 for i in range(4):
-                    store.write(EpisodeKey("close_box", cond, policy, "h", seed, i),
+                    store.write(EpisodeKey("close_box", cond, "d", policy, "h", seed, i),
                                 {"success": i < 4 * rate, "success_end": i < 4 * rate, "steps": 10, "wall_s": 1.0})
     return store
 
@@ -103,7 +103,7 @@ def test_latency_table_from_records(tmp_path):
     store = ResultsStore(tmp_path)
     for pol, ms in (("a2a", 2.0), ("ddpm_dit", 30.0)):
         for i in range(3):
-            store.write(EpisodeKey("close_box", "level0", pol, "h", 42, i),
+            store.write(EpisodeKey("close_box", "level0", "d", pol, "h", 42, i),
                         {"success": True, "infer_ms_mean": ms + i, "infer_ms_p90": ms + 2 * i})
     rows = {r[0]: r for r in latency_table(store.read(), "close_box")["rows"]}
     assert rows["a2a"][2] == pytest.approx(3.0) and rows["ddpm_dit"][4] == pytest.approx(31.0 / 3.0)
@@ -130,3 +130,39 @@ def test_ray_backend_gives_the_local_records(tmp_path):
     pd.testing.assert_frame_equal(frame(tmp_path / "local"), frame(tmp_path / "ray"))
     again = run(spec(tmp_path / "ray", **quick), workers=2, progress=False, backend="ray")
     assert again["ran"] == 0 and again["skipped"] == 4
+
+
+def test_editing_a_condition_runs_new_episodes_instead_of_reusing_old_ones(tmp_path):
+    toml = tmp_path / "c.toml"
+    toml.write_text('[conditions.nudge]\nperturbations = [{name = "translation", max_offset = 0.03}]\n')
+    s = spec(tmp_path / "runs", conditions=("nudge",), policies=("expert",), episodes=1, seeds=(42,),
+             conditions_file=str(toml))
+    assert run(s, progress=False)["ran"] == 1
+    assert run(s, progress=False)["skipped"] == 1
+    toml.write_text('[conditions.nudge]\nperturbations = [{name = "translation", max_offset = 0.06}]\n')
+    out = run(s, progress=False)
+    assert out["ran"] == 1 and out["skipped"] == 0  # a new definition: the old record does not count
+    from robustbench_sf.conditions import read_current
+    frame, chosen = read_current(tmp_path / "runs", toml)
+    assert len(frame) == 1 and chosen["dropped"] == 1
+
+
+def test_a_table_uses_one_checkpoint_per_policy_and_counts_n_honestly(tmp_path):
+    import os
+    from robustbench_sf.store import EpisodeKey, select_current
+    store = ResultsStore(tmp_path)
+    for ckpt, age, ok in (("old", 1000, True), ("new", 10, False)):
+        for pol in ("a2a", "fm_dit"):
+            for i in range(10):
+                path = store.write(EpisodeKey("close_box", "level0", "d", pol, ckpt, 42, i),
+                                   {"success": ok if pol == "a2a" else not ok, "steps": 5})
+                os.utime(path, (os.path.getmtime(path) - age,) * 2)
+    frame, chosen = select_current(store.read())
+    assert chosen["checkpoints"][("close_box", "a2a")] == "new" and chosen["dropped"] == 20
+    tab = build_table(frame, "close_box")
+    rows = {p: cells for p, _, cells in tab["rows"]}
+    assert rows["a2a"][0].n == 10 and rows["a2a"][0].rate == 0.0  # not 20 pooled episodes at 50 %
+    (cmp,) = paired_comparison(frame, "close_box", "a2a", "fm_dit")  # unique keys: no crash
+    assert cmp["pairs"] == 10 and cmp["only_b"] == 10
+    named, _ = select_current(store.read(), checkpoints={"a2a": "old"})
+    assert set(named[named["policy"] == "a2a"]["checkpoint"]) == {"old"}
