@@ -213,6 +213,7 @@ def run(
     profile: str = typer.Option("quick", help="Profile of the default checkpoints and --train-missing."),
     train_missing: bool = typer.Option(False, help="Train policies that have no checkpoint yet."),
     fail_fast: bool = typer.Option(False, help="Stop at the first failed episode with a fault."),
+    allow_partial: bool = typer.Option(False, help="Evaluate half-trained checkpoints (refused by default)."),
     conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),
 ) -> None:
     """Evaluate policies on a task under conditions; resumes, skipping episodes already stored."""
@@ -235,7 +236,7 @@ def run(
                 train_policy(name, task, profile)
     spec = RunSpec(task, tuple(conds), tuple(policies), tuple(parse_seeds(seeds)), episodes, profile,
                    {policies[0]: str(checkpoint)} if checkpoint else {}, str(results), record,
-                   str(conditions_file) if conditions_file else None, fail_fast)
+                   str(conditions_file) if conditions_file else None, fail_fast, allow_partial)
     out = run_spec(spec, workers=workers, backend=backend, address=address)
     console.print(f"{out['ran']} episodes run, {out['skipped']} already in {results}, {out['failures']} faults")
     for (pol, cond), rate in sorted(out["success"].items()):

@@ -31,6 +31,8 @@ class RunSpec:
     """Rollout videos per (policy, condition): the first ``record`` episodes of the first seed."""
     conditions_file: str | None = None
     fail_fast: bool = False
+    allow_partial: bool = False
+    """Evaluate half-trained checkpoints (refused by default)."""
 
 
 @dataclass(frozen=True)
@@ -63,7 +65,7 @@ def plan(spec: RunSpec) -> list[Job]:
     defs = {c: definition_id(get_condition(c, spec.conditions_file), spec.task) for c in spec.conditions}
     jobs = []
     for name in spec.policies:
-        path = checkpoint_path(name, spec.task, spec.profile, spec.checkpoints.get(name))
+        path = checkpoint_path(name, spec.task, spec.profile, spec.checkpoints.get(name), spec.allow_partial)
         ckpt = file_hash(path) if path else "none"
         for cond in spec.conditions:
             for seed in spec.seeds:
@@ -72,7 +74,8 @@ def plan(spec: RunSpec) -> list[Job]:
     return jobs
 
 
-def checkpoint_path(name: str, task: str, profile: str, checkpoint: str | Path | None = None) -> Path | None:
+def checkpoint_path(name: str, task: str, profile: str, checkpoint: str | Path | None = None,
+                    allow_partial: bool = False) -> Path | None:
     """The checkpoint a policy is evaluated from (None for policies that need none)."""
     from robustbench_sf.registry import POLICIES
     from robustbench_sf.training import default_checkpoint
@@ -88,7 +91,22 @@ def checkpoint_path(name: str, task: str, profile: str, checkpoint: str | Path |
     if not path.exists():
         raise SfbenchError(f"no checkpoint for '{name}' on {task} ({path}); train it with: "
                            f"sfbench train --task {task} --policy {name} --profile {profile}")
+    check_trained_for(path, name, task, profile, allow_partial)
     return path
+
+
+def check_trained_for(path: Path, name: str, task: str, profile: str, allow_partial: bool = False) -> None:
+    """One-line refusal for a checkpoint trained on another task, or left half-trained by a killed
+    ``sfbench train`` (unless ``allow_partial``)."""
+    from robustbench_sf.checkpoint import read_meta
+
+    train = read_meta(path).get("train", {})
+    if train.get("task") not in (None, task):
+        raise SfbenchError(f"{path} was trained on {train['task']}, not {task}")
+    done, planned = train.get("epochs"), train.get("epochs_planned")
+    if not allow_partial and done is not None and planned is not None and done < planned:
+        raise SfbenchError(f"{path} is half-trained ({done}/{planned} epochs); finish it with: sfbench train "
+                           f"--task {task} --policy {name} --profile {profile} (or pass --allow-partial)")
 
 
 _CACHE: dict = {}

@@ -8,8 +8,10 @@ resumes at its last finished epoch and ends exactly where an uninterrupted one w
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
+import sys
 import time
 from contextlib import nullcontext
 from dataclasses import dataclass
@@ -84,6 +86,20 @@ def trainable_policies(ablations: bool = True) -> list[str]:
             if hasattr(cls, "build_model") and (ablations or not getattr(cls, "ablation", False))]
 
 
+def _config_json(cls, overrides: dict) -> dict:
+    """The config a policy class would be built with, as the JSON a checkpoint header stores."""
+    base = dataclasses.replace(cls.config_cls(), **cls.pinned_config)
+    return json.loads(json.dumps(dataclasses.asdict(dataclasses.replace(base, **overrides))))
+
+
+def _stored_config(path: Path) -> dict | None:
+    from robustbench_sf.checkpoint import read_meta
+    try:
+        return read_meta(path).get("config")
+    except SfbenchError:
+        return None
+
+
 def load_state(path: Path, model, ema: EMA, opt) -> dict:
     tensors = load_file(str(path))
     with safe_open(str(path), framework="pt") as f:
@@ -122,9 +138,15 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
     out = Path(out) if out else default_checkpoint(task, policy_name, profile)
     state_path = out.with_name(out.stem + ".train.safetensors")
     log_path = out.with_name(out.stem + ".log.jsonl")
-    if resume and out.exists() and finished_epochs(state_path) >= epochs:
-        return out  # nothing left to train: do not even load the dataset
     overrides = {**prof.policy_overrides(cls), **config_overrides}
+    if out.exists() and _stored_config(out) not in (None, _config_json(cls, overrides)):
+        if log_path.exists():  # a changed config (--set, profile, variant) trains a new checkpoint
+            log_path.unlink()
+        state_path.unlink(missing_ok=True)
+        resume = True
+        print(f"{out}: its config differs from the one asked for; training a new checkpoint", file=sys.stderr)
+    elif resume and out.exists() and finished_epochs(state_path) >= epochs:
+        return out  # nothing left to train: do not even load the dataset
     torch.manual_seed(recipe.seed)
     policy = cls(device=device, **overrides)
     c = policy.config

@@ -69,3 +69,26 @@ def test_sigkilled_training_resumes_to_the_uninterrupted_result(demo_dir, tmp_pa
     for k in a:
         assert (a[k] == b[k]).all(), k
     assert log.read_text().count("\n") == epochs
+
+
+def test_checkpoints_of_another_task_or_half_trained_are_refused_and_a_changed_config_retrains(demo_dir, tmp_path):
+    from robustbench_sf.errors import SfbenchError
+    from robustbench_sf.runner import checkpoint_path
+    out = tmp_path / "a.safetensors"
+    train_policy("a2a", "pick_cube", "test", epochs=1, out=out, data=demo_dir, progress=False)
+    assert checkpoint_path("a2a", "pick_cube", "test", out) == out
+    with pytest.raises(SfbenchError, match="trained on pick_cube, not close_box"):
+        checkpoint_path("a2a", "close_box", "test", out)
+    half = tmp_path / "half.safetensors"
+    train_policy("a2a", "pick_cube", "test", epochs=1, out=half, data=demo_dir, progress=False)
+    meta = read_meta(half)
+    meta["train"]["epochs_planned"] = 4  # what a killed 4-epoch run leaves behind after epoch 1
+    from safetensors.torch import save_file
+    save_file(load_file(str(half)), str(half), metadata={"sfbench": json.dumps(meta)})
+    with pytest.raises(SfbenchError, match=r"half-trained \(1/4 epochs\)"):
+        checkpoint_path("a2a", "pick_cube", "test", half)
+    assert checkpoint_path("a2a", "pick_cube", "test", half, allow_partial=True) == half
+    before = read_meta(out)["config"]
+    train_policy("a2a", "pick_cube", "test", epochs=1, out=out, data=demo_dir, progress=False, flow_steps=3)
+    after = read_meta(out)["config"]
+    assert before["flow_steps"] == 6 and after["flow_steps"] == 3  # not the old checkpoint unchanged
