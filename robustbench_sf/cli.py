@@ -312,6 +312,40 @@ def table(
         out.write_text(text + "\n")
 
 
+@app.command()
+@user_errors
+def probe(
+    task: str = typer.Option("close_box", help="Task name."),
+    policy: str = typer.Option("a2a", help="A trained policy (see `sfbench list`)."),
+    profile: str = typer.Option("quick", help="Profile of the default checkpoint."),
+    checkpoint: Optional[Path] = typer.Option(None, help="Checkpoint [default: the profile's for the task]."),
+    frames: int = typer.Option(64, help="Held-out frames to probe on."),
+    episodes: int = typer.Option(4, help="Fresh expert episodes the frames come from."),
+    out: Optional[Path] = typer.Option(None, help="Also write the table (Markdown) to this file."),
+) -> None:
+    """Does the policy look? Its action change when the image is greyed, the history shuffled or
+    zeroed, the state zeroed (and, for SlotFlow, the anchor shifted or the slot swapped), on held-out
+    frames, beside its own sampling noise."""
+    from robustbench_sf.checkpoint import load_policy
+    from robustbench_sf.probe import held_out_windows, to_markdown
+    from robustbench_sf.probe import probe as run_probe
+    from robustbench_sf.runner import checkpoint_path
+
+    if frames <= 0 or episodes <= 0:
+        raise SfbenchError(f"--frames and --episodes must be positive, got {frames} and {episodes}")
+    path = checkpoint_path(policy, task, profile, checkpoint)
+    if path is None:
+        raise SfbenchError(f"policy '{policy}' has no trained model to probe")
+    pol = load_policy(path, expect=policy)
+    windows = held_out_windows(pol, task, episodes, frames, image_size=pol.train_meta.get("image_size"))
+    text = to_markdown(run_probe(pol, windows), f"probe: {policy} on {task} ({path}, {len(windows['images'])} "
+                                                   f"held-out frames)")
+    console.print(text, highlight=False, markup=False, soft_wrap=True)
+    if out:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text + "\n")
+
+
 @app.command("cfm-eval")
 @user_errors
 def cfm_eval_cmd(

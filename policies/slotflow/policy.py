@@ -150,8 +150,13 @@ class SlotFlowModel(A2AModel):
         out: CFMOutput = self.cfm.encode(images[:, -1], crop=self.c.crop)
         return {k: getattr(out, k) for k in CACHE_FIELDS}
 
+    feature_edit = None
+    """Optional hook {slot, centroid, pooled} -> edited dict (``sfbench probe``); None in use."""
+
     def start_and_cond(self, batch, generator=None):
         feats = batch.get("cfm") or self.cfm_features(batch["images"])
+        if self.feature_edit is not None:
+            feats = self.feature_edit(dict(feats))
         return self.start_point(batch, generator), self.cond(batch["images"], batch["states"], feats)
 
     def loss(self, batch):
@@ -179,6 +184,18 @@ class SlotFlowPolicy(A2APolicy):
 
     def build_model(self):
         return SlotFlowModel(self.config)
+
+    def extra_probes(self) -> dict:
+        """``sfbench probe`` edits of the CFM features: the anchor point moved by 10 % of the image
+        (x), and the object slot (and mask-pooled feature) of another frame."""
+        out = {}
+        if self.config.spatial:
+            out["anchor shifted 10 % of the image"] = lambda f: {**f, "centroid": f["centroid"] + f["centroid"].new_tensor(
+                [0.1, 0.0])}
+        if self.config.semantic != "none":
+            out["object slot of another frame"] = lambda f: {**f, "slot": f["slot"].roll(1, 0),
+                                                             "pooled": f["pooled"].roll(1, 0)}
+        return out
 
     @classmethod
     def traits(cls) -> dict:
