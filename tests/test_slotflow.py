@@ -267,3 +267,22 @@ def test_recovery_plot_from_displacement_records(tmp_path):
     assert plot_recovery(frame, "close_box", tmp_path / "r.png").stat().st_size > 1000
     with pytest.raises(SfbenchError, match="no displace"):
         plot_recovery(_records({("a2a", "level0"): [1]}), "close_box", tmp_path / "x.png")
+
+
+def test_cfm_background_augmentation_never_uses_an_evaluation_texture_family():
+    import torch
+    from robustbench_sf.perturbations.textures import KINDS
+    from robustbench_sf.policies.slotflow import augment
+    assert not set(augment.FAMILIES) & set(KINDS)
+    g = torch.Generator().manual_seed(0)
+    images = torch.rand(64, 3, 16, 16) * 2 - 1
+    masks = torch.zeros(64, 1, 16, 16)
+    masks[:, :, 4:8, 4:8] = 1
+    out = augment.replace_background(images, masks, g, p=1.0)
+    torch.testing.assert_close(out[:, :, 4:8, 4:8], images[:, :, 4:8, 4:8])  # the target is never touched
+    changed = (out != images).flatten(1).any(1)
+    assert changed.all()
+    # "other frame" backgrounds are another sample's pixels, upside down and mirrored
+    others = images.roll(1, 0).flip(-1, -2)
+    from_other = (out[:, :, 0, 0] == others[:, :, 0, 0]).all(1)
+    assert 0 < int(from_other.sum()) < 64

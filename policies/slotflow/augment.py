@@ -2,8 +2,8 @@
 
 ``geometric`` moves image and mask together (flip, rotation, translation, scale: the reference's
 ranges, milder by default); ``photometric`` changes colours only; ``replace_background`` pastes a
-random procedural background (flat colour, low-frequency noise, or a checkerboard) outside the mask
-with probability p. Each takes an explicit ``torch.Generator``.
+background from ``FAMILIES`` (rings, blobs, another frame: none of them an evaluation texture)
+outside the mask with probability p. Each takes an explicit ``torch.Generator``.
 """
 from __future__ import annotations
 
@@ -45,24 +45,45 @@ def photometric(images, g, brightness: float = 0.4, contrast: float = 0.4, tint:
     return x.clamp(0, 1) * 2 - 1
 
 
-def random_backgrounds(b: int, h: int, w: int, g: torch.Generator, like: torch.Tensor) -> torch.Tensor:
-    """(b, 3, h, w) in [-1, 1]: a third flat colours, a third low-frequency noise, a third checkers."""
+FAMILIES = ("rings", "blobs", "other_frame")
+"""Background families of the CFM's replacement augmentation. Disjoint by construction from the
+evaluation's background textures (``perturbations/textures.py``: checker, stripes, gradient,
+noise, dots), so level 1-3 test backgrounds stay unseen by the CFM."""
+
+
+def random_backgrounds(b: int, h: int, w: int, g: torch.Generator, like: torch.Tensor,
+                       others: torch.Tensor | None = None) -> torch.Tensor:
+    """(b, 3, h, w) in [-1, 1], one of ``FAMILIES`` per sample: concentric two-colour rings about a
+    random centre, three soft colour blobs, or (with ``others``, (b, 3, h, w)) another frame of the
+    batch turned upside down and mirrored."""
     colour = _u(6 * b, -1, 1, g, like).view(b, 2, 3, 1, 1)
-    noise = F.interpolate(_u(b * 3 * 16, -1, 1, g, like).view(b, 3, 4, 4), size=(h, w), mode="bilinear",
-                          align_corners=False)
-    period = _u(b, 4, 16, g, like).view(b, 1, 1, 1)
-    ys = torch.arange(h, device=like.device, dtype=like.dtype).view(1, 1, h, 1)
-    xs = torch.arange(w, device=like.device, dtype=like.dtype).view(1, 1, 1, w)
-    checker = ((torch.floor(xs / period) + torch.floor(ys / period)) % 2)
-    checkers = colour[:, 0] * checker + colour[:, 1] * (1 - checker)
-    kind = torch.randint(0, 3, (b,), generator=g, device=like.device).view(b, 1, 1, 1)
-    flat = colour[:, 0].expand(-1, -1, h, w)
-    return torch.where(kind == 0, flat, torch.where(kind == 1, noise, checkers))
+    ys = torch.linspace(0, 1, h, device=like.device, dtype=like.dtype).view(1, 1, h, 1)
+    xs = torch.linspace(0, 1, w, device=like.device, dtype=like.dtype).view(1, 1, 1, w)
+    centre = _u(2 * b, 0, 1, g, like).view(b, 2, 1, 1)
+    radius = ((xs - centre[:, :1]) ** 2 + (ys - centre[:, 1:]) ** 2).sqrt()
+    period = _u(b, 0.05, 0.25, g, like).view(b, 1, 1, 1)
+    ring = (torch.sin(2 * math.pi * radius / period) > 0).to(like.dtype)
+    rings = colour[:, 0] * ring + colour[:, 1] * (1 - ring)
+    blobs = torch.zeros(b, 3, h, w, device=like.device, dtype=like.dtype)
+    weight = torch.zeros(b, 1, h, w, device=like.device, dtype=like.dtype)
+    for _ in range(3):
+        c = _u(2 * b, 0, 1, g, like).view(b, 2, 1, 1)
+        sigma = _u(b, 0.1, 0.35, g, like).view(b, 1, 1, 1)
+        k = torch.exp(-((xs - c[:, :1]) ** 2 + (ys - c[:, 1:]) ** 2) / (2 * sigma ** 2))
+        blobs = blobs + k * _u(3 * b, -1, 1, g, like).view(b, 3, 1, 1)
+        weight = weight + k
+    blobs = blobs / weight.clamp(min=1e-3)
+    kinds = 3 if others is not None else 2
+    kind = torch.randint(0, kinds, (b,), generator=g, device=like.device).view(b, 1, 1, 1)
+    out = torch.where(kind == 0, rings, blobs)
+    if others is not None:
+        out = torch.where(kind == 2, others.roll(1, 0).flip(-1, -2), out)
+    return out
 
 
 def replace_background(images, masks, g, p: float = 0.5):
     b, _, h, w = images.shape
     use = (_u(b, 0, 1, g, images) < p).view(b, 1, 1, 1)
-    bg = random_backgrounds(b, h, w, g, images)
+    bg = random_backgrounds(b, h, w, g, images, others=images)
     keep = masks.bool() | ~use
     return torch.where(keep, images, bg)

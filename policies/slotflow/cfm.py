@@ -146,8 +146,10 @@ class CFM(nn.Module):
                          paste_back(fine_prob, box, hh, ww), pooled)
 
     # ----- distillation ----------------------------------------------------------------------
-    def _stage_loss(self, stage: Stage, tokens, m_img, w_warm: float):
-        """Losses of one stage; m_img (B, 1, S, S) in {0, 1}. Returns (loss, parts, fg slots)."""
+    def _stage_loss(self, stage: Stage, tokens, m_img, w_warm: float, target_tokens=None):
+        """Losses of one stage; m_img (B, 1, S, S) in {0, 1}; ``target_tokens`` (B, C, h, w): the
+        feature-reconstruction target from the EMA backbone (None: these tokens, detached).
+        Returns (loss, parts, fg slots)."""
         c = self.c
         slots, attn = stage(tokens)
         b, k, n = attn.shape
@@ -167,10 +169,11 @@ class CFM(nn.Module):
         mass_b = (a_b * (1 - m)).sum(1) / a_b.sum(1).clamp(min=1e-6)
         l_mass = (1 - 0.5 * (mass_f + mass_b)).mean()
         l_ent = -(attn * attn.clamp(min=1e-8).log()).sum(1).mean()
-        target = stage.slots.norm_in(tokens.flatten(2).transpose(1, 2)).detach()  # (B, N, C)
+        ref = tokens if target_tokens is None else target_tokens
+        target = F.layer_norm(ref.flatten(2).transpose(1, 2), (ref.shape[1],)).detach()  # (B, N, C), frozen
         recon = torch.einsum("bkn,bkc->bnc", attn, stage.feat_dec(slots))
         err = (recon - target).pow(2).mean(-1)
-        l_feat = ((err * m).sum(1) / inside + (err * (1 - m)).sum(1) / outside).mean() / 2
+        l_feat = ((err * m).sum(1) / inside).mean()  # the foreground only (appendix)
         fg_slot = slots[rows, fg]
         logits = F.interpolate(stage.decoder(fg_slot, tokens)[:, None], size=m_img.shape[-2:], mode="bilinear",
                                align_corners=False)
@@ -181,35 +184,53 @@ class CFM(nn.Module):
                  "feat": l_feat.item(), "mask": l_mask.item()}
         return total, parts, fg_slot
 
-    def loss(self, images: torch.Tensor, masks: torch.Tensor, epoch: float, g: torch.Generator):
-        """Two augmented views sharing one geometry, both stages, one batched backbone pass each."""
+    def loss(self, images: torch.Tensor, masks: torch.Tensor, epoch: float, g: torch.Generator,
+             target_backbone: nn.Module | None = None):
+        """Two augmented views sharing one geometry, both stages, one batched backbone pass each.
+
+        Augmented at the camera's resolution; the coarse stage sees the views resized to the input
+        side, the fine stage crops cut from the full-resolution views with boxes in camera pixels,
+        exactly as ``encode`` runs. ``target_backbone`` (the EMA CFM's) gives the frozen
+        feature-reconstruction target of a trainable backbone."""
         c = self.c
         x = image_to_tensor(images)
         m = masks.float()[:, None]
-        s = self._size(x.shape[-1])
-        if s != x.shape[-1]:
-            x = F.interpolate(x, size=(s, s), mode="bilinear", align_corners=False, antialias=True)
-            m = (F.interpolate(m, size=(s, s), mode="area") > 0.5).float()
+        hh = x.shape[-1]
+        s = self._size(hh)
         x, m = augment.geometric(x, m, g)
         views = [augment.photometric(augment.replace_background(x, m, g, c.bg_replace_p), g) for _ in range(2)]
-        xv, mv = torch.cat(views), torch.cat([m, m])
+        xv_full, mv_full = torch.cat(views), torch.cat([m, m])
+        xv, mv = xv_full, mv_full
+        if s != hh:
+            xv = F.interpolate(xv_full, size=(s, s), mode="bilinear", align_corners=False, antialias=True)
+            mv = (F.interpolate(mv_full, size=(s, s), mode="area") > 0.5).float()
         w_warm = min(1.0, epoch / c.warmup_epochs) if c.warmup_epochs > 0 else 1.0
-        total, parts, fg_c = self._stage_loss(self.coarse, self.backbone(xv), mv, w_warm)
+        total, parts, fg_c = self._stage_loss(self.coarse, self.backbone(xv), mv, w_warm,
+                                              self._target(target_backbone, xv))
         # fine stage on boxes from the true mask, margins jittered so it tolerates coarse errors
         b = m.shape[0]
         jitter = 0.5 + torch.rand(b, generator=g, device=x.device)
-        margin = c.crop_margin_px * s / REFERENCE_SIDE
+        margin = c.crop_margin_px * hh / REFERENCE_SIDE
         boxes, _ = mask_boxes(m[:, 0], 0.5, margin * jitter, c.crop_min, c.crop_max)
         boxes = torch.cat([boxes, boxes])
-        crops = crop_resize(xv, boxes, s)
-        m_crop = (crop_resize(mv, boxes, s) > 0.5).float()
-        fine_total, fine_parts, fg_f = self._stage_loss(self.fine, self.backbone(crops), m_crop, w_warm)
+        crops = crop_resize(xv_full, boxes, s)
+        m_crop = (crop_resize(mv_full, boxes, s) > 0.5).float()
+        fine_total, fine_parts, fg_f = self._stage_loss(self.fine, self.backbone(crops), m_crop, w_warm,
+                                                        self._target(target_backbone, crops))
         l_cons = (2 - F.cosine_similarity(fg_c[:b], fg_c[b:]).mean() - F.cosine_similarity(fg_f[:b], fg_f[b:]).mean())
         total = total + fine_total + c.w_cons * l_cons
         out = {f"coarse_{k}": v for k, v in parts.items()}
         out.update({f"fine_{k}": v for k, v in fine_parts.items()})
         out["cons"] = l_cons.item()
         return total, out
+
+    def _target(self, target_backbone: nn.Module | None, x: torch.Tensor) -> torch.Tensor | None:
+        """Frozen reconstruction target tokens for input ``x``: the EMA backbone's, for a trainable
+        backbone; None (= the tokens themselves, detached) for a frozen one or without an EMA."""
+        if target_backbone is None or not any(p.requires_grad for p in self.backbone.parameters()):
+            return None
+        with torch.no_grad():
+            return target_backbone(x)
 
 
 def paste_back(prob: torch.Tensor, box: torch.Tensor, hh: int, ww: int) -> torch.Tensor:

@@ -93,7 +93,7 @@ def distill_cfm(config: CFMConfig, images: np.ndarray, masks: np.ndarray, path: 
                 idx = np.sort(perm[b * batch:(b + 1) * batch])
                 ims = torch.as_tensor(images[idx], device=device)
                 ms = torch.as_tensor(masks[idx], device=device)
-                loss, parts = cfm.loss(ims, ms, epoch + b / steps, gen)
+                loss, parts = cfm.loss(ims, ms, epoch + b / steps, gen, target_backbone=ema.model.backbone)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(params, recipe.grad_clip)
