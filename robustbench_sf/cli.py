@@ -346,6 +346,27 @@ def probe(
         out.write_text(text + "\n")
 
 
+@app.command()
+@user_errors
+def report(
+    task: str = typer.Option("close_box", help="Task name."),
+    results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
+    out: Optional[Path] = typer.Option(None, help="Page to write [default: docs/results/TASK.md]."),
+    conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),
+) -> None:
+    """A task's results page from the records: tables with intervals, the blind-control verdict,
+    saturated columns, McNemar tests (slotflow vs a2a, a2a vs a2a_blind) and the success plot."""
+    from robustbench_sf.conditions import read_current
+    from robustbench_sf.report import write_report
+
+    frame, chosen = read_current(results, conditions_file, task=task)
+    if frame.empty:
+        raise SfbenchError(f"no records for task '{task}' in {results}")
+    out = out or Path("docs/results") / f"{task}.md"
+    command = f"sfbench report --task {task} --results {results} --out {out}"
+    console.print(f"wrote [bold]{write_report(frame, task, out, command, chosen)}[/bold]")
+
+
 @app.command("cfm-eval")
 @user_errors
 def cfm_eval_cmd(

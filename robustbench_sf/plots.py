@@ -43,13 +43,13 @@ def plot_success(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
             los.append(rate - lo)
             his.append(hi - rate)
         ax.bar(x + i * width - 0.4 + width / 2, np.array(rates) * 100, width,
-               yerr=np.array([los, his]) * 100, capsize=2, label=pol)
+               yerr=np.clip(np.array([los, his]), 0, None) * 100, capsize=2, label=pol)
     ax.set_xticks(x)
     ax.set_xticklabels(conditions, rotation=20)
     ax.set_ylabel("success (%)")
     ax.set_ylim(0, 105)
     ax.set_title(f"{task}: success per condition (Wilson 95% intervals)")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))  # outside: never over a bar
     fig.tight_layout()
     fig.savefig(png, dpi=100)
     plt.close(fig)

@@ -166,3 +166,21 @@ def test_a_table_uses_one_checkpoint_per_policy_and_counts_n_honestly(tmp_path):
     assert cmp["pairs"] == 10 and cmp["only_b"] == 10
     named, _ = select_current(store.read(), checkpoints={"a2a": "old"})
     assert set(named[named["policy"] == "a2a"]["checkpoint"]) == {"old"}
+
+
+def test_report_page_names_the_blind_verdict_saturation_and_paired_tests(tmp_path):
+    from robustbench_sf.report import write_report
+    from robustbench_sf.store import EpisodeKey
+    store = ResultsStore(tmp_path / "runs")
+    for pol, rate in (("a2a", {"level0": 1.0, "level1": 1.0}), ("a2a_blind", {"level0": 0.3, "level1": 0.2}),
+                      ("slotflow", {"level0": 1.0, "level1": 0.9})):
+        for cond, r in rate.items():
+            for i in range(10):
+                store.write(EpisodeKey("close_box", cond, "d", pol, "h", 42, i), {"success": i < 10 * r})
+    page = write_report(store.read(), "close_box", tmp_path / "close_box.md", "sfbench report ...")
+    text = page.read_text()
+    assert "a2a_blind (control)" in text and "the task needs the image" in text
+    assert "Saturated" in text and "Level 0" in text.split("Saturated")[1].split("\n")[0]
+    assert "Level 1" not in text.split("Saturated")[1].split("\n")[0]  # slotflow 90 %: not saturated
+    assert "`slotflow` vs `a2a`" in text and "`a2a` vs `a2a_blind`" in text
+    assert (tmp_path / "close_box_success.png").stat().st_size > 1000

@@ -1,0 +1,107 @@
+"""A task's results page (``docs/results/<task>.md``), generated from the stored records only.
+
+Main and displacement tables with Wilson 95 % intervals and n, the vision-necessity verdict (the
+blind control against the sighted policies), saturated columns named as such, McNemar's exact test
+on paired episodes for the comparisons that matter, and the success plot. Regenerate with:
+
+    sfbench report --task close_box --results results/runs --out docs/results/close_box.md
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from robustbench_sf.tables import KINDS, build_table, paired_comparison, row_label, to_markdown
+
+SATURATED = 0.95
+"""A column where every sighted policy reaches this success rate cannot rank them."""
+BLIND_MAX = 0.40
+"""The instrument works on a task when the blind control stays at or below this rate at level0..."""
+SIGHTED_MIN = 0.90
+"""...and a sighted policy reaches at least this one."""
+
+
+def is_control(policy: str) -> bool:
+    return row_label(policy).endswith("(control)")
+
+
+def saturated_columns(table: dict) -> list[str]:
+    """Columns in which every sighted (non-control, non-privileged) row is >= SATURATED."""
+    out = []
+    for j, col in enumerate(table["columns"]):
+        rates = [cells[j].rate for p, _, cells in table["rows"] if row_label(p) == p and cells[j].n]
+        if rates and min(rates) >= SATURATED:
+            out.append(col)
+    return out
+
+
+def necessity_lines(frame: pd.DataFrame, task: str) -> list[str]:
+    """Level-0 verdict per blind control: blind vs the best sighted policy, paired."""
+    lvl0 = frame[(frame["task"] == task) & (frame["condition"] == "level0")]
+    rates = lvl0.groupby("policy")["success"].agg(["mean", "size"])
+    controls = [p for p in rates.index if is_control(p)]
+    sighted = [p for p in rates.index if row_label(p) == p]
+    if not controls:
+        return ["No blind control was run on this task: nothing here shows that the image is needed."]
+    lines = []
+    for c in controls:
+        best = max(sighted, key=lambda p: rates.loc[p, "mean"]) if sighted else None
+        ok_blind = rates.loc[c, "mean"] <= BLIND_MAX
+        ok_sighted = best is not None and rates.loc[best, "mean"] >= SIGHTED_MIN
+        verdict = ("the task needs the image: the instrument works" if ok_blind and ok_sighted else
+                   "the blind control succeeds too often: this task can be solved without looking" if not ok_blind
+                   else "no sighted policy reaches 90 %: the task is not yet learnable at this profile")
+        line = (f"- level0: blind control `{c}` {100 * rates.loc[c, 'mean']:.0f} % (n={int(rates.loc[c, 'size'])})"
+                + (f", best sighted `{best}` {100 * rates.loc[best, 'mean']:.0f} % (n={int(rates.loc[best, 'size'])})"
+                   if best else "") + f": {verdict}.")
+        lines.append(line)
+    return lines
+
+
+def comparison_lines(frame: pd.DataFrame, task: str, a: str, b: str) -> list[str]:
+    present = set(frame[frame["task"] == task]["policy"])
+    if not {a, b} <= present:
+        return []
+    lines = [f"McNemar's exact test, `{a}` vs `{b}` on the same episodes (discordant pairs a-only/b-only):", "",
+             "| condition | pairs | " + f"{a} | {b} | a-only | b-only | p |", "|---|---|---|---|---|---|---|"]
+    order = [c for kind in ("main", "displacement") for c, _ in KINDS[kind]]
+    rows = sorted(paired_comparison(frame, task, a, b), key=lambda r: order.index(r["condition"])
+                  if r["condition"] in order else len(order))
+    for r in rows:
+        lines.append(f"| {r['condition']} | {r['pairs']} | {100 * r['a']:.0f} % | {100 * r['b']:.0f} % | "
+                     f"{r['only_a']} | {r['only_b']} | {r['p']:.3g} |")
+    return lines + [""]
+
+
+def write_report(frame: pd.DataFrame, task: str, out: str | Path, command: str, chosen: dict | None = None) -> Path:
+    """Write the page for ``task`` from records ``frame`` (already one checkpoint/definition per
+    cell); plots go beside it. Returns the page's path."""
+    from robustbench_sf.plots import plot_success
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    frame = frame[frame["task"] == task]
+    parts = [f"# {task}: reference results", "", f"Generated from the episode records by `{command}`.",
+             "Success %, Wilson 95 % interval and episode count per cell; every policy meets the same "
+             "seeded scenes (rollout seeds 42/43/44), so comparisons are paired.", "",
+             "## Does the task need the image?", "", *necessity_lines(frame, task), ""]
+    conditions = set(frame["condition"])
+    for kind, title in (("main", "Main table"), ("displacement", "Mid-rollout displacement")):
+        if not conditions & {c for c, _ in KINDS[kind]}:
+            continue
+        table = build_table(frame, task, kind)
+        parts += [f"## {title}", "", to_markdown(table, ci=True), ""]
+        sat = saturated_columns(table)
+        if sat:
+            parts += [f"Saturated (every sighted policy >= {100 * SATURATED:.0f} %, so these columns cannot rank "
+                      f"the methods): {', '.join(sat)}.", ""]
+    for a, b in (("slotflow", "a2a"), ("a2a", "a2a_blind")):
+        parts += comparison_lines(frame, task, a, b)
+    if chosen:
+        ck = ", ".join(f"`{p}` {c}" for (t, p), c in sorted(chosen.get("checkpoints", {}).items()) if t == task)
+        parts += [f"Checkpoints (content hash): {ck}.", ""]
+    png = plot_success(frame, task, out.with_name(f"{task}_success.png"))
+    parts += [f"![success per condition]({png.name})", ""]
+    out.write_text("\n".join(parts))
+    return out
