@@ -18,7 +18,7 @@ class Lighting(Perturbation):
     """Per light: direction tilted by up to ``max_tilt`` rad about a random horizontal axis,
     diffuse intensity scaled by U[intensity_min, intensity_max], a colour tint with each channel
     scaled by U[1 - tint, 1], ambient level U[0, ambient_max]; the headlight's ambient and diffuse
-    scaled alike. Only the model's light parameters change; the simulator state is untouched."""
+    scaled and tinted alike (with its own draws). Only the model's light parameters change; the simulator state is untouched."""
 
     max_tilt: float = 0.6
     """Largest tilt (rad) of each light's direction."""
@@ -49,9 +49,10 @@ class Lighting(Perturbation):
             drawn.append({"tilt": tilt, "axis": axis[:2].tolist(), "intensity": scale, "tint": tint.tolist(),
                           "ambient": ambient})
         head = float(rng.uniform(self.intensity_min, self.intensity_max))
-        m.vis.headlight.diffuse = np.clip(orig["head_diffuse"] * head, 0, 1)
-        m.vis.headlight.ambient = np.clip(orig["head_ambient"] * head, 0, 1)
-        return {"lights": drawn, "headlight": head}
+        head_tint = 1.0 - rng.uniform(0, self.tint, size=3)  # the headlight is tinted too: from above
+        m.vis.headlight.diffuse = np.clip(orig["head_diffuse"] * head * head_tint, 0, 1)  # it lights
+        m.vis.headlight.ambient = np.clip(orig["head_ambient"] * head * head_tint, 0, 1)  # most of the table
+        return {"lights": drawn, "headlight": head, "headlight_tint": head_tint.tolist()}
 
     def undo(self, env):
         orig = _originals(env)

@@ -59,6 +59,6 @@ def test_wheel_runs_beside_a_users_own_tasks_and_policies(wheel, tmp_path):
                            cwd=user, env=env, capture_output=True, text=True, check=True).stdout
     assert str(venv) in where
     episode = run("run", "--task", "close_box", "--policy", "expert", "--episodes", "1", "--seeds", "42",
-                  "--profile", "test", "--results", str(tmp_path / "runs"), "--no-progress")
+                  "--profile", "test", "--results", str(tmp_path / "runs"))
     assert episode.returncode == 0, episode.stdout[-2000:] + episode.stderr[-2000:]
     assert list((tmp_path / "runs").rglob("ep00000.parquet"))
