@@ -5,6 +5,7 @@ blind control against the sighted policies), saturated columns named as such, Mc
 on paired episodes for the comparisons that matter, and the success plot. Regenerate with:
 
     sfbench report --task close_box --results results/runs --out docs/results/close_box.md
+    sfbench report --results results/runs      # every task in the store + docs/results/summary.md
 """
 from __future__ import annotations
 
@@ -105,3 +106,36 @@ def write_report(frame: pd.DataFrame, task: str, out: str | Path, command: str, 
     parts += [f"![success per condition]({png.name})", ""]
     out.write_text("\n".join(parts))
     return out
+
+
+def summary_table(frame: pd.DataFrame, sighted: str = "a2a", blind: str = "a2a_blind") -> str:
+    """One row per task: level-0 success of ``sighted`` and ``blind`` (Wilson 95 %, n), McNemar's
+    exact p on their paired episodes, and whether the instrument works on that task."""
+    from robustbench_sf.stats import wilson
+
+    lines = [f"| task | {sighted} level0 | {blind} (control) level0 | paired McNemar p | image needed? |",
+             "|---|---|---|---|---|"]
+    for task in sorted(frame["task"].unique()):
+        lvl0 = frame[(frame["task"] == task) & (frame["condition"] == "level0")]
+        cells, rates = [], {}
+        for pol in (sighted, blind):
+            g = lvl0[lvl0["policy"] == pol]["success"]
+            if not len(g):
+                cells.append("-")
+                continue
+            lo, hi = wilson(int(g.sum()), len(g))
+            rates[pol] = g.mean()
+            cells.append(f"{100 * g.mean():.0f} [{100 * lo:.0f}-{100 * hi:.0f}] n={len(g)}")
+        cmp = [r for r in paired_comparison(frame, task, sighted, blind) if r["condition"] == "level0"] \
+            if len(rates) == 2 else []
+        p = f"{cmp[0]['p']:.2g} ({cmp[0]['only_a']}/{cmp[0]['only_b']} discordant)" if cmp else "-"
+        if len(rates) < 2:
+            verdict = "not measured"
+        elif rates[blind] > BLIND_MAX:
+            verdict = "no: solvable blind"
+        elif rates[sighted] >= SIGHTED_MIN:
+            verdict = "yes"
+        else:
+            verdict = f"yes, but the sighted policy is below {100 * SIGHTED_MIN:.0f} %"
+        lines.append(f"| {task} | {cells[0]} | {cells[1]} | {p} | {verdict} |")
+    return "\n".join(lines)
