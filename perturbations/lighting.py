@@ -22,11 +22,14 @@ class Lighting(Perturbation):
 
     max_tilt: float = 0.6
     """Largest tilt (rad) of each light's direction."""
-    intensity_min: float = 0.35
-    intensity_max: float = 1.6
+    intensity_min: float = 0.2
+    intensity_max: float = 0.9
+    """Intensity scale range. Dimming only: the nominal scene lights the table top to the clip level
+    from the policy's top-down view, so a brighter draw would change nothing visible (measured: with
+    0.35-1.6 half the draws left > 95 % of the background pixels unchanged)."""
     tint: float = 0.35
     """Largest per-channel colour reduction (fraction)."""
-    ambient_max: float = 0.35
+    ambient_max: float = 0.1
 
     name = "lighting"
 

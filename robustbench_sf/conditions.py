@@ -44,14 +44,23 @@ class Condition:
 
 
 def definition_id(condition: Condition, task: str) -> str:
-    """12-hex id of what an episode under ``condition`` on ``task`` does: the perturbations with their
-    parameters and the task's scene config (image size aside: that belongs to the checkpoint).
+    """12-hex id of what an episode under ``condition`` on ``task`` does: the perturbations with all
+    their parameters, defaults included, and the task's scene config (image size aside: that belongs
+    to the checkpoint).
     Records are keyed by it, so editing a condition or a task never reuses old episodes."""
     from robustbench_sf.registry import TASKS
 
     scene = {k: v for k, v in dataclasses.asdict(TASKS.get(task)().config).items() if k != "image_size"}
-    doc = {"perturbations": [[n, p] for n, p in condition.perturbations], "task": task, "scene": scene}
+    perts = [[p.name, _parameters(p)] for p in condition.build()]  # defaults included: a changed
+    doc = {"perturbations": perts, "task": task, "scene": scene}  # default is a changed definition
     return hashlib.blake2b(json.dumps(doc, sort_keys=True, default=str).encode(), digest_size=6).hexdigest()
+
+
+def _parameters(perturbation) -> dict:
+    """Every parameter of a built perturbation, defaults included (its dataclass fields)."""
+    if dataclasses.is_dataclass(perturbation):
+        return dataclasses.asdict(perturbation)
+    return dict(vars(perturbation))
 
 
 def builtin_conditions() -> dict[str, Condition]:
