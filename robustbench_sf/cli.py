@@ -17,6 +17,14 @@ from robustbench_sf.errors import SfbenchError
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Out-of-distribution robustness benchmark for visuomotor robot policies.")
 console = Console()
+
+
+def emit(text: str, out: Path | None = None) -> None:
+    """Print a Markdown/LaTeX/CSV block as is and, with ``out``, also write it there."""
+    console.print(text, highlight=False, markup=False, soft_wrap=True)
+    if out:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text + "\n")
 err_console = Console(stderr=True)
 
 
@@ -271,11 +279,7 @@ def table(
     named = dict(parse_pairs(checkpoint, "--checkpoint"))
     frame, chosen = read_current(results, conditions_file, named)
     if kind == "latency":
-        text = latency_markdown(latency_table(frame, task))
-        console.print(text, highlight=False, markup=False, soft_wrap=True)
-        if out:
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(text + "\n")
+        emit(latency_markdown(latency_table(frame, task)), out)
         return
     tab = build_table(frame, task, kind, expected=episodes)
     writers = {"md": lambda: to_markdown(tab, ci), "latex": lambda: to_latex(tab), "csv": lambda: to_csv(tab)}
@@ -289,7 +293,7 @@ def table(
         from robustbench_sf.tables import improvement_markdown
         body, sep, footnote = text.partition("\n\n")  # the row goes above an "incomplete" footnote
         text = body + "\n" + improvement_markdown(tab, *pair) + sep + footnote
-    console.print(text, highlight=False, markup=False, soft_wrap=True)
+    emit(text, out)
     ckpts = ", ".join(f"{p}={c}" for (t, p), c in sorted(chosen["checkpoints"].items()) if t == task)
     console.print(f"checkpoints: {ckpts}" + (f"; {chosen['dropped']} records of other checkpoints or older "
                                              f"condition definitions left out" if chosen["dropped"] else ""),
@@ -307,73 +311,6 @@ def table(
             console.print(f"{r['condition']}: {names[0]} {100 * r['a']:.0f}% vs {names[1]} {100 * r['b']:.0f}% on "
                           f"{r['pairs']} paired episodes; discordant {r['only_a']}/{r['only_b']}, "
                           f"McNemar exact p = {r['p']:.3g}", markup=False)
-    if out:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text + "\n")
-
-
-@app.command()
-@user_errors
-def probe(
-    task: str = typer.Option("close_box", help="Task name."),
-    policy: str = typer.Option("a2a", help="A trained policy (see `sfbench list`)."),
-    profile: str = typer.Option("quick", help="Profile of the default checkpoint."),
-    checkpoint: Optional[Path] = typer.Option(None, help="Checkpoint [default: the profile's for the task]."),
-    frames: int = typer.Option(64, help="Held-out frames to probe on."),
-    episodes: int = typer.Option(4, help="Fresh expert episodes the frames come from."),
-    out: Optional[Path] = typer.Option(None, help="Also write the table (Markdown) to this file."),
-) -> None:
-    """Does the policy look? Its action change when the image is greyed, the history shuffled or
-    zeroed, the state zeroed (and, for SlotFlow, the anchor shifted or the slot swapped), on held-out
-    frames, beside its own sampling noise."""
-    from robustbench_sf.checkpoint import load_policy
-    from robustbench_sf.probe import held_out_windows, to_markdown
-    from robustbench_sf.probe import probe as run_probe
-    from robustbench_sf.runner import checkpoint_path
-
-    if frames <= 0 or episodes <= 0:
-        raise SfbenchError(f"--frames and --episodes must be positive, got {frames} and {episodes}")
-    path = checkpoint_path(policy, task, profile, checkpoint)
-    if path is None:
-        raise SfbenchError(f"policy '{policy}' has no trained model to probe")
-    pol = load_policy(path, expect=policy)
-    windows = held_out_windows(pol, task, episodes, frames, image_size=pol.train_meta.get("image_size"))
-    text = to_markdown(run_probe(pol, windows), f"probe: {policy} on {task} ({path}, {len(windows['images'])} "
-                                                   f"held-out frames)")
-    console.print(text, highlight=False, markup=False, soft_wrap=True)
-    if out:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text + "\n")
-
-
-@app.command()
-@user_errors
-def report(
-    task: Optional[str] = typer.Option(None, help="Task name [default: every task in the store, plus "
-                                       "the cross-task summary]."),
-    results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
-    out: Optional[Path] = typer.Option(None, help="Page to write with --task [default: docs/results/TASK.md]; "
-                                       "without --task, the directory for every page [default: docs/results]."),
-    conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),
-) -> None:
-    """Results pages from the records: tables with intervals, the blind-control verdict, saturated
-    columns, McNemar tests (slotflow vs a2a, a2a vs a2a_blind) and the success plot."""
-    from robustbench_sf.conditions import read_current
-    from robustbench_sf.report import summary_table, write_report
-
-    frame, chosen = read_current(results, conditions_file, task=task)
-    if frame.empty:
-        raise SfbenchError(f"no records{f' for task {task!r}' if task else ''} in {results}")
-    tasks = [task] if task else sorted(frame["task"].unique())
-    for name in tasks:
-        page = (out or Path("docs/results") / f"{name}.md") if task else Path(out or "docs/results") / f"{name}.md"
-        command = f"sfbench report --task {name} --results {results} --out {page}"
-        console.print(f"wrote [bold]{write_report(frame, name, page, command, chosen)}[/bold]")
-    if not task:
-        summary = Path(out or "docs/results") / "summary.md"
-        summary.write_text(f"Generated by `sfbench report --results {results}`.\n\n{summary_table(frame)}\n")
-        console.print(summary_table(frame), markup=False)
-        console.print(f"wrote [bold]{summary}[/bold]")
 
 
 @app.command("cfm-eval")
@@ -457,6 +394,8 @@ def plot(
 def main() -> None:  # pragma: no cover
     sys.exit(app())
 
+
+from robustbench_sf import cli_analysis  # noqa: E402,F401  (registers probe and report)
 
 if __name__ == "__main__":  # python -m robustbench_sf.cli
     main()
