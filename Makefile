@@ -22,6 +22,7 @@ demo: setup
 	$(BIN)/sfbench reproduce --task close_box --profile test
 
 test: setup
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
 
 bench: setup

@@ -28,7 +28,7 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=84)
     ap.add_argument("--tasks", default="pick_cube,close_box")
     args = ap.parse_args()
-    print(f"| task | point (x, y) m | px/cm along x | px/cm along y |\n|---|---|---|---|")
+    print("| task | point (x, y) m | px/cm along x | px/cm along y |\n|---|---|---|---|")
     for name in args.tasks.split(","):
         env = TASKS.get(name)(image_size=args.size).make_env()
         env.reset(np.random.default_rng(0))

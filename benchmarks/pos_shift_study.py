@@ -6,8 +6,10 @@ Records come from these runs (close_box, quick profile, `pos`, seeds 42,43,44 x 
     sfbench run --policy a2a -c pos --seeds 42,43,44 --episodes 50 --results results/runs_pos150
     sfbench run --policy slotflow -c pos --seeds 42,43,44 --episodes 50 --results results/runs_pos150
     # demos with +-8 cm jitter: sfbench demos --task close_box --n 50 --image-size 84 --train-jitter 0.08 \
-    #   --out data/demos/close_box_quick_jitter8; sfbench train ... --data that --out checkpoints/close_box_jitter8/P_quick.safetensors
-    sfbench run --policy P --checkpoint checkpoints/close_box_jitter8/P_quick.safetensors ... --results results/runs_jitter8_pos150
+    #   --out data/demos/close_box_quick_jitter8;
+    #   sfbench train ... --data that --out checkpoints/close_box_jitter8/P_quick.safetensors
+    sfbench run --policy P --checkpoint checkpoints/close_box_jitter8/P_quick.safetensors ... \
+        --results results/runs_jitter8_pos150
     # SlotFlow with --set anchor_gain=100, on either demo set: results/runs_gain100_{std,jitter8}_pos150
 
     python benchmarks/pos_shift_study.py   # prints the table, McNemar vs A2A, writes the PNG

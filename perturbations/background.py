@@ -3,7 +3,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 
 from robustbench_sf.perturbations.base import Perturbation
 from robustbench_sf.perturbations.textures import draw_params, make_texture
@@ -21,7 +20,7 @@ class Background(Perturbation):
 
     def on_model(self, env, rng):
         drawn = {}
-        originals = _originals(env)
+        originals = self.saved(env)
         for surface, texid in env.background_textures().items():
             view = env.texture_view(texid)
             if texid not in originals:
@@ -33,13 +32,7 @@ class Background(Perturbation):
         return drawn
 
     def undo(self, env):
-        for texid, original in _originals(env).items():
+        for texid, original in self.saved(env).items():
             env.texture_view(texid)[...] = original
             env.camera.upload_texture(texid)
-
-
-def _originals(env) -> dict[int, np.ndarray]:
-    """The env's untouched background textures, saved on first use (shared by every instance)."""
-    if not hasattr(env, "_original_textures"):
-        env._original_textures = {}
-    return env._original_textures
+        self.forget(env)

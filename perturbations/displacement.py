@@ -13,9 +13,11 @@ from robustbench_sf.registry import PERTURBATIONS
 @PERTURBATIONS.register("displacement")
 @dataclass(frozen=True)
 class Displacement(Perturbation):
-    """At control step ``trigger_step`` (default: the task's ``displace_step``) the target object jumps ``distance`` m in the table plane,
+    """At control step ``trigger_step`` (default: the task's ``displace_step``) the target object
+    jumps ``distance`` m in the table plane,
     in a direction drawn uniformly (or ``direction`` rad if set), redrawn while the new place is
-    outside the workspace or touches the robot; velocities zeroed. The runner's executed-action history is left as it is (stale)."""
+    outside the workspace or touches the robot; velocities zeroed. The runner's executed-action
+    history is left as it is (stale)."""
 
     distance: float = 0.10
     """Jump length (m)."""
@@ -27,6 +29,8 @@ class Displacement(Perturbation):
     max_redraws: int = 1000
 
     name = "displacement"
+    limits = {"distance": (0.0, 0.5), "trigger_step": (0, 100_000), "direction": (-7.0, 7.0),
+              "max_redraws": (0, 100_000)}
     changes_physics = True
     acts_mid_rollout = True
 

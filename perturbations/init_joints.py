@@ -23,6 +23,7 @@ class InitJoints(Perturbation):
     max_redraws: int = 100
 
     name = "init_joints"
+    limits = {"std": (0.0, 1.0), "limit_margin": (0.0, 0.5), "max_redraws": (0, 100_000)}
     changes_physics = True
 
     def on_reset(self, env, rng):

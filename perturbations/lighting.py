@@ -18,7 +18,8 @@ class Lighting(Perturbation):
     """Per light: direction tilted by up to ``max_tilt`` rad about a random horizontal axis,
     diffuse intensity scaled by U[intensity_min, intensity_max], a colour tint with each channel
     scaled by U[1 - tint, 1], ambient level U[0, ambient_max]; the headlight's ambient and diffuse
-    scaled and tinted alike (with its own draws). Only the model's light parameters change; the simulator state is untouched."""
+    scaled and tinted alike (with its own draws). Only the model's light parameters change; the
+    simulator state is untouched."""
 
     max_tilt: float = 0.6
     """Largest tilt (rad) of each light's direction."""
@@ -32,10 +33,21 @@ class Lighting(Perturbation):
     ambient_max: float = 0.1
 
     name = "lighting"
+    limits = {"max_tilt": (0.0, 1.6), "intensity_min": (0.0, 5.0), "intensity_max": (0.0, 5.0), "tint": (0.0, 1.0),
+              "ambient_max": (0.0, 1.0)}
+
+    def validate(self) -> None:
+        super().validate()
+        if self.intensity_min > self.intensity_max:
+            raise ValueError(f"lighting: intensity_min {self.intensity_min} > intensity_max {self.intensity_max}")
 
     def on_model(self, env, rng):
         m = env.model
-        orig = _originals(env)
+        orig = self.saved(env)
+        if not orig:  # the untouched lights, before this episode changes them
+            orig.update({f: getattr(m, f).copy() for f in _FIELDS})
+            orig["head_diffuse"] = np.array(m.vis.headlight.diffuse)
+            orig["head_ambient"] = np.array(m.vis.headlight.ambient)
         drawn = []
         for i in range(m.nlight):
             axis = np.array([*rng.normal(size=2), 0.0])
@@ -58,17 +70,11 @@ class Lighting(Perturbation):
         return {"lights": drawn, "headlight": head, "headlight_tint": head_tint.tolist()}
 
     def undo(self, env):
-        orig = _originals(env)
+        orig = self.saved(env)
+        if not orig:
+            return
         for f in _FIELDS:
             getattr(env.model, f)[...] = orig[f]
         env.model.vis.headlight.diffuse = orig["head_diffuse"]
         env.model.vis.headlight.ambient = orig["head_ambient"]
-
-
-def _originals(env) -> dict:
-    if not hasattr(env, "_original_lights"):
-        m = env.model
-        env._original_lights = {f: getattr(m, f).copy() for f in _FIELDS}
-        env._original_lights["head_diffuse"] = np.array(m.vis.headlight.diffuse)
-        env._original_lights["head_ambient"] = np.array(m.vis.headlight.ambient)
-    return env._original_lights
+        self.forget(env)

@@ -3,7 +3,6 @@ perturbation shares: inside the task's workspace (and the task's own rules), and
 anything but the table (the robot included)."""
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 
 

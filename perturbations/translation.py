@@ -19,6 +19,7 @@ class Translation(Perturbation):
     max_redraws: int = 1000
 
     name = "translation"
+    limits = {"max_offset": (0.0, 0.5), "max_redraws": (0, 100_000)}
     changes_physics = True
 
     def on_reset(self, env, rng):

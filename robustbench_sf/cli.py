@@ -11,12 +11,15 @@ from rich.console import Console
 from rich.table import Table
 
 import robustbench_sf  # noqa: F401  (MUJOCO_GL=egl before anything imports mujoco)
-from robustbench_sf.cli_args import parse_config_overrides, parse_pairs, parse_seeds, resolve_condition_name
+from robustbench_sf.cli_args import (cap_workers, parse_config_overrides, parse_pairs, parse_seeds,
+                                    resolve_condition_name)
 from robustbench_sf.errors import SfbenchError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Out-of-distribution robustness benchmark for visuomotor robot policies.")
 console = Console()
+EXIT_FAULTS = 3
+"""`sfbench run` exit code when any planned episode is a recorded fault (2 is bad input)."""
 
 
 def emit(text: str, out: Path | None = None) -> None:
@@ -93,7 +96,8 @@ def demos(
     out: Optional[Path] = typer.Option(None, help="Dataset directory [default: data/demos/TASK]."),
     seed: int = typer.Option(0, help="Seed of the demo scenes."),
     image_size: Optional[int] = typer.Option(None, help="Camera side in pixels [default: the task's]."),
-    train_jitter: Optional[float] = typer.Option(None, help="Placement jitter half-width (m) [default: the task's, 0.08]."),
+    train_jitter: Optional[float] = typer.Option(None, help="Placement jitter half-width (m) "
+                                                 "[default: the task's, 0.08]."),
 ) -> None:
     """Record scripted-expert demonstrations (successful episodes only) to a dataset directory."""
     from robustbench_sf.demos import generate_demos
@@ -157,8 +161,10 @@ def train(
     profile: str = typer.Option("quick", help="Budget profile: test, quick or paper."),
     epochs: Optional[int] = typer.Option(None, help="Override the profile's epochs."),
     device: str = typer.Option("cpu", help="cpu or cuda."),
-    out: Optional[Path] = typer.Option(None, help="Checkpoint path [default: checkpoints/TASK/POLICY_PROFILE.safetensors]."),
-    data: Optional[Path] = typer.Option(None, help="Demo dataset [default: data/demos/TASK_PROFILE, generated if missing]."),
+    out: Optional[Path] = typer.Option(None, help="Checkpoint path "
+                                       "[default: checkpoints/TASK/POLICY_PROFILE.safetensors]."),
+    data: Optional[Path] = typer.Option(None, help="Demo dataset [default: data/demos/TASK_PROFILE, generated "
+                                        "if missing; a new path is generated, an existing one must be a dataset]."),
     plot: Optional[Path] = typer.Option(None, help="Also plot the loss curve to this PNG."),
     fresh: bool = typer.Option(False, help="Ignore an interrupted run's state and start over."),
     set_: List[str] = typer.Option([], "--set", help="Policy config field, KEY=VALUE (repeatable), e.g. "
@@ -223,8 +229,15 @@ def run(
     fail_fast: bool = typer.Option(False, help="Stop at the first failed episode with a fault."),
     allow_partial: bool = typer.Option(False, help="Evaluate half-trained checkpoints (refused by default)."),
     conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),
+    episode_timeout: Optional[float] = typer.Option(None, help="Seconds an episode may take before it is a "
+                                                    "recorded fault [default: 60 + 2 per horizon step; 0 = none]."),
+    worker_memory: Optional[float] = typer.Option(None, help="MB a worker may grow to before its episode is a "
+                                                  "recorded fault [default: 80% of RAM / workers; 0 = none]."),
+    retry_faults: bool = typer.Option(False, help="Re-run episodes recorded as faults (crash, timeout, memory)."),
 ) -> None:
-    """Evaluate policies on a task under conditions; resumes, skipping episodes already stored."""
+    """Evaluate policies on a task under conditions; resumes, skipping episodes already stored.
+    Exit code 0: every planned episode has a record without a fault; 3: some episodes are
+    recorded faults (policy crashed, hung, leaked, raised or returned bad actions); 2: bad input."""
     from robustbench_sf.profiles import get_profile
     from robustbench_sf.runner import RunSpec
     from robustbench_sf.runner import run as run_spec
@@ -242,21 +255,36 @@ def run(
                 checkpoint_path(name, task, profile, checkpoint)
             except SfbenchError:
                 train_policy(name, task, profile)
-    spec = RunSpec(task, tuple(conds), tuple(policies), tuple(parse_seeds(seeds)), episodes, profile,
+    seed_list, note = parse_seeds(seeds)
+    if backend == "local":
+        workers, cap = cap_workers(workers)
+        note = "; ".join(n for n in (note, cap) if n) or None
+    if note:
+        err_console.print(f"[yellow]note:[/yellow] {note}", highlight=False, soft_wrap=True)
+    if checkpoint is not None and checkpoint.is_dir():
+        raise SfbenchError(f"--checkpoint {checkpoint} is a directory, not a checkpoint file")
+    spec = RunSpec(task, tuple(conds), tuple(policies), tuple(seed_list), episodes, profile,
                    {policies[0]: str(checkpoint)} if checkpoint else {}, str(results), record,
-                   str(conditions_file) if conditions_file else None, fail_fast, allow_partial)
+                   str(conditions_file) if conditions_file else None, fail_fast, allow_partial,
+                   episode_timeout=episode_timeout, worker_memory_mb=worker_memory, retry_faults=retry_faults)
     out = run_spec(spec, workers=workers, backend=backend, address=address)
-    console.print(f"{out['ran']} episodes run, {out['skipped']} already in {results}, {out['failures']} faults")
+    console.print(f"{out['ran']} episodes run, {out['skipped']} already in {results}, {out['failures']} faults"
+                  + (f" ({out['faults_recorded']} more recorded before; --retry-faults re-runs them)"
+                     if out["faults_recorded"] else "")
+                  + (f"; {out['corrupt']} corrupt records moved to {results}/.corrupt and re-run"
+                     if out["corrupt"] else ""), soft_wrap=True)
     for (pol, cond), rate in sorted(out["success"].items()):
         console.print(f"  {pol:12s} {cond:14s} success {100 * rate:.0f}% (this run)")
     for what, n in out["faults"].items():
         err_console.print(f"[yellow]fault[/yellow] x{n} {what}", highlight=False, soft_wrap=True)
+    if out["failures"] or out["faults_recorded"]:
+        raise typer.Exit(EXIT_FAULTS)
 
 
 @app.command()
 @user_errors
 def table(
-    task: str = typer.Option("close_box", help="Task name."),
+    task: Optional[str] = typer.Option(None, help="Task name [default: every task in the store, one table each]."),
     kind: str = typer.Option("main", help="main, displacement, ablation, controlled or latency."),
     fmt: str = typer.Option("md", "--format", help="md, latex or csv."),
     ci: bool = typer.Option(False, help="Show Wilson 95% intervals and episode counts."),
@@ -265,7 +293,7 @@ def table(
     improvement: Optional[str] = typer.Option(None, help="A,B: add a row with A's success minus B's (md)."),
     episodes: Optional[int] = typer.Option(None, help="Expected episodes per cell (marks incomplete ones)."),
     results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
-    out: Optional[Path] = typer.Option(None, help="Also write the table to this file."),
+    out: Optional[Path] = typer.Option(None, help="Also write the table(s) to this file."),
     conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),
     checkpoint: List[str] = typer.Option([], "--checkpoint", help="POLICY=ID: table this checkpoint id of a "
                                          "policy (repeatable) [default: the one with the newest records]."),
@@ -273,19 +301,38 @@ def table(
     """The paper's tables from the stored episode records (one checkpoint per policy and the current
     definition of each condition: older records are left out, and the footer says so)."""
     from robustbench_sf.conditions import read_current
+
+    if fmt not in ("md", "latex", "csv"):
+        raise SfbenchError(f"unknown --format '{fmt}'; valid: md, latex, csv")
+    named = dict(parse_pairs(checkpoint, "--checkpoint"))
+    frame, chosen = read_current(results, conditions_file, named)
+    tasks = [task] if task else sorted(frame["task"].unique())
+    if not tasks:
+        raise SfbenchError(f"no records in {results}; run some with `sfbench run`")
+    texts = []
+    for name in tasks:
+        heading = f"{'%' if fmt == 'latex' else '#' if fmt == 'csv' else '###'} {name}"
+        if not task:
+            console.print(heading, markup=False, highlight=False)
+        text = _one_table(frame, chosen, name, kind, fmt, ci, per_seed, compare, improvement, episodes)
+        texts.append(text if task else f"{heading}\n\n{text}")
+    if out:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text("\n\n".join(texts) + "\n")
+
+
+def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, per_seed: bool,
+               compare: Optional[str], improvement: Optional[str], episodes: Optional[int]) -> str:
+    """Print one task's table (+ footer, per-seed rates, McNemar) and return its text."""
     from robustbench_sf.tables import (build_table, latency_markdown, latency_table, paired_comparison, to_csv,
                                        to_latex, to_markdown)
 
-    named = dict(parse_pairs(checkpoint, "--checkpoint"))
-    frame, chosen = read_current(results, conditions_file, named)
     if kind == "latency":
-        emit(latency_markdown(latency_table(frame, task)), out)
-        return
+        text = latency_markdown(latency_table(frame, task))
+        emit(text)
+        return text
     tab = build_table(frame, task, kind, expected=episodes)
-    writers = {"md": lambda: to_markdown(tab, ci), "latex": lambda: to_latex(tab), "csv": lambda: to_csv(tab)}
-    if fmt not in writers:
-        raise SfbenchError(f"unknown --format '{fmt}'; valid: md, latex, csv")
-    text = writers[fmt]()
+    text = {"md": lambda: to_markdown(tab, ci), "latex": lambda: to_latex(tab), "csv": lambda: to_csv(tab)}[fmt]()
     if improvement:
         pair = [x.strip() for x in improvement.split(",")]
         if len(pair) != 2 or fmt != "md":
@@ -293,7 +340,7 @@ def table(
         from robustbench_sf.tables import improvement_markdown
         body, sep, footnote = text.partition("\n\n")  # the row goes above an "incomplete" footnote
         text = body + "\n" + improvement_markdown(tab, *pair) + sep + footnote
-    emit(text, out)
+    emit(text)
     ckpts = ", ".join(f"{p}={c}" for (t, p), c in sorted(chosen["checkpoints"].items()) if t == task)
     console.print(f"checkpoints: {ckpts}" + (f"; {chosen['dropped']} records of other checkpoints or older "
                                              f"condition definitions left out" if chosen["dropped"] else ""),
@@ -311,6 +358,7 @@ def table(
             console.print(f"{r['condition']}: {names[0]} {100 * r['a']:.0f}% vs {names[1]} {100 * r['b']:.0f}% on "
                           f"{r['pairs']} paired episodes; discordant {r['only_a']}/{r['only_b']}, "
                           f"McNemar exact p = {r['p']:.3g}", markup=False)
+    return text
 
 
 @app.command("cfm-eval")
@@ -361,7 +409,8 @@ def reproduce(
     """demos -> train every baseline -> run every condition -> tables + plot; resumable at every stage."""
     from robustbench_sf.reproduce import reproduce as run_all
 
-    out = run_all(task, profile, policies=policy or None, conditions=condition or None, episodes=episodes, workers=workers,
+    out = run_all(task, profile, policies=policy or None, conditions=condition or None, episodes=episodes,
+                  workers=workers,
                   results=results, out_dir=out_dir, log=console.print)
     for path in out["files"]:
         console.print(f"wrote [bold]{path}[/bold]")

@@ -14,13 +14,15 @@ def resolve_condition_name(condition: Optional[str], level: Optional[int]) -> st
 
 
 def parse_config_overrides(policy: str, items: List[str]) -> dict:
-    """["key=value", ...] -> {key: value} for fields of ``policy``'s config (JSON values, else strings)."""
+    """["key=value", ...] -> {key: value} for fields of ``policy``'s config (JSON values, else
+    strings), each checked against its field's type and bounds (``config_check``)."""
+    from robustbench_sf.config_check import check_values
     from robustbench_sf.registry import POLICIES
 
     if not items:
         return {}
-    fields = getattr(POLICIES.get(policy), "config_cls", None)
-    known = set(getattr(fields, "__dataclass_fields__", {}))
+    config_cls = getattr(POLICIES.get(policy, allow_import=True), "config_cls", None)
+    known = set(getattr(config_cls, "__dataclass_fields__", {}))
     out = {}
     for item in items:
         key, sep, value = item.partition("=")
@@ -31,14 +33,36 @@ def parse_config_overrides(policy: str, items: List[str]) -> dict:
             out[key] = json.loads(value)
         except json.JSONDecodeError:
             out[key] = value
-    return out
+    return check_values(config_cls, out, "--set")
 
 
-def parse_seeds(text: str) -> list[int]:
+def parse_seeds(text: str) -> tuple[list[int], str | None]:
+    """"42,43,44" -> ([42, 43, 44], note); duplicates are dropped (the note says so). Seeds are
+    integers in [0, 2**32); none at all is an error (it would run nothing)."""
     try:
-        return [int(s) for s in text.split(",") if s.strip()]
+        seeds = [int(s) for s in text.split(",") if s.strip()]
     except ValueError:
         raise SfbenchError(f"--seeds must be comma-separated integers, got {text!r}") from None
+    if not seeds:
+        raise SfbenchError(f"--seeds names no seed (got {text!r}); e.g. --seeds 42,43,44")
+    bad = [s for s in seeds if not 0 <= s < 2**32]
+    if bad:
+        raise SfbenchError(f"--seeds must be in [0, 2**32), got {bad[0]}")
+    unique = list(dict.fromkeys(seeds))
+    note = f"--seeds: dropped duplicates, running {','.join(map(str, unique))}" if len(unique) < len(seeds) else None
+    return unique, note
+
+
+def cap_workers(workers: int) -> tuple[int, str | None]:
+    """--workers capped at this machine's CPU count (note says so); non-positive is an error."""
+    import os
+
+    if workers <= 0:
+        raise SfbenchError(f"--workers must be positive, got {workers}")
+    cpus = os.cpu_count() or 1
+    if workers > cpus:
+        return cpus, f"--workers {workers} capped at this machine's {cpus} CPUs"
+    return workers, None
 
 
 def parse_pairs(items: List[str], option: str) -> list[tuple[str, str]]:

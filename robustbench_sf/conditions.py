@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import re
 import tomllib
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
@@ -34,7 +35,7 @@ class Condition:
             cls = PERTURBATIONS.get(pname)
             try:
                 out.append(cls(**params))
-            except TypeError as exc:
+            except (TypeError, ValueError) as exc:
                 raise SfbenchError(f"condition '{self.name}': bad parameters for '{pname}': {exc}") from exc
         return out
 
@@ -73,23 +74,55 @@ def builtin_conditions() -> dict[str, Condition]:
     return table
 
 
+NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+"""Condition names become directory names in the results store: letters, digits, ``_ . -``."""
+
+
 def load_toml(path: str | Path) -> dict[str, Condition]:
-    """Conditions from a TOML file (see module docstring)."""
+    """Conditions from a TOML file (see module docstring). Names must match ``NAME_PATTERN`` and
+    may not redefine a built-in condition; every value is checked for its type here and every
+    perturbation parameter when the condition is built (one line each)."""
     try:
         doc = tomllib.loads(Path(path).read_text())
     except FileNotFoundError as exc:
         raise SfbenchError(f"no conditions file at {path}") from exc
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, IsADirectoryError) as exc:
         raise SfbenchError(f"{path}: invalid TOML: {exc}") from exc
+    table = doc.get("conditions", {})
+    if not isinstance(table, dict):
+        raise SfbenchError(f"{path}: 'conditions' must be a table of [conditions.NAME] sections")
+    builtin = builtin_conditions()
     out = {}
-    for name, spec in doc.get("conditions", {}).items():
+    for name, spec in table.items():
+        where = f"{path}: condition {name!r}"
+        if not NAME_PATTERN.match(name):
+            raise SfbenchError(f"{where}: names may use letters, digits and _ . - only (at most 64, "
+                               f"not starting with . or -)")
+        if name in builtin:
+            raise SfbenchError(f"{where} redefines a built-in condition; give it another name")
+        if not isinstance(spec, dict):
+            raise SfbenchError(f"{where} must be a table")
+        unknown = set(spec) - {"description", "perturbations"}
+        if unknown:
+            raise SfbenchError(f"{where}: unknown keys {sorted(unknown)} (valid: description, perturbations)")
+        if not isinstance(spec.get("description", ""), str):
+            raise SfbenchError(f"{where}: description must be a string")
+        entries = spec.get("perturbations", [])
+        if not isinstance(entries, list):
+            raise SfbenchError(f"{where}: perturbations must be a list of tables")
         perts = []
-        for entry in spec.get("perturbations", []):
+        for entry in entries:
+            if not isinstance(entry, dict):
+                raise SfbenchError(f"{where}: every perturbation must be a table, got {entry!r}")
             entry = dict(entry)
-            if "name" not in entry:
-                raise SfbenchError(f"{path}: condition '{name}': every perturbation needs a 'name'")
+            if not isinstance(entry.get("name"), str):
+                raise SfbenchError(f"{where}: every perturbation needs a 'name'")
+            bad = [k for k, v in entry.items() if isinstance(v, (dict, list))]
+            if bad:
+                raise SfbenchError(f"{where}: parameter {bad[0]!r} must be a number, string or boolean")
             perts.append((entry.pop("name"), entry))
         out[name] = Condition(name, spec.get("description", ""), tuple(perts))
+        out[name].build()  # parameters checked now, in one line, not mid-run
     return out
 
 

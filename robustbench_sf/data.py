@@ -65,10 +65,46 @@ class Episode:
         return len(self.actions)
 
 
-def write_dataset(path: str | Path, episodes: Iterable[Episode], meta: dict) -> Path:
-    """Write episodes + meta atomically (to a temp dir, then rename). Returns the dataset path."""
+DATASET_FILES = ("steps.parquet", "meta.json")
+
+
+def check_dataset_target(path: str | Path) -> None:
+    """One-line refusal to write a dataset over ``path`` unless it is absent, an empty directory
+    or an sfbench dataset: sfbench never deletes what it did not write."""
     path = Path(path)
+    if not path.exists():
+        return
+    if not path.is_dir():
+        raise SfbenchError(f"--out {path} is a file, not a dataset directory")
+    others = sorted(p.name for p in path.iterdir() if p.name not in DATASET_FILES)
+    if others:
+        raise SfbenchError(f"--out {path} holds files sfbench did not write ({', '.join(others[:3])}); "
+                           f"choose an empty or new directory")
+    meta = path / "meta.json"
+    try:
+        ours = meta.exists() and "format_version" in json.loads(meta.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError, OSError, TypeError):
+        ours = False
+    if any((path / n).exists() for n in DATASET_FILES) and not ours:
+        raise SfbenchError(f"--out {path} is not an sfbench dataset (its meta.json is not ours); "
+                           f"choose an empty or new directory")
+
+
+def write_dataset(path: str | Path, episodes: Iterable[Episode], meta: dict) -> Path:
+    """Write episodes + meta atomically (to a temp dir, then rename). Returns the dataset path.
+    A full disk is a one-line error; the temp dir is removed and an old dataset stays intact."""
+    path = Path(path)
+    check_dataset_target(path)
     tmp = path.with_name(path.name + ".tmp")
+    try:
+        return _write_dataset(path, tmp, episodes, meta)
+    except OSError as exc:
+        import shutil
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise SfbenchError(f"could not write the dataset {path}: {exc.strerror or exc}") from None
+
+
+def _write_dataset(path: Path, tmp: Path, episodes: Iterable[Episode], meta: dict) -> Path:
     tmp.mkdir(parents=True, exist_ok=True)
     cols: dict[str, list] = {k: [] for k in ("episode", "t", "state", "action", "object_poses", "image",
                                              "target_mask")}
@@ -127,11 +163,20 @@ class DemoDataset:
             table = pq.read_table(path / "steps.parquet")
         except FileNotFoundError as exc:
             raise SfbenchError(f"no demo dataset at {path} (missing {Path(exc.filename).name})") from exc
-        except (json.JSONDecodeError, pa.ArrowInvalid, OSError) as exc:
+        except (json.JSONDecodeError, UnicodeDecodeError, pa.ArrowInvalid, OSError) as exc:
             raise SfbenchError(f"corrupt demo dataset at {path}: {exc}") from exc
-        if self.meta.get("format_version") != FORMAT_VERSION:
-            raise SfbenchError(f"{path}: dataset format {self.meta.get('format_version')} != {FORMAT_VERSION}")
+        if not isinstance(self.meta, dict) or self.meta.get("format_version") != FORMAT_VERSION:
+            version = self.meta.get("format_version") if isinstance(self.meta, dict) else None
+            raise SfbenchError(f"{path}: dataset format {version} != {FORMAT_VERSION}")
+        try:
+            self._load(table)
+        except KeyError as exc:
+            raise SfbenchError(f"corrupt demo dataset at {path}: missing {exc}") from None
+        except (ValueError, TypeError, OSError, pa.ArrowException) as exc:  # PIL's errors are OSError/ValueError
+            raise SfbenchError(f"corrupt demo dataset at {path}: {type(exc).__name__}: {exc}") from None
         self.n_obs_steps, self.history, self.horizon = n_obs_steps, history, horizon
+
+    def _load(self, table) -> None:
         size = self.meta["image_size"]
         self.episode_ids = table.column("episode").to_numpy()
         self.states = np.stack(table.column("state").to_numpy(zero_copy_only=False)).astype(np.float32)

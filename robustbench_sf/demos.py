@@ -13,7 +13,7 @@ from typing import Sequence
 import numpy as np
 
 from robustbench_sf.conditions import get_condition
-from robustbench_sf.data import Episode, write_dataset
+from robustbench_sf.data import check_dataset_target, Episode, write_dataset
 from robustbench_sf.episode import PerturbedEpisode
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.progress import progress_bar
@@ -38,7 +38,7 @@ def make_task(name: str, **overrides):
 
 
 def make_perturbations(names: Sequence[str]) -> list:
-    return [PERTURBATIONS.get(n)() for n in names]
+    return [PERTURBATIONS.get(n, allow_import=True)() for n in names]
 
 
 def expert_episode(env, streams: EpisodeStreams, perturbations: Sequence = (), record: bool = False,
@@ -86,6 +86,7 @@ def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image
     overrides = {"image_size": image_size} if image_size else {}
     if train_jitter is not None:
         overrides["train_jitter"] = train_jitter  # wider placement spread than the task's default
+    check_dataset_target(out)  # before any episode: never over a directory sfbench did not write
     task = make_task(task_name, **overrides)
     env = task.make_env()
     max_attempts = max_attempts or 2 * n + 10
@@ -109,7 +110,8 @@ def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image
     env.close()
     elapsed = time.perf_counter() - t0
     meta = {"task": task_name, "task_config": task.config.__dict__, "image_size": task.config.image_size,
-            "state_dim": kept[0].states.shape[1], "action_dim": kept[0].actions.shape[1], "seed": seed, "n_kept": len(kept), "n_discarded": discarded,
+            "state_dim": kept[0].states.shape[1], "action_dim": kept[0].actions.shape[1], "seed": seed,
+            "n_kept": len(kept), "n_discarded": discarded,
             "seconds": round(elapsed, 2), "versions": software_versions()}
     path = write_dataset(out, kept, meta)
     size = sum(f.stat().st_size for f in Path(path).iterdir())

@@ -66,7 +66,11 @@ def run_episode(env, policy, streams: EpisodeStreams, perturbations: Sequence = 
         policy.bind(env)
     episode = PerturbedEpisode(env, streams, perturbations)
     t_start = time.perf_counter()
-    obs = episode.start(privileged=False)
+    try:
+        obs = episode.start(privileged=False)
+    except Exception as exc:  # e.g. a perturbation that cannot place its object: this episode's fault
+        episode.end()
+        return _setup_fault(f"scene setup failed: {type(exc).__name__}: {exc}", episode, t_start)
     policy.reset()
     images = deque([obs["image"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
     states = deque([obs["state"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
@@ -76,7 +80,12 @@ def run_episode(env, policy, streams: EpisodeStreams, perturbations: Sequence = 
     chunk, k, success, failure, infer = None, 0, False, None, []
     steps = 0
     for t in range(env.config.horizon):
-        if episode.before_step(t):  # the scene changed: the latest frame must show it
+        try:
+            changed = episode.before_step(t)
+        except Exception as exc:
+            failure = f"perturbation failed at step {t}: {type(exc).__name__}: {exc}"
+            break
+        if changed:  # the scene changed: the latest frame must show it
             obs = env.observe(privileged=False)
             images[-1], states[-1] = obs["image"], obs["state"]
         if chunk is None or k >= min(policy.n_action_steps, len(chunk)):
@@ -118,6 +127,12 @@ def run_episode(env, policy, streams: EpisodeStreams, perturbations: Sequence = 
     if record:
         rec["frames"] = frames
     return rec
+
+
+def _setup_fault(reason: str, episode: PerturbedEpisode, t_start: float) -> dict:
+    nan = float("nan")
+    return {"success": False, "success_end": False, "steps": 0, "wall_s": time.perf_counter() - t_start,
+            "infer_ms_mean": nan, "infer_ms_p90": nan, "failure": reason, "params": episode.params}
 
 
 def _check_chunk(chunk: np.ndarray) -> str | None:

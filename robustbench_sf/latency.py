@@ -22,7 +22,7 @@ def measure_latency(policies: Sequence[str], profile: str = "quick", repeats: in
     rng = np.random.default_rng(0)
     rows = []
     for name in policies:
-        cls = POLICIES.get(name)
+        cls = POLICIES.get(name, allow_import=True)
         policy = cls(**prof.policy_overrides(cls))
         window = {"images": rng.integers(0, 256, (policy.n_obs_steps, size, size, 3), dtype=np.uint8),
                   "states": rng.normal(size=(policy.n_obs_steps, 7)).astype(np.float32),

@@ -24,8 +24,9 @@ T = TypeVar("T")
 class Registry:
     """Name -> plugin object. Entry points in group ``sfbench.<kind>s`` load lazily on first lookup."""
 
-    def __init__(self, kind: str, group: str | None = None):
+    def __init__(self, kind: str, group: str | None = None, base: Callable[[], type] | None = None):
         self.kind = kind
+        self.base = base  # () -> the class an imported module:Class must subclass (lazy import)
         self.group = group or f"sfbench.{kind}s"
         self._items: dict[str, Any] = {}
         self._entry_points: dict[str, Any] | None = None
@@ -60,12 +61,16 @@ class Registry:
         """Every registered or discoverable name, sorted."""
         return sorted(set(self._items) | set(self._discover()))
 
-    def get(self, name: str) -> Any:
-        """The plugin registered as ``name``; a one-line SfbenchError listing valid names if unknown."""
+    def get(self, name: str, allow_import: bool = False) -> Any:
+        """The plugin registered as ``name``; a one-line SfbenchError listing valid names if unknown.
+
+        ``allow_import``: also accept ``package.module:Class`` and import it. Only for names the user
+        typed (``--policy pkg.mod:Class``); a name read from a file (checkpoint header, results
+        record, TOML) resolves through the registry only, so a file can never make sfbench import."""
         if name in self._items:
             return self._items[name]
         ep = self._discover().get(name)
-        if ep is None and ":" in name:
+        if ep is None and ":" in name and allow_import:
             return self._import_path(name)
         if ep is None:
             raise SfbenchError(f"unknown {self.kind} '{name}'; valid: {', '.join(self.names()) or '(none)'}")
@@ -88,6 +93,8 @@ class Registry:
             obj = getattr(import_module(module), attr)
         except (ImportError, AttributeError) as exc:
             raise SfbenchError(f"{self.kind} '{path}' could not be imported: {exc}") from exc
+        if self.base is not None and not (isinstance(obj, type) and issubclass(obj, self.base())):
+            raise SfbenchError(f"{self.kind} '{path}' is not a {self.base().__name__} subclass")
         self._items[path] = obj
         return obj
 
@@ -106,6 +113,16 @@ def _qualname(obj: Any) -> str:
     return f"{getattr(obj, '__module__', '?')}.{getattr(obj, '__qualname__', repr(obj))}"
 
 
+def _policy_base() -> type:
+    from robustbench_sf.policies.base import Policy
+    return Policy
+
+
+def _perturbation_base() -> type:
+    from robustbench_sf.perturbations.base import Perturbation
+    return Perturbation
+
+
 TASKS = Registry("task")
-PERTURBATIONS = Registry("perturbation")
-POLICIES = Registry("policy", group="sfbench.policies")
+PERTURBATIONS = Registry("perturbation", base=_perturbation_base)
+POLICIES = Registry("policy", group="sfbench.policies", base=_policy_base)

@@ -1,19 +1,19 @@
 """Schedules episode keys over workers, skipping the ones already in the results store.
 
-Every episode runs through ``robustbench_sf.episode.run_episode``. Workers are separate processes
-started with ``spawn`` (MuJoCo and fork do not mix); each builds its own env and loads each
-checkpoint once. Records are a function of the key only, so they are identical whatever the
+Every episode runs through ``robustbench_sf.episode.run_episode``. Workers are supervised processes
+started with ``spawn`` (MuJoCo and fork do not mix; ``robustbench_sf.workers``); each builds its own
+env and loads each checkpoint once; a worker that crashes, hangs or leaks costs one episode, which
+is recorded as a fault. Records are a function of the key only, so they are identical whatever the
 worker count or order (wall-clock and inference times aside).
 """
 from __future__ import annotations
 
-import multiprocessing as mp
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.store import EpisodeKey, ResultsStore
+from robustbench_sf.workers import Fault, SupervisedPool
 
 
 @dataclass(frozen=True)
@@ -33,6 +33,15 @@ class RunSpec:
     fail_fast: bool = False
     allow_partial: bool = False
     """Evaluate half-trained checkpoints (refused by default)."""
+    episode_timeout: float | None = None
+    """Wall-clock limit (s) per episode, enforced from outside the worker; None = the task's
+    default (``default_episode_timeout``), 0 = no limit."""
+    worker_memory_mb: float | None = None
+    """Resident-memory ceiling per worker (MB); None = 80 % of RAM shared by the workers, 0 = none."""
+    recycle_after: int | None = 100
+    """Replace each worker after this many episodes (None: never)."""
+    retry_faults: bool = False
+    """Re-run episodes whose record is a fault (by default a recorded fault counts as done)."""
 
 
 @dataclass(frozen=True)
@@ -54,7 +63,7 @@ def plan(spec: RunSpec) -> list[Job]:
     """Every job of the run, validated up front (unknown names, missing checkpoints: one error)."""
     from robustbench_sf.checkpoint import file_hash
     from robustbench_sf.conditions import definition_id, get_condition
-    from robustbench_sf.registry import TASKS
+    from robustbench_sf.registry import POLICIES, TASKS
 
     TASKS.get(spec.task)
     if spec.episodes <= 0:
@@ -65,6 +74,9 @@ def plan(spec: RunSpec) -> list[Job]:
     defs = {c: definition_id(get_condition(c, spec.conditions_file), spec.task) for c in spec.conditions}
     jobs = []
     for name in spec.policies:
+        cls = POLICIES.get(name, allow_import=True)
+        if getattr(cls, "privileged", False) and not callable(getattr(cls, "bind", None)):
+            raise SfbenchError(f"policy '{name}' is privileged but has no bind(env) method to receive the env")
         path = checkpoint_path(name, spec.task, spec.profile, spec.checkpoints.get(name), spec.allow_partial)
         ckpt = file_hash(path) if path else "none"
         for cond in spec.conditions:
@@ -80,7 +92,7 @@ def checkpoint_path(name: str, task: str, profile: str, checkpoint: str | Path |
     from robustbench_sf.registry import POLICIES
     from robustbench_sf.training import default_checkpoint
 
-    cls = POLICIES.get(name)
+    cls = POLICIES.get(name, allow_import=True)  # spec policies are names the user typed
     if not hasattr(cls, "build_model"):  # foreign adapters load their own checkpoint format, if any
         if checkpoint and not Path(checkpoint).exists():
             raise SfbenchError(f"no checkpoint for '{name}' at {checkpoint}")
@@ -98,9 +110,9 @@ def checkpoint_path(name: str, task: str, profile: str, checkpoint: str | Path |
 def check_trained_for(path: Path, name: str, task: str, profile: str, allow_partial: bool = False) -> None:
     """One-line refusal for a checkpoint trained on another task, or left half-trained by a killed
     ``sfbench train`` (unless ``allow_partial``)."""
-    from robustbench_sf.checkpoint import read_meta
+    from robustbench_sf.checkpoint import check_header
 
-    train = read_meta(path).get("train", {})
+    train = check_header(path, name)[4].get("train", {})
     if train.get("task") not in (None, task):
         raise SfbenchError(f"{path} was trained on {train['task']}, not {task}")
     done, planned = train.get("epochs"), train.get("epochs_planned")
@@ -110,6 +122,13 @@ def check_trained_for(path: Path, name: str, task: str, profile: str, allow_part
 
 
 _CACHE: dict = {}
+
+
+def warm_worker() -> None:
+    """A new worker's slow imports, before its first episode's clock starts."""
+    import robustbench_sf.checkpoint  # noqa: F401  (torch, safetensors)
+    import robustbench_sf.demos  # noqa: F401  (mujoco, robosuite through the task registry)
+    import robustbench_sf.episode  # noqa: F401
 
 
 def run_job(spec: RunSpec, job: Job, write: bool = True) -> dict:
@@ -127,7 +146,7 @@ def run_job(spec: RunSpec, job: Job, write: bool = True) -> dict:
 
     pkey = (job.policy, job.checkpoint_path)
     if pkey not in _CACHE:
-        cls = POLICIES.get(job.policy)
+        cls = POLICIES.get(job.policy, allow_import=True)
         if job.checkpoint_path is None:
             _CACHE[pkey] = cls()
         elif hasattr(cls, "build_model"):
@@ -148,11 +167,12 @@ def run_job(spec: RunSpec, job: Job, write: bool = True) -> dict:
     rec["versions"] = software_versions()
     store = ResultsStore(spec.results)
     key = job.key(spec.task)
-    if record_video:
+    if record_video and rec.get("frames"):
         from robustbench_sf.video import write_video
         outcome = "success" if rec["success"] else "failure"
         write_video(Path(spec.results).parent / "videos" / spec.task / job.condition /
-                    f"{job.policy}_seed{job.seed}_ep{job.episode}_{outcome}.gif", rec.pop("frames"))
+                    f"{job.policy}_seed{job.seed}_ep{job.episode}_{outcome}.gif", rec["frames"])
+    rec.pop("frames", None)
     out = {"policy": job.policy, "condition": job.condition, "success": rec["success"], "failure": rec["failure"]}
     if write:
         store.write(key, rec)
@@ -161,40 +181,86 @@ def run_job(spec: RunSpec, job: Job, write: bool = True) -> dict:
     return out
 
 
-def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "local",
-        address: str | None = None) -> dict:
-    """Run every missing episode of ``spec``; returns counts {planned, skipped, ran, failures}.
+def default_episode_timeout(task: str) -> float:
+    """Seconds an episode of ``task`` may take before it is a fault: 60 s of setup (imports,
+    checkpoint, env) + 2 s per control step of the horizon (the slowest quick-profile policy needs
+    ~0.02 s per step on one core, so this only catches hangs)."""
+    from robustbench_sf.registry import TASKS
 
-    backend "local": ``workers`` spawned processes on this machine. backend "ray": episodes are Ray
-    tasks on the cluster at ``address`` (or a local Ray instance with ``workers`` CPUs); records
-    come back to this process, which writes them, so resume and atomicity are the same."""
+    return 60.0 + 2.0 * TASKS.get(task).config_cls().horizon
+
+
+def default_worker_memory_mb(workers: int) -> float:
+    """80 % of this machine's RAM shared by ``workers`` workers (MB)."""
+    import psutil
+
+    return 0.8 * psutil.virtual_memory().total / 2**20 / max(workers, 1)
+
+
+def fault_record(reason: str) -> dict:
+    """The record of an episode that ended without a result (worker crash, timeout, memory)."""
+    from robustbench_sf.versions import software_versions
+
+    nan = float("nan")
+    return {"success": False, "success_end": False, "steps": 0, "wall_s": nan, "infer_ms_mean": nan,
+            "infer_ms_p90": nan, "failure": reason, "params": {}, "versions": software_versions()}
+
+
+def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "local",
+        address: str | None = None, isolate: bool = True) -> dict:
+    """Run every missing episode of ``spec``; returns counts {planned, skipped, ran, failures,
+    faults_recorded, corrupt, success, faults}.
+
+    backend "local": ``workers`` supervised processes on this machine (``robustbench_sf.workers``):
+    a worker that crashes, hangs past ``spec.episode_timeout`` or outgrows ``spec.worker_memory_mb``
+    is replaced and its episode recorded as a fault. ``isolate=False`` (Python API only) runs a
+    single worker's episodes in this process instead: faster to start, no containment.
+    backend "ray": episodes are Ray tasks on the cluster at ``address`` (or a local Ray instance
+    with ``workers`` CPUs); records come back to this process, which writes them, so resume and
+    atomicity are the same. Existing corrupt records are moved to ``<results>/.corrupt`` and re-run."""
     if workers <= 0:
         raise SfbenchError(f"--workers must be positive, got {workers}")
     if backend not in ("local", "ray"):
         raise SfbenchError(f"unknown --backend '{backend}'; valid: local, ray")
-    jobs = plan(spec)
     store = ResultsStore(spec.results)
-    todo = [j for j in jobs if not store.has(j.key(spec.task))]
+    jobs = plan(spec)
+    store.check_writable()
+    todo, recorded_faults, corrupt = [], 0, 0
+    for job in jobs:
+        status = store.status(job.key(spec.task))
+        if status == "corrupt":
+            store.quarantine(job.key(spec.task))
+            corrupt += 1
+        if status in ("missing", "corrupt") or (status == "fault" and spec.retry_faults):
+            todo.append(job)
+        elif status == "fault":
+            recorded_faults += 1
     tally: dict = {}
     bar = _Bar(len(todo), progress)
     failures = 0
     try:
         if backend == "ray" and todo:
             failures += _run_ray(spec, todo, workers, address, store, tally, bar)
-        elif workers == 1:
+        elif workers == 1 and not isolate:
             for job in todo:
-                out = run_job(spec, job)
+                failures += _account(spec, run_job(spec, job), tally, bar)
+        elif todo:
+            timeout = default_episode_timeout(spec.task) if spec.episode_timeout is None else spec.episode_timeout
+            memory = default_worker_memory_mb(workers) if spec.worker_memory_mb is None else spec.worker_memory_mb
+            pool = SupervisedPool(run_job, workers, timeout_s=timeout or None, memory_mb=memory or None,
+                                  recycle_after=spec.recycle_after, warm=warm_worker)
+            for index, out in pool.imap_unordered([(spec, job) for job in todo]):
+                if isinstance(out, Fault):
+                    job = todo[index]
+                    store.write(job.key(spec.task), fault_record(out.reason))
+                    out = {"policy": job.policy, "condition": job.condition, "success": False,
+                           "failure": out.reason}
                 failures += _account(spec, out, tally, bar)
-        else:
-            ctx = mp.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-                futures = [pool.submit(run_job, spec, job) for job in todo]
-                for fut in as_completed(futures):
-                    failures += _account(spec, fut.result(), tally, bar)
     finally:
         bar.close()
     faults = tally.pop("_faults", {})
     return {"planned": len(jobs), "skipped": len(jobs) - len(todo), "ran": len(todo), "failures": failures,
+            "faults_recorded": recorded_faults, "corrupt": corrupt,
             "success": {k: v[0] / v[1] for k, v in tally.items()},
             "faults": {f"{p}/{c}: {reason}": n for ((p, c), reason), n in faults.items()}}
 

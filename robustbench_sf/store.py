@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
@@ -48,6 +49,39 @@ class ResultsStore:
     def has(self, key: EpisodeKey) -> bool:
         return self.path(key).exists()
 
+    def check_writable(self) -> None:
+        """One-line error, before any episode runs, if the store cannot take records."""
+        if self.root.exists() and not self.root.is_dir():
+            raise SfbenchError(f"results store {self.root} is a file, not a directory")
+        probe = self.root / f".write-test.{os.getpid()}"
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+            probe.write_bytes(b"")
+            probe.unlink()
+        except OSError as exc:
+            raise SfbenchError(f"results store {self.root} is not writable ({exc.strerror or exc})") from None
+
+    def status(self, key: EpisodeKey) -> str:
+        """"missing", "done", "fault" (a recorded fault: crash, timeout, bad action...) or "corrupt"."""
+        path = self.path(key)
+        if not path.exists():
+            return "missing"
+        try:
+            table = pq.read_table(path, columns=["failure", "format"])
+            if table.column("format")[0].as_py() != RECORD_FORMAT:
+                return "corrupt"
+            return "fault" if table.column("failure")[0].as_py() else "done"
+        except (pa.ArrowInvalid, OSError, KeyError, IndexError):
+            return "corrupt"
+
+    def quarantine(self, key: EpisodeKey) -> Path:
+        """Move a corrupt record aside to ``<root>/.corrupt/...`` (never deleted) so it is re-run."""
+        path = self.path(key)
+        dest = self.root / ".corrupt" / path.relative_to(self.root)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(path, dest.with_name(f"{dest.stem}.{int(time.time())}{dest.suffix}"))
+        return dest
+
     def write(self, key: EpisodeKey, record: dict) -> Path:
         """Atomically write one episode's record (the key fields are taken from ``key``)."""
         row = {**{k: record.get(k) for k in COLUMNS}, **key.__dict__, "format": RECORD_FORMAT}
@@ -57,12 +91,17 @@ class ResultsStore:
         path = self.path(key)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        pq.write_table(pa.Table.from_pylist([row]), tmp)
-        os.replace(tmp, path)
+        try:
+            pq.write_table(pa.Table.from_pylist([row]), tmp)
+            os.replace(tmp, path)
+        except OSError as exc:  # disk full, permissions: one line, no temp file left behind
+            tmp.unlink(missing_ok=True)
+            raise SfbenchError(f"could not write the record {path}: {exc.strerror or exc}") from None
         return path
 
     def files(self) -> Iterable[Path]:
-        return sorted(p for p in self.root.rglob("*.parquet") if not p.name.startswith("."))
+        return sorted(p for p in self.root.rglob("*.parquet")
+                      if not any(part.startswith(".") for part in p.relative_to(self.root).parts))
 
     def read(self, **filters) -> pd.DataFrame:
         """Every record (optionally filtered by key fields) as a DataFrame, one row per episode.

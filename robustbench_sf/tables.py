@@ -35,6 +35,9 @@ class Cell:
     n: int
     per_seed: dict
     complete: bool = True
+    faults: int = 0
+    """Episodes that ended in a fault (crash, timeout, memory, bad action), not a task failure;
+    they count as failures in ``rate``."""
 
     def text(self, ci: bool = False) -> str:
         if self.n == 0:
@@ -42,7 +45,7 @@ class Cell:
         s = f"{100 * self.rate:.0f}"
         if ci:
             s += f" [{100 * self.lo:.0f}-{100 * self.hi:.0f}] n={self.n}"
-        return s + ("" if self.complete else "*")
+        return s + ("" if self.complete else "*") + (f" f={self.faults}" if self.faults else "")
 
 
 def cell(frame: pd.DataFrame) -> Cell:
@@ -50,7 +53,8 @@ def cell(frame: pd.DataFrame) -> Cell:
         return Cell(float("nan"), float("nan"), float("nan"), 0, {})
     per_seed = frame.groupby("seed")["success"].mean().to_dict()
     lo, hi = wilson(int(frame["success"].sum()), len(frame))
-    return Cell(float(np.mean(list(per_seed.values()))), lo, hi, len(frame), per_seed)
+    faults = int((frame["failure"].fillna("") != "").sum()) if "failure" in frame else 0
+    return Cell(float(np.mean(list(per_seed.values()))), lo, hi, len(frame), per_seed, faults=faults)
 
 
 def build_table(frame: pd.DataFrame, task: str, kind: str = "main", expected: int | None = None) -> dict:
@@ -159,9 +163,13 @@ def to_markdown(table: dict, ci: bool = False) -> str:
     for policy, steps, cells in table["rows"]:
         lines.append(f"| {row_label(policy)} | {steps} | " + "".join(f"{t} | " for t in _trait_cells(table, policy))
                      + " | ".join(c.text(ci) for c in cells) + " |")
+    notes = []
     if any(not c.complete for _, _, cells in table["rows"] for c in cells):
-        lines.append("\n\\* incomplete: fewer episodes than the other cells")
-    return "\n".join(lines)
+        notes.append("\\* incomplete: fewer episodes than the other cells")
+    if any(c.faults for _, _, cells in table["rows"] for c in cells):
+        notes.append("f=N: N episodes of the cell ended in a fault (policy crashed, hung, leaked, raised or "
+                     "returned bad actions), counted as failures")
+    return "\n".join(lines) + "".join("\n\n" + n for n in notes)
 
 
 def _ranks(values: list[float]) -> tuple[float | None, float | None]:
@@ -180,11 +188,13 @@ def to_latex(table: dict) -> str:
     for policy, steps, cells in table["rows"]:
         parts = []
         for j, c in enumerate(cells):
-            s = c.text()
+            s = c.text().split(" f=")[0]
             if c.n and c.rate == best[j][0]:
                 s = f"\\textbf{{{s}}}"
             elif c.n and c.rate == best[j][1]:
                 s = f"\\underline{{{s}}}"
+            if c.faults:
+                s += f"$^{{f{c.faults}}}$"
             parts.append(s)
         marks = [{"yes": "\\checkmark", "-": "--"}.get(t, t.replace("_", "-")) for t in _trait_cells(table, policy)]
         out.append(f"{row_label(policy).replace('_', '-')} & {steps} & " + "".join(f"{m} & " for m in marks)
@@ -205,9 +215,10 @@ def improvement_markdown(table: dict, a: str, b: str) -> str:
 
 
 def to_csv(table: dict) -> str:
-    rows = ["method,steps," + ",".join(f"{c},{c} lo,{c} hi,{c} n" for c in table["columns"])]
+    rows = ["method,steps," + ",".join(f"{c},{c} lo,{c} hi,{c} n,{c} faults" for c in table["columns"])]
     for policy, steps, cells in table["rows"]:
-        rows.append(f"{row_label(policy)},{steps}," + ",".join(f"{c.rate:.4f},{c.lo:.4f},{c.hi:.4f},{c.n}" for c in cells))
+        rows.append(f"{row_label(policy)},{steps}," + ",".join(f"{c.rate:.4f},{c.lo:.4f},{c.hi:.4f},{c.n},{c.faults}"
+                                                             for c in cells))
     return "\n".join(rows)
 
 

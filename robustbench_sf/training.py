@@ -122,7 +122,7 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
                  **config_overrides) -> Path:
     """Train ``policy_name`` on ``task``'s demos (generated if missing); returns the checkpoint path."""
     prof = get_profile(profile)
-    cls = POLICIES.get(policy_name)
+    cls = POLICIES.get(policy_name, allow_import=True)
     if not hasattr(cls, "build_model"):
         raise SfbenchError(f"policy '{policy_name}' is not trainable")
     recipe = recipe or Recipe(warmup_steps=prof.warmup_steps, batch_size=prof.batch_size)
@@ -131,6 +131,9 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
         raise SfbenchError(f"--epochs must be positive, got {epochs}")
     if device == "cuda" and not torch.cuda.is_available():
         raise SfbenchError("--device cuda but no CUDA device is available")
+    if data is not None and Path(data).exists() and not (Path(data) / "meta.json").exists():
+        raise SfbenchError(f"--data {data} exists but is not a demo dataset (no meta.json); make one with "
+                           f"`sfbench demos --task {task} --out NEW_DIR`")  # a new path is generated
     data = Path(data) if data else default_demo_dir(task, profile)
     if not (data / "meta.json").exists():
         from robustbench_sf.demos import generate_demos

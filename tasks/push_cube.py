@@ -48,7 +48,8 @@ class PushCube(Task):
     def build_markers(self):
         x, y = self.config.target_xy
         body = ET.Element("body", name="push_target", pos=f"{x} {y} {TABLE_TOP_Z + 0.0006}")
-        ET.SubElement(body, "geom", name="push_target_disc", type="cylinder", size=f"{self.config.target_radius} 0.0005",
+        ET.SubElement(body, "geom", name="push_target_disc", type="cylinder",
+                      size=f"{self.config.target_radius} 0.0005",
                       rgba="0.1 0.75 0.2 1", contype="0", conaffinity="0", group="1")
         return [body]
 

@@ -38,7 +38,8 @@ def test_wheel_runs_beside_a_users_own_tasks_and_policies(wheel, tmp_path):
     install of the checkout stays invisible) and the wheel; the user's cwd holds decoy packages."""
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
-    site = Path(subprocess.run([str(venv / "bin" / "python"), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
+    purelib = "import sysconfig; print(sysconfig.get_path('purelib'))"
+    site = Path(subprocess.run([str(venv / "bin" / "python"), "-c", purelib],
                                check=True, capture_output=True, text=True).stdout.strip())
     deps = [p for p in sys.path if p.endswith("site-packages")] or [sysconfig.get_path("purelib")]
     (site / "deps.pth").write_text("".join(p + "\n" for p in deps))

@@ -25,7 +25,9 @@ def run_start(env, perturbations, index=0, condition="test", task=None):
 def test_visual_plugins_change_pixels_not_physics(envs, name, plugin):
     env = envs[name]
     _, base, (qpos0, qvel0) = run_start(env, [])
+    attributes = set(vars(env))
     ep, pert, (qpos1, qvel1) = run_start(env, [plugin])
+    assert set(vars(env)) == attributes, "a perturbation keeps its undo state on itself, not on the env"
     np.testing.assert_array_equal(qpos0, qpos1)
     np.testing.assert_array_equal(qvel0, qvel1)
     outside = ~base["target_mask"]

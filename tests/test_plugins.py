@@ -79,8 +79,8 @@ def test_name_clash_names_both(monkeypatch):
     reg = fake_registry(monkeypatch, [
         md.EntryPoint("random", "robustbench_sf.policies.base:RandomPolicy", "sfbench.policies"),
         md.EntryPoint("random", "mypkg.policies:Mine", "sfbench.policies")])
-    with pytest.raises(SfbenchError, match="name clash: 'random' is provided by robustbench_sf.policies.base:RandomPolicy .* and "
-                                           "mypkg.policies:Mine"):
+    with pytest.raises(SfbenchError, match="name clash: 'random' is provided by "
+                                           "robustbench_sf.policies.base:RandomPolicy .* and mypkg.policies:Mine"):
         reg.get("random")
 
 
@@ -93,5 +93,5 @@ def test_wrong_shape_plugin_policy_is_a_recorded_fault(tmp_path):
                           "badpol:Bad", "--seeds", "42", "--episodes", "1", "--profile", "test", "--results",
                           str(tmp_path / "runs")], capture_output=True, text=True, cwd=ROOT,
                          env={**os.environ, "PYTHONPATH": f"{tmp_path}:{ROOT}", "COLUMNS": "200"})
-    assert res.returncode == 0, res.stderr
+    assert res.returncode == 3, res.stderr  # the documented exit code for recorded faults
     assert "fault x1 badpol:Bad/level0: bad action shape (8, 5), expected (T_p, 7)" in res.stderr

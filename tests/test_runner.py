@@ -13,7 +13,8 @@ from robustbench_sf.runner import RunSpec, run
 from robustbench_sf.store import ResultsStore
 from robustbench_sf.tables import build_table, paired_comparison, to_latex, to_markdown
 
-DETERMINISTIC = ["task", "condition", "definition", "policy", "checkpoint", "seed", "episode", "success", "success_end", "steps",
+DETERMINISTIC = ["task", "condition", "definition", "policy", "checkpoint", "seed", "episode", "success", "success_end",
+                 "steps",
                  "failure", "params"]
 
 

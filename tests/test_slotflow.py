@@ -212,7 +212,7 @@ def test_two_stage_training_reuses_the_cfm_and_round_trips(tmp_path):
     assert "gate" in meta and 0 < meta["gate"] < 1
 
 
-def _records(rates: dict) -> "pd.DataFrame":
+def _records(rates: dict):
     import pandas as pd
     rows = []
     for (policy, condition), successes in rates.items():

@@ -106,11 +106,13 @@ def distill_cfm(config: CFMConfig, images: np.ndarray, masks: np.ndarray, path: 
                     bar.update(job, advance=1, info=f"epoch {epoch + 1}/{epochs} loss {loss.item():.3f}")
             last = {k: v / steps for k, v in sums.items()}
             with log_path.open("a") as f:
-                f.write(json.dumps({"epoch": epoch, **last, "samples_per_s": steps * batch / (time.perf_counter() - t0)})
+                rate = steps * batch / (time.perf_counter() - t0)
+                f.write(json.dumps({"epoch": epoch, **last, "samples_per_s": rate})
                         + "\n")
             meta = {"format": FORMAT, "config": dataclasses.asdict(config), "epochs": epoch + 1,
                     "epochs_planned": epochs, "dataset_hash": dataset_hash, "final_losses": last,
-                    "fg_votes": {"coarse": ema.model.coarse.fg_votes.tolist(), "fine": ema.model.fine.fg_votes.tolist()}}
+                    "fg_votes": {"coarse": ema.model.coarse.fg_votes.tolist(),
+                                 "fine": ema.model.fine.fg_votes.tolist()}}
             atomic_save(ema.model.state_dict(), {"sfbench_cfm": json.dumps(meta)}, path)
             tensors, tmeta = state_tensors(cfm, ema, opt)
             tmeta.update(epoch=epoch + 1, sched_step=sched.last_epoch, ema_step=ema.step)

@@ -190,8 +190,8 @@ class SlotFlowPolicy(A2APolicy):
         (x), and the object slot (and mask-pooled feature) of another frame."""
         out = {}
         if self.config.spatial:
-            out["anchor shifted 10 % of the image"] = lambda f: {**f, "centroid": f["centroid"] + f["centroid"].new_tensor(
-                [0.1, 0.0])}
+            out["anchor shifted 10 % of the image"] = lambda f: {
+                **f, "centroid": f["centroid"] + f["centroid"].new_tensor([0.1, 0.0])}
         if self.config.semantic != "none":
             out["object slot of another frame"] = lambda f: {**f, "slot": f["slot"].roll(1, 0),
                                                              "pooled": f["pooled"].roll(1, 0)}

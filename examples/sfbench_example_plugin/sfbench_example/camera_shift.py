@@ -3,7 +3,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 
 from robustbench_sf.perturbations.base import Perturbation
 
@@ -13,17 +12,21 @@ class CameraShift(Perturbation):
     """Camera position offset U[-max_offset, max_offset] m per axis; orientation unchanged."""
 
     max_offset: float = 0.05
+    """Half-width (m) of the offset per axis."""
 
     name = "camera_shift"
+    limits = {"max_offset": (0.0, 0.3)}
 
     def on_model(self, env, rng):
         cam = env.model.camera(env.config.camera).id
-        if not hasattr(env, "_original_cam_pos"):
-            env._original_cam_pos = env.model.cam_pos[cam].copy()
+        saved = self.saved(env)  # undo notes live on the perturbation, never on the env
+        saved.setdefault("cam_pos", env.model.cam_pos[cam].copy())
         offset = rng.uniform(-self.max_offset, self.max_offset, size=3)
-        env.model.cam_pos[cam] = env._original_cam_pos + offset
+        env.model.cam_pos[cam] = saved["cam_pos"] + offset
         return {"offset": offset.tolist()}
 
     def undo(self, env):
-        if hasattr(env, "_original_cam_pos"):
-            env.model.cam_pos[env.model.camera(env.config.camera).id] = env._original_cam_pos
+        saved = self.saved(env)
+        if saved:
+            env.model.cam_pos[env.model.camera(env.config.camera).id] = saved["cam_pos"]
+        self.forget(env)

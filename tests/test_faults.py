@@ -1,0 +1,115 @@
+"""Faults inside a policy stay inside its episode: crashes, hangs and leaks in real spawned workers
+are recorded as faults with their reason, the healthy episodes of the same run are recorded and
+identical to a run without the bad policy, and a rerun does not retry faults unless asked."""
+import pandas as pd
+import pytest
+
+from robustbench_sf.errors import SfbenchError
+from robustbench_sf.runner import RunSpec, run
+from robustbench_sf.store import ResultsStore
+
+DETERMINISTIC = ["condition", "policy", "seed", "episode", "success", "steps", "failure", "params"]
+
+
+def spec(results, policies, **kw):
+    base = dict(task="pick_cube", conditions=("level0",), policies=policies, seeds=(42,), episodes=2,
+                profile="test", results=str(results))
+    return RunSpec(**{**base, **kw})
+
+
+def records(results, policy=None):
+    frame = ResultsStore(results).read(policy=policy)
+    return frame.sort_values(["policy", "seed", "episode"])[DETERMINISTIC].reset_index(drop=True)
+
+
+@pytest.fixture(scope="module")
+def healthy(tmp_path_factory):
+    """The random policy's records from a run without any bad policy (in-process)."""
+    root = tmp_path_factory.mktemp("healthy")
+    run(spec(root, ("random",)), progress=False, isolate=False)
+    return records(root)
+
+
+@pytest.mark.parametrize("bad, reason, limits", [
+    ("faulty_policies:AbortingPolicy", "worker killed by SIGABRT", {}),
+    ("faulty_policies:SegfaultingPolicy", "worker killed by SIGSEGV", {}),
+    ("faulty_policies:HangingPolicy", "timed out after 15 s", {"episode_timeout": 15}),
+    ("faulty_policies:LeakingPolicy", "over the 1500 MB ceiling", {"worker_memory_mb": 1500}),
+])
+def test_a_bad_policy_costs_its_own_episodes_only(tmp_path, healthy, bad, reason, limits):
+    out = run(spec(tmp_path, ("random", bad), **limits), workers=2, progress=False)
+    assert out["ran"] == 4 and out["failures"] == 2
+    bad_rows = ResultsStore(tmp_path).read(policy=bad)
+    assert len(bad_rows) == 2 and bad_rows["failure"].str.contains(reason).all(), bad_rows["failure"].tolist()
+    assert not bad_rows["success"].any()
+    pd.testing.assert_frame_equal(records(tmp_path, "random"), healthy)
+
+
+def test_one_worker_survives_a_crash_and_faults_are_not_retried_unless_asked(tmp_path, healthy):
+    s = spec(tmp_path, ("faulty_policies:AbortingPolicy", "random"))
+    out = run(s, workers=1, progress=False)
+    assert out["failures"] == 2 and out["ran"] == 4
+    pd.testing.assert_frame_equal(records(tmp_path, "random"), healthy)
+    again = run(s, workers=1, progress=False)
+    assert again["ran"] == 0 and again["faults_recorded"] == 2
+    retried = run(RunSpec(**{**s.__dict__, "retry_faults": True}), workers=1, progress=False)
+    assert retried["ran"] == 2 and retried["failures"] == 2
+
+
+def test_a_perturbation_that_cannot_place_its_object_is_that_episodes_fault(tmp_path):
+    toml = tmp_path / "c.toml"
+    toml.write_text('[conditions.far]\nperturbations = [{name = "translation", max_offset = 0.5, max_redraws = 0}]\n')
+    out = run(spec(tmp_path / "runs", ("random",), conditions=("far",), episodes=4, conditions_file=str(toml)),
+              progress=False, isolate=False)
+    frame = ResultsStore(tmp_path / "runs").read()
+    assert out["ran"] == 4 and len(frame) == 4
+    placed = frame["failure"] == ""
+    assert (~placed).any() and frame.loc[~placed, "failure"].str.contains("scene setup failed").all()
+
+
+@pytest.mark.parametrize("params, message", [
+    ("max_offset = 3.0", "max_offset=3.0 is outside"),
+    ("max_redraws = -5", "max_redraws=-5 is outside"),
+    ("max_offset = nan", "must be finite"),
+    ("max_offset = 'far'", "must be a number"),
+])
+def test_bad_perturbation_parameters_fail_before_any_episode(tmp_path, params, message):
+    toml = tmp_path / "c.toml"
+    toml.write_text(f'[conditions.bad]\nperturbations = [{{name = "translation", {params}}}]\n')
+    with pytest.raises(SfbenchError, match=message):
+        run(spec(tmp_path / "runs", ("random",), conditions=("bad",), conditions_file=str(toml)), progress=False)
+    assert not (tmp_path / "runs" / "pick_cube").exists()
+
+
+def test_a_corrupt_record_is_moved_aside_and_rerun(tmp_path, healthy):
+    s = spec(tmp_path, ("random",))
+    run(s, progress=False, isolate=False)
+    victim = sorted(ResultsStore(tmp_path).files())[0]
+    victim.write_bytes(b"half a parquet file")
+    out = run(s, progress=False, isolate=False)
+    assert out["corrupt"] == 1 and out["ran"] == 1
+    assert list((tmp_path / ".corrupt").rglob("*.parquet"))
+    pd.testing.assert_frame_equal(records(tmp_path), healthy)
+
+
+def test_a_results_store_that_is_a_file_is_refused_up_front(tmp_path):
+    path = tmp_path / "file"
+    path.write_text("x")
+    with pytest.raises(SfbenchError, match="is a file, not a directory"):
+        run(spec(path, ("random",)), progress=False)
+
+
+def test_cli_exits_3_on_faults_and_tables_count_them(tmp_path):
+    from typer.testing import CliRunner
+    from robustbench_sf.cli import EXIT_FAULTS, app
+    cli = CliRunner()
+    args = ["run", "--task", "pick_cube", "--profile", "test", "--seeds", "42", "--episodes", "2", "--results",
+            str(tmp_path), "--policy", "faulty_policies:AbortingPolicy"]
+    res = cli.invoke(app, args)
+    assert res.exit_code == EXIT_FAULTS == 3, res.output
+    assert "worker killed by SIGABRT" in res.output
+    res = cli.invoke(app, args)  # nothing re-run, but the recorded faults still fail the run
+    assert res.exit_code == 3 and "2 more recorded before" in res.output, res.output
+    for fmt, mark in (("md", "0 f=2"), ("latex", "$^{f2}$"), ("csv", ",2,2")):
+        res = cli.invoke(app, ["table", "--task", "pick_cube", "--results", str(tmp_path), "--format", fmt])
+        assert res.exit_code == 0 and mark in res.output, res.output

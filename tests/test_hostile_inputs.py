@@ -1,0 +1,218 @@
+"""Inputs are data, never code or paths: every bad input is one line naming it (exit 2), with
+nothing on disk changed; names read from files resolve through the registry only."""
+import errno
+import json
+
+import pytest
+from safetensors.torch import load_file, save_file
+from typer.testing import CliRunner
+
+from robustbench_sf.cli import app
+from robustbench_sf.errors import SfbenchError
+
+runner = CliRunner()
+RUN = ["run", "--task", "pick_cube", "--profile", "test", "--episodes", "1"]
+
+
+def one_line_error(args, message, exit_code=2):
+    res = runner.invoke(app, args)
+    assert res.exit_code == exit_code, res.output
+    assert message in res.output, res.output
+    assert "Traceback" not in res.output and len(res.output.strip().splitlines()) == 1, res.output
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    """A real (untrained) fm_dit checkpoint at the test profile's sizes."""
+    from robustbench_sf.checkpoint import save_policy
+    from robustbench_sf.profiles import get_profile
+    from robustbench_sf.registry import POLICIES
+    cls = POLICIES.get("fm_dit")
+    path = tmp_path_factory.mktemp("ckpt") / "fm.safetensors"
+    save_policy(cls(**get_profile("test").policy_overrides(cls)), path, train_meta={"task": "pick_cube"})
+    return path
+
+
+def edited(checkpoint, tmp_path, edit):
+    """A copy of ``checkpoint`` whose sfbench header JSON went through ``edit`` (dict -> str)."""
+    from safetensors import safe_open
+    with safe_open(str(checkpoint), framework="pt") as f:
+        meta = json.loads(f.metadata()["sfbench"])
+    out = tmp_path / "edited.safetensors"
+    save_file(load_file(str(checkpoint)), str(out), metadata={"sfbench": edit(meta)})
+    return out
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda m: "{not json", "metadata is not JSON"),
+    (lambda m: "[1, 2]", "must be a JSON object"),
+    (lambda m: json.dumps({**m, "config": {**m["config"], "wings": 2}}), "unknown config field 'wings'"),
+    (lambda m: json.dumps({**m, "action_norm": "garbage"}), "'action_norm' is not a normaliser"),
+    (lambda m: json.dumps({**m, "config": {**m["config"], "dit_dim": 1000000}}), "dit_dim=1000000 must be in"),
+    (lambda m: json.dumps({**m, "config": {**m["config"], "dit_dim": 20000, "dit_depth": 8}}),
+     "G-parameter model"),
+    (lambda m: json.dumps({**m, "policy": "this:s"}), "holds a 'this:s' policy"),
+])
+def test_hostile_checkpoint_headers_are_one_line(checkpoint, tmp_path, edit, message):
+    import sys
+    path = edited(checkpoint, tmp_path, edit)
+    sys.modules.pop("this", None)
+    one_line_error(RUN + ["--policy", "fm_dit", "--checkpoint", str(path), "--allow-partial"], message)
+    assert "this" not in sys.modules  # the header's "module:attr" was never imported
+
+
+def test_a_policy_name_in_a_header_is_never_imported(checkpoint, tmp_path):
+    import sys
+    from robustbench_sf.checkpoint import load_policy
+    path = edited(checkpoint, tmp_path, lambda m: json.dumps({**m, "policy": "this:s"}))
+    sys.modules.pop("this", None)
+    with pytest.raises(SfbenchError, match="unknown policy 'this:s'"):
+        load_policy(path)
+    assert "this" not in sys.modules
+
+
+def test_policy_names_in_records_are_never_imported(tmp_path):
+    import sys
+    from robustbench_sf.conditions import definition_id, get_condition
+    from robustbench_sf.store import EpisodeKey, ResultsStore
+    d = definition_id(get_condition("level0"), "pick_cube")
+    ResultsStore(tmp_path).write(EpisodeKey("pick_cube", "level0", d, "antigravity:fly", "h", 42, 0),
+                                 {"success": True})
+    sys.modules.pop("antigravity", None)
+    res = runner.invoke(app, ["table", "--task", "pick_cube", "--results", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    assert "antigravity" not in sys.modules
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--policy", "random", "--seeds", "-5"], "--seeds must be in [0, 2**32), got -5"),
+    (["--policy", "random", "--seeds", ""], "--seeds names no seed"),
+    (["--policy", "random", "--seeds", " , "], "--seeds names no seed"),
+    (["--policy", "os:system"], "policy 'os:system' is not a Policy subclass"),
+    (["--policy", "a2a", "--checkpoint", "."], "is a directory, not a checkpoint file"),
+])
+def test_bad_run_options_are_one_line(tmp_path, extra, message):
+    one_line_error(RUN + ["--results", str(tmp_path / "r")] + extra, message)
+    assert not (tmp_path / "r" / "pick_cube").exists()
+
+
+def test_duplicate_seeds_and_too_many_workers_are_noted_and_fixed(tmp_path):
+    res = runner.invoke(app, RUN + ["--policy", "expert", "--seeds", "42,42", "--workers", "1000",
+                                    "--results", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    assert "dropped duplicates, running 42" in res.output and "capped at this machine's" in res.output
+    assert "1 episodes run" in res.output
+
+
+@pytest.mark.parametrize("item, message", [
+    ("dit_dim=abc", "dit_dim='abc' must be an integer"),
+    ("dit_dim=-4", "dit_dim=-4 must be in [0,"),
+    ("dit_dim=1e6", "dit_dim=1000000.0 must be an integer"),
+    ("blind=3", "blind=3 must be true or false"),
+])
+def test_bad_config_values_are_one_line(tmp_path, item, message):
+    one_line_error(["train", "--task", "pick_cube", "--policy", "fm_dit", "--profile", "test", "--set", item,
+                    "--out", str(tmp_path / "x.safetensors"), "--data", str(tmp_path)], message)
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("toml, message", [
+    ('conditions = 3', "'conditions' must be a table"),
+    ('[conditions]\nodd = 3', "condition 'odd' must be a table"),
+    ('[conditions.x]\nperturbations = {name = "lighting"}', "perturbations must be a list of tables"),
+    ('[conditions.x]\nperturbations = [3]', "every perturbation must be a table"),
+    ('[conditions.x]\nperturbations = [{name = "displacement", distance = -0.1}]', "distance=-0.1 is outside"),
+    ('[conditions.x]\nperturbations = [{name = "lighting", tint = nan}]', "tint must be finite"),
+    ('[conditions.x]\nperturbations = [{name = "lighting", tint = "red"}]', "tint must be a number"),
+    ('[conditions.x]\ndescription = 5', "description must be a string"),
+    ('[conditions."../../../../ESCAPED"]\nperturbations = []', "names may use letters, digits"),
+    ('[conditions.level0]\nperturbations = [{name = "translation"}]', "redefines a built-in condition"),
+])
+def test_bad_condition_files_are_one_line_and_write_nothing(tmp_path, toml, message):
+    path = tmp_path / "c.toml"
+    path.write_text(toml + "\n")
+    one_line_error(RUN + ["--policy", "random", "-c", "level0", "--conditions-file", str(path),
+                          "--results", str(tmp_path / "r")], message)
+    assert not (tmp_path / "r").exists() and not list(tmp_path.parent.glob("ESCAPED*"))
+
+
+def test_demos_never_delete_what_sfbench_did_not_write(tmp_path):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "steps.parquet").write_bytes(b"my precious data")
+    (mine / "meta.json").write_text('{"owner": "me"}')
+    one_line_error(["demos", "--task", "pick_cube", "--n", "1", "--out", str(mine)], "is not an sfbench dataset")
+    (mine / "notes.txt").write_text("x")
+    one_line_error(["demos", "--task", "pick_cube", "--n", "1", "--out", str(mine)], "files sfbench did not write")
+    assert (mine / "steps.parquet").read_bytes() == b"my precious data"
+
+
+def test_train_data_without_meta_is_an_error_not_a_regeneration(tmp_path):
+    (tmp_path / "d").mkdir()
+    one_line_error(["train", "--task", "pick_cube", "--policy", "fm_dit", "--profile", "test", "--data",
+                    str(tmp_path / "d"), "--out", str(tmp_path / "x.safetensors")], "is not a demo dataset")
+    assert not list((tmp_path / "d").iterdir())
+
+
+def test_corrupt_demo_datasets_are_one_line(tmp_path):
+    from robustbench_sf.data import DemoDataset
+    from robustbench_sf.demos import generate_demos
+    good = tmp_path / "good"
+    generate_demos("pick_cube", 1, good, image_size=32, progress=False)
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    table = pq.read_table(good / "steps.parquet")
+    for name, broken in {
+        "nocol": table.drop(["action"]),
+        "png": table.set_column(table.schema.get_field_index("image"), "image",
+                                pa.array([b"not a png"] * len(table), pa.binary())),
+    }.items():
+        d = tmp_path / name
+        d.mkdir()
+        (d / "meta.json").write_text((good / "meta.json").read_text())
+        pq.write_table(broken, d / "steps.parquet")
+        with pytest.raises(SfbenchError, match="corrupt demo dataset"):
+            DemoDataset(d)
+    d = tmp_path / "nokey"
+    d.mkdir()
+    meta = json.loads((good / "meta.json").read_text())
+    del meta["image_size"]
+    (d / "meta.json").write_text(json.dumps(meta))
+    (d / "steps.parquet").write_bytes((good / "steps.parquet").read_bytes())
+    with pytest.raises(SfbenchError, match="missing 'image_size'"):
+        DemoDataset(d)
+
+
+def test_a_full_disk_is_one_line_and_leaves_no_temp_file(tmp_path, monkeypatch):
+    import pyarrow.parquet as pq
+    from robustbench_sf.store import EpisodeKey, ResultsStore
+
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+    monkeypatch.setattr(pq, "write_table", full)
+    store = ResultsStore(tmp_path)
+    with pytest.raises(SfbenchError, match="No space left on device"):
+        store.write(EpisodeKey("pick_cube", "level0", "d", "random", "h", 42, 0), {"success": True})
+    assert not [p for p in tmp_path.rglob("*") if p.is_file()]
+
+
+def test_a_perturbation_without_a_name_and_a_privileged_policy_without_bind_are_one_line(tmp_path):
+    from dataclasses import dataclass
+    from robustbench_sf.perturbations.base import Perturbation
+    from robustbench_sf.policies.base import RandomPolicy
+    from robustbench_sf.registry import POLICIES
+    from robustbench_sf.runner import RunSpec, run
+
+    @dataclass(frozen=True)
+    class Nameless(Perturbation):
+        strength: float = 1.0
+    with pytest.raises(ValueError, match="Nameless has no name"):
+        Nameless()
+
+    class Peeker(RandomPolicy):
+        name = "peeker"
+        privileged = True
+    POLICIES.register("peeker_test")(Peeker)
+    with pytest.raises(SfbenchError, match="privileged but has no bind"):
+        run(RunSpec("pick_cube", ("level0",), ("peeker_test",), (42,), 1, "test", results=str(tmp_path)),
+            progress=False)
