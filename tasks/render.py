@@ -7,6 +7,7 @@ are drawn in place of the ~180k-face visual meshes).
 from __future__ import annotations
 
 import atexit
+import os
 import weakref
 
 import mujoco
@@ -38,18 +39,37 @@ def apply_fast_visuals(model: mujoco.MjModel, low_poly_arm: bool = True) -> None
             model.geom_matid[gid] = -1
 
 
+_GL_PID: int | None = None
+"""The process that created a GL context (a forked child must not create one)."""
+
+
 class Camera:
     """One named camera rendering (H, W, 3) uint8 upright RGB and boolean masks of chosen geoms."""
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, camera: str, height: int, width: int):
         self.model, self.data, self.camera = model, data, camera
-        self.renderer = mujoco.Renderer(model, height, width)
-        # Free the GL context before mujoco's own atexit hook terminates EGL (atexit runs LIFO).
-        atexit.register(_close_quietly, weakref.ref(self))
+        self.height, self.width = height, width
+        self._renderer = None  # the GL context is made on first use: an env that is only built (e.g.
+        # gymnasium's vector envs build one in the parent to read its spaces) never touches EGL
         self.option = mujoco.MjvOption()
         self.option.geomgroup[:] = 0
         self.option.geomgroup[RENDER_GROUP] = 1
         self.option.sitegroup[:] = 0
+
+    @property
+    def renderer(self) -> mujoco.Renderer:
+        global _GL_PID
+        if self._renderer is None:
+            if _GL_PID is not None and _GL_PID != os.getpid():
+                raise RuntimeError(
+                    "sfbench env rendering in a process forked after its parent rendered: MuJoCo's EGL "
+                    "context deadlocks there. Use spawn, e.g. gymnasium.make_vec(..., vectorization_mode="
+                    "'async', vector_kwargs={'context': 'spawn'})")
+            self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+            _GL_PID = os.getpid()
+            # Free the GL context before mujoco's own atexit hook terminates EGL (atexit runs LIFO).
+            atexit.register(_close_quietly, weakref.ref(self))
+        return self._renderer
 
     def render(self, mask_geoms: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
         """RGB (H, W, 3) uint8 and, if ``mask_geoms`` (geom ids) is given, a (H, W) bool mask of them."""
@@ -72,9 +92,9 @@ class Camera:
         mujoco.mjr_uploadTexture(self.model, self.renderer._mjr_context, int(texid))
 
     def close(self) -> None:
-        if self.renderer is not None:
-            self.renderer.close()
-            self.renderer = None
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
 
 def _close_quietly(ref: "weakref.ref[Camera]") -> None:
