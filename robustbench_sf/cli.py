@@ -15,7 +15,7 @@ from robustbench_sf.cli_args import (cap_workers, parse_config_overrides, parse_
                                     resolve_condition_name)
 from robustbench_sf.errors import SfbenchError
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
                   help="Out-of-distribution robustness benchmark for visuomotor robot policies.")
 console = Console()
 EXIT_FAULTS = 3
@@ -118,11 +118,13 @@ def expert(
     perturbation: List[str] = typer.Option([], "--perturbation", "-p", help="Extra perturbation (repeatable)."),
     conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),
     seed: int = typer.Option(42, help="Rollout seed."),
-    video: Optional[Path] = typer.Option(None, help="Also write episode 0 as a GIF/MP4 here."),
+    video: Optional[Path] = typer.Option(None, help="Also write episode 0 to this .mp4 or .gif file."),
 ) -> None:
     """Run the scripted expert and report its success rate (and optionally a video)."""
     from robustbench_sf.demos import expert_success
 
+    if video and video.suffix not in (".mp4", ".gif"):
+        raise SfbenchError(f"--video {video}: use a .mp4 or .gif file name")
     cond = resolve_condition_name(condition, level)
     res = expert_success(task, episodes, cond, perturbation, seed=seed, conditions_file=conditions_file)
     console.print(f"{task} ({res['condition']}): expert success {res['successes']}/{res['episodes']} = "
@@ -130,8 +132,8 @@ def expert(
     if video:
         from robustbench_sf.video import expert_video
 
-        path = expert_video(task, video, cond, perturbation, seed=seed, conditions_file=conditions_file)
-        console.print(f"video: [bold]{path}[/bold]")
+        path, ok = expert_video(task, video, cond, perturbation, seed=seed, conditions_file=conditions_file)
+        console.print(f"video of episode 0 ({'success' if ok else 'failure'}): [bold]{path}[/bold]")
 
 
 @app.command()
@@ -222,7 +224,8 @@ def run(
     backend: str = typer.Option("local", help="local (processes on this machine) or ray."),
     address: Optional[str] = typer.Option(None, help="Ray cluster address (with --backend ray)."),
     checkpoint: Optional[Path] = typer.Option(None, help="Checkpoint (with a single --policy)."),
-    record: int = typer.Option(0, help="Rollout GIFs per (policy, condition)."),
+    record: int = typer.Option(0, help="Rollout videos per (policy, condition), under RESULTS/../videos."),
+    video_format: str = typer.Option("mp4", help="mp4 or gif (for --record)."),
     results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
     profile: str = typer.Option("quick", help="Profile of the default checkpoints and --train-missing."),
     train_missing: bool = typer.Option(False, help="Train policies that have no checkpoint yet."),
@@ -266,7 +269,8 @@ def run(
     spec = RunSpec(task, tuple(conds), tuple(policies), tuple(seed_list), episodes, profile,
                    {policies[0]: str(checkpoint)} if checkpoint else {}, str(results), record,
                    str(conditions_file) if conditions_file else None, fail_fast, allow_partial,
-                   episode_timeout=episode_timeout, worker_memory_mb=worker_memory, retry_faults=retry_faults)
+                   episode_timeout=episode_timeout, worker_memory_mb=worker_memory, retry_faults=retry_faults,
+                   video_format=video_format)
     out = run_spec(spec, workers=workers, backend=backend, address=address)
     console.print(f"{out['ran']} episodes run, {out['skipped']} already in {results}, {out['failures']} faults"
                   + (f" ({out['faults_recorded']} more recorded before; --retry-faults re-runs them)"
@@ -286,7 +290,7 @@ def run(
 def table(
     task: Optional[str] = typer.Option(None, help="Task name [default: every task in the store, one table each]."),
     kind: str = typer.Option("main", help="main, displacement, ablation, controlled or latency."),
-    fmt: str = typer.Option("md", "--format", help="md, latex or csv."),
+    fmt: str = typer.Option("md", "--format", help="md, latex, csv or json."),
     ci: bool = typer.Option(False, help="Show Wilson 95% intervals and episode counts."),
     per_seed: bool = typer.Option(False, help="Also print the per-seed success rates."),
     compare: Optional[str] = typer.Option(None, help="A,B: McNemar's exact test between two policies."),
@@ -302,8 +306,8 @@ def table(
     definition of each condition: older records are left out, and the footer says so)."""
     from robustbench_sf.conditions import read_current
 
-    if fmt not in ("md", "latex", "csv"):
-        raise SfbenchError(f"unknown --format '{fmt}'; valid: md, latex, csv")
+    if fmt not in ("md", "latex", "csv", "json"):
+        raise SfbenchError(f"unknown --format '{fmt}'; valid: md, latex, csv, json")
     named = dict(parse_pairs(checkpoint, "--checkpoint"))
     frame, chosen = read_current(results, conditions_file, named)
     tasks = [task] if task else sorted(frame["task"].unique())
@@ -312,10 +316,10 @@ def table(
     texts = []
     for name in tasks:
         heading = f"{'%' if fmt == 'latex' else '#' if fmt == 'csv' else '###'} {name}"
-        if not task:
+        if not task and fmt != "json":
             console.print(heading, markup=False, highlight=False)
         text = _one_table(frame, chosen, name, kind, fmt, ci, per_seed, compare, improvement, episodes)
-        texts.append(text if task else f"{heading}\n\n{text}")
+        texts.append(text if task or fmt == "json" else f"{heading}\n\n{text}")
     if out:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text("\n\n".join(texts) + "\n")
@@ -325,14 +329,15 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
                compare: Optional[str], improvement: Optional[str], episodes: Optional[int]) -> str:
     """Print one task's table (+ footer, per-seed rates, McNemar) and return its text."""
     from robustbench_sf.tables import (build_table, latency_markdown, latency_table, paired_comparison, to_csv,
-                                       to_latex, to_markdown)
+                                       to_json, to_latex, to_markdown)
 
     if kind == "latency":
         text = latency_markdown(latency_table(frame, task))
         emit(text)
         return text
     tab = build_table(frame, task, kind, expected=episodes)
-    text = {"md": lambda: to_markdown(tab, ci), "latex": lambda: to_latex(tab), "csv": lambda: to_csv(tab)}[fmt]()
+    text = {"md": lambda: to_markdown(tab, ci), "latex": lambda: to_latex(tab), "csv": lambda: to_csv(tab),
+            "json": lambda: to_json(tab)}[fmt]()
     if improvement:
         pair = [x.strip() for x in improvement.split(",")]
         if len(pair) != 2 or fmt != "md":

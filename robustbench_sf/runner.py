@@ -42,6 +42,8 @@ class RunSpec:
     """Replace each worker after this many episodes (None: never)."""
     retry_faults: bool = False
     """Re-run episodes whose record is a fault (by default a recorded fault counts as done)."""
+    video_format: str = "mp4"
+    """``mp4`` or ``gif``: the format of the ``record`` videos (``<results>/../videos/``)."""
 
 
 @dataclass(frozen=True)
@@ -68,6 +70,8 @@ def plan(spec: RunSpec) -> list[Job]:
     TASKS.get(spec.task)
     if spec.episodes <= 0:
         raise SfbenchError(f"--episodes must be positive, got {spec.episodes}")
+    if spec.video_format not in ("mp4", "gif"):
+        raise SfbenchError(f"--video-format must be mp4 or gif, got {spec.video_format!r}")
     if not spec.policies:
         raise SfbenchError(f"no trained policy found for {spec.task}; train one with: "
                            f"sfbench train --task {spec.task} --policy a2a --profile {spec.profile}")
@@ -171,7 +175,8 @@ def run_job(spec: RunSpec, job: Job, write: bool = True) -> dict:
         from robustbench_sf.video import write_video
         outcome = "success" if rec["success"] else "failure"
         write_video(Path(spec.results).parent / "videos" / spec.task / job.condition /
-                    f"{job.policy}_seed{job.seed}_ep{job.episode}_{outcome}.gif", rec["frames"])
+                    f"{job.policy.replace(':', '_')}_seed{job.seed}_ep{job.episode}_{outcome}.{spec.video_format}",
+                    rec["frames"])
     rec.pop("frames", None)
     out = {"policy": job.policy, "condition": job.condition, "success": rec["success"], "failure": rec["failure"]}
     if write:

@@ -222,6 +222,21 @@ def to_csv(table: dict) -> str:
     return "\n".join(rows)
 
 
+def to_json(table: dict) -> str:
+    """The table as JSON: per row the policy, its label, steps and per column the success rate,
+    Wilson 95 % interval, n, faults and the per-seed rates (machine-readable, e.g. for plots)."""
+    import json
+
+    rows = [{"policy": p, "label": row_label(p), "steps": s,
+             "cells": {col: {"success": c.rate if c.n else None, "ci95": [c.lo, c.hi] if c.n else None, "n": c.n,
+                             "faults": c.faults, "complete": c.complete,
+                             "per_seed": {str(k): float(v) for k, v in c.per_seed.items()}}
+                       for col, c in zip(table["columns"], cells)}}
+            for p, s, cells in table["rows"]]
+    return json.dumps({"task": table["task"], "kind": table["kind"], "columns": table["columns"], "rows": rows},
+                      indent=1)
+
+
 def paired_comparison(frame: pd.DataFrame, task: str, a: str, b: str) -> list[dict]:
     """Per condition: McNemar's exact test on the episode keys both policies ran."""
     key = ["condition", "seed", "episode"]

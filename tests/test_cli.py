@@ -42,11 +42,11 @@ def test_bad_input_is_one_line_and_nonzero(args, message):
 
 
 def test_expert_command_reports_success(tmp_path):
-    res = runner.invoke(app, ["expert", "--task", "pick_cube", "--episodes", "2", "--video",
-                              str(tmp_path / "pick.gif")])
-    assert res.exit_code == 0, res.output
-    assert "expert success 2/2" in res.output
-    assert (tmp_path / "pick_success.gif").exists()
+    for name in ("pick.gif", "pick.mp4"):  # written under the name asked for
+        res = runner.invoke(app, ["expert", "--task", "pick_cube", "--episodes", "2", "--video", str(tmp_path / name)])
+        assert res.exit_code == 0, res.output
+        assert "expert success 2/2" in res.output and "(success)" in res.output
+        assert (tmp_path / name).stat().st_size > 1000
 
 
 def test_preview_writes_a_grid(tmp_path):
@@ -69,7 +69,7 @@ def test_train_then_run_end_to_end(tmp_path):
                               "--record", "1"])
     assert res.exit_code == 0, res.output
     assert "1 episodes run" in res.output
-    assert len(list((tmp_path / "videos" / "pick_cube" / "level0").glob("a2a_seed42_ep0_*.gif"))) == 1
+    assert len(list((tmp_path / "videos" / "pick_cube" / "level0").glob("a2a_seed42_ep0_*.mp4"))) == 1
 
 
 def test_table_on_a_corrupt_store_is_one_line(tmp_path):

@@ -110,6 +110,6 @@ def test_cli_exits_3_on_faults_and_tables_count_them(tmp_path):
     assert "worker killed by SIGABRT" in res.output
     res = cli.invoke(app, args)  # nothing re-run, but the recorded faults still fail the run
     assert res.exit_code == 3 and "2 more recorded before" in res.output, res.output
-    for fmt, mark in (("md", "0 f=2"), ("latex", "$^{f2}$"), ("csv", ",2,2")):
+    for fmt, mark in (("md", "0 f=2"), ("latex", "$^{f2}$"), ("csv", ",2,2"), ("json", '"faults": 2')):
         res = cli.invoke(app, ["table", "--task", "pick_cube", "--results", str(tmp_path), "--format", fmt])
         assert res.exit_code == 0 and mark in res.output, res.output
