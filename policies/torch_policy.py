@@ -51,6 +51,7 @@ class TorchPolicy(Policy):
     """Wraps a model + normalisers behind the Policy interface. Subclasses set ``config_cls`` and
     implement ``build_model``."""
 
+    trainable: ClassVar[bool] = True
     config_cls: ClassVar[type[TorchPolicyConfig]] = TorchPolicyConfig
     pinned_config: ClassVar[dict] = {}
     """Config fields a registered variant fixes (applied to the default config; profiles leave them)."""

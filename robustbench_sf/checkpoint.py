@@ -16,7 +16,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, safe_open, save_file
 
-from robustbench_sf.policies.nn.normalizer import MinMaxNormalizer
+from robustbench_sf.normalizer import MinMaxNormalizer
 from robustbench_sf.config_check import check_model_size, check_values
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.registry import POLICIES

@@ -366,39 +366,6 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
     return text
 
 
-@app.command("cfm-eval")
-@user_errors
-def cfm_eval_cmd(
-    task: str = typer.Option("close_box", help="Task name."),
-    profile: str = typer.Option("quick", help="Profile of the default checkpoint."),
-    checkpoint: Optional[Path] = typer.Option(None, help="A SlotFlow checkpoint or a CFM file "
-                                              "[default: checkpoints/TASK/slotflow_PROFILE.safetensors]."),
-    condition: List[str] = typer.Option([], "--condition", "-c", help="Conditions [default: all eight]."),
-    episodes: int = typer.Option(3, help="Held-out expert episodes per condition."),
-    every: int = typer.Option(10, help="Use every N-th control step's frame."),
-    out: Path = typer.Option(Path("results/cfm_eval.png"), help="Overlay picture to write."),
-    table_out: Optional[Path] = typer.Option(None, "--table", help="Also write the table (markdown) here."),
-    conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),
-) -> None:
-    """The CFM on held-out frames per condition: mask IoU, centroid error (pixels), crop recall, overlays."""
-    from robustbench_sf.policies.slotflow.evaluate import cfm_eval, to_markdown  # the SlotFlow plugin's own tool
-    from robustbench_sf.conditions import builtin_conditions
-    from robustbench_sf.training import default_checkpoint
-
-    path = checkpoint or default_checkpoint(task, "slotflow", profile)
-    if not Path(path).exists():
-        raise SfbenchError(f"no checkpoint at {path}; make it with `sfbench train --task {task} --policy slotflow "
-                           f"--profile {profile}`")
-    rows = cfm_eval(task, path, condition or builtin_conditions(), episodes=episodes, every=every, picture=out,
-                    conditions_file=str(conditions_file) if conditions_file else None)
-    text = to_markdown(rows)
-    console.print(text, markup=False, highlight=False, soft_wrap=True)
-    console.print(f"overlays: [bold]{out}[/bold]")
-    if table_out:
-        table_out.parent.mkdir(parents=True, exist_ok=True)
-        table_out.write_text(text + "\n")
-
-
 @app.command()
 @user_errors
 def reproduce(
@@ -450,6 +417,24 @@ def main() -> None:  # pragma: no cover
 
 
 from robustbench_sf import cli_analysis  # noqa: E402,F401  (registers probe and report)
+
+
+def _plugin_commands() -> None:
+    """Commands plugins register in entry point group ``sfbench.commands`` (name -> a typer command
+    function; e.g. SlotFlow's ``cfm-eval``). A plugin command that fails to load is a warning."""
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group="sfbench.commands"):
+        if any(c.name == ep.name for c in app.registered_commands):
+            continue
+        try:
+            app.command(ep.name)(user_errors(ep.load()))
+        except Exception as exc:  # noqa: BLE001  (one broken plugin must not take the CLI down)
+            err_console.print(f"[yellow]warning:[/yellow] command plugin '{ep.name}' ({ep.value}) failed to load: "
+                              f"{exc}")
+
+
+_plugin_commands()
 
 if __name__ == "__main__":  # python -m robustbench_sf.cli
     main()

@@ -15,7 +15,7 @@ import numpy as np
 
 from robustbench_sf.seeding import EpisodeStreams
 
-ACTION_DIM = 7
+from robustbench_sf.api import ACTION_DIM  # noqa: E402
 
 
 class PerturbedEpisode:

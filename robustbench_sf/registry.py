@@ -114,12 +114,12 @@ def _qualname(obj: Any) -> str:
 
 
 def _policy_base() -> type:
-    from robustbench_sf.policies.base import Policy
+    from robustbench_sf.api import Policy
     return Policy
 
 
 def _perturbation_base() -> type:
-    from robustbench_sf.perturbations.base import Perturbation
+    from robustbench_sf.api import Perturbation
     return Perturbation
 
 

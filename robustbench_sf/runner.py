@@ -97,7 +97,7 @@ def checkpoint_path(name: str, task: str, profile: str, checkpoint: str | Path |
     from robustbench_sf.training import default_checkpoint
 
     cls = POLICIES.get(name, allow_import=True)  # spec policies are names the user typed
-    if not hasattr(cls, "build_model"):  # foreign adapters load their own checkpoint format, if any
+    if not getattr(cls, "trainable", False):  # foreign adapters load their own checkpoint format, if any
         if checkpoint and not Path(checkpoint).exists():
             raise SfbenchError(f"no checkpoint for '{name}' at {checkpoint}")
         if checkpoint and not hasattr(cls, "from_checkpoint"):
@@ -153,7 +153,7 @@ def run_job(spec: RunSpec, job: Job, write: bool = True) -> dict:
         cls = POLICIES.get(job.policy, allow_import=True)
         if job.checkpoint_path is None:
             _CACHE[pkey] = cls()
-        elif hasattr(cls, "build_model"):
+        elif getattr(cls, "trainable", False):
             _CACHE[pkey] = load_policy(job.checkpoint_path, expect=job.policy)
         else:
             _CACHE[pkey] = cls.from_checkpoint(job.checkpoint_path)

@@ -1,48 +1,28 @@
-"""The shared training loop for every trainable policy (paper A.2 recipe).
-
-AdamW (lr 1e-4, weight decay 1e-6, betas 0.95/0.999), linear warm-up then cosine decay, EMA
-weights (power 0.75) saved as the checkpoint, training seed 42, batch 32 (profile). After every
-epoch two files are replaced atomically: the checkpoint (EMA weights + config + normalisers) and
-``<name>.train.safetensors`` (raw weights, EMA, optimiser moments, epoch counter), so a killed run
-resumes at its last finished epoch and ends exactly where an uninterrupted one would.
+"""Training a policy on a task's demos: dataset, normalisers, the policy's own stage, then the one
+loop (``robustbench_sf.fit``, paper A.2 recipe). After every epoch the checkpoint (EMA weights +
+config + normalisers) and ``<name>.train.safetensors`` (raw weights, EMA, optimiser moments,
+epoch counter) are replaced atomically, so a killed run resumes at its last finished epoch and
+ends exactly where an uninterrupted one would.
 """
 from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import sys
-import time
-from contextlib import nullcontext
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
-from safetensors.torch import load_file, safe_open
 
-from robustbench_sf.policies.nn.ema import EMA
-from robustbench_sf.policies.nn.normalizer import MinMaxNormalizer
-from robustbench_sf.checkpoint import atomic_save, save_policy
+from robustbench_sf.checkpoint import save_policy
+from robustbench_sf.fit import Recipe, finished_epochs, fit, lr_lambda, load_state, state_tensors  # noqa: F401
+from robustbench_sf.normalizer import MinMaxNormalizer
 from robustbench_sf.data import DemoDataset, dataset_hash
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.profiles import get_profile
-from robustbench_sf.progress import progress_bar
 from robustbench_sf.registry import POLICIES
 from robustbench_sf.seeding import key_entropy
 from robustbench_sf.versions import software_versions
-
-
-@dataclass(frozen=True)
-class Recipe:
-    lr: float = 1e-4
-    weight_decay: float = 1e-6
-    betas: tuple[float, float] = (0.95, 0.999)
-    warmup_steps: int = 500
-    batch_size: int = 32
-    ema_power: float = 0.75
-    grad_clip: float = 1.0
-    seed: int = 42
 
 
 def default_demo_dir(task: str, profile: str) -> Path:
@@ -53,37 +33,11 @@ def default_checkpoint(task: str, policy: str, profile: str) -> Path:
     return Path("checkpoints") / task / f"{policy}_{profile}.safetensors"
 
 
-def lr_lambda(warmup: int, total: int):
-    def f(step: int) -> float:
-        if step < warmup:
-            return (step + 1) / warmup
-        return 0.5 * (1 + math.cos(math.pi * min(1.0, (step - warmup) / max(1, total - warmup))))
-    return f
-
-
-def state_tensors(model, ema: EMA, opt) -> tuple[dict, dict]:
-    tensors = {f"model.{k}": v for k, v in model.state_dict().items()}
-    tensors.update({f"ema.{k}": v for k, v in ema.model.state_dict().items()})
-    opt_sd = opt.state_dict()
-    for pid, st in opt_sd["state"].items():
-        for k, v in st.items():
-            tensors[f"opt.{pid}.{k}"] = v if torch.is_tensor(v) else torch.tensor(v)
-    return tensors, {"param_groups": opt_sd["param_groups"]}
-
-
-def finished_epochs(path: Path) -> int:
-    """Epochs a training-state file says are done (0 if there is none)."""
-    if not path.exists():
-        return 0
-    with safe_open(str(path), framework="pt") as f:
-        return int(json.loads(f.metadata()["train_state"])["epoch"])
-
-
 def trainable_policies(ablations: bool = True) -> list[str]:
     """Names of the registered policies the shared training loop can train (without the ablation
     variants, class attribute ``ablation = True``, when ``ablations`` is False)."""
     return [name for name, cls in POLICIES.items()
-            if hasattr(cls, "build_model") and (ablations or not getattr(cls, "ablation", False))]
+            if getattr(cls, "trainable", False) and (ablations or not getattr(cls, "ablation", False))]
 
 
 def _config_json(cls, overrides: dict) -> dict:
@@ -100,22 +54,6 @@ def _stored_config(path: Path) -> dict | None:
         return None
 
 
-def load_state(path: Path, model, ema: EMA, opt) -> dict:
-    tensors = load_file(str(path))
-    with safe_open(str(path), framework="pt") as f:
-        meta = json.loads(f.metadata()["train_state"])
-    model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
-    ema.model.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("ema.")})
-    state: dict = {}
-    for k, v in tensors.items():
-        if k.startswith("opt."):
-            _, pid, name = k.split(".", 2)
-            state.setdefault(int(pid), {})[name] = v
-    opt.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
-    ema.step = meta["ema_step"]
-    return meta
-
-
 def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: int | None = None,
                  device: str = "cpu", out: str | Path | None = None, data: str | Path | None = None,
                  recipe: Recipe | None = None, progress: bool = True, resume: bool = True,
@@ -123,7 +61,7 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
     """Train ``policy_name`` on ``task``'s demos (generated if missing); returns the checkpoint path."""
     prof = get_profile(profile)
     cls = POLICIES.get(policy_name, allow_import=True)
-    if not hasattr(cls, "build_model"):
+    if not getattr(cls, "trainable", False):
         raise SfbenchError(f"policy '{policy_name}' is not trainable")
     recipe = recipe or Recipe(warmup_steps=prof.warmup_steps, batch_size=prof.batch_size)
     epochs = prof.epochs if epochs is None else epochs
@@ -164,59 +102,24 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
     if prepare is not None:  # a policy's own stage before the shared loop (SlotFlow: CFM distillation)
         prepare(ds, out=out, profile=prof, recipe=recipe, progress=progress, dataset_hash=dhash)
     model = policy.model.train()
-    opt = torch.optim.AdamW(model.parameters(), lr=recipe.lr, weight_decay=recipe.weight_decay, betas=recipe.betas)
     batch = min(recipe.batch_size, len(ds))
     steps_per_epoch = len(ds) // batch
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_lambda(recipe.warmup_steps, epochs * steps_per_epoch))
-    ema = EMA(model, power=recipe.ema_power)
-    start = 0
-    if resume and state_path.exists():
-        meta = load_state(state_path, model, ema, opt)
-        start = meta["epoch"]
-        sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_lambda(recipe.warmup_steps, epochs * steps_per_epoch),
-                                                  last_epoch=meta["sched_step"] - 1)
-    elif log_path.exists():
-        log_path.unlink()
-    if start > 0 and log_path.exists():  # drop log lines of epochs that will be redone
-        keep = [ln for ln in log_path.read_text().splitlines() if json.loads(ln)["epoch"] < start]
-        log_path.write_text("".join(ln + "\n" for ln in keep))
-    bar = progress_bar(progress, speed=True)
-    job = bar.add_task(f"train {policy_name} on {task}", total=epochs * steps_per_epoch,
-                       completed=start * steps_per_epoch, info="") if bar else None
-    last: dict = {}
-    with bar or nullcontext():
-        for epoch in range(start, epochs):
-            torch.manual_seed(key_entropy(recipe.seed, "epoch", epoch) % 2**63)
-            perm = np.random.default_rng([recipe.seed, epoch]).permutation(len(ds))
-            sums: dict[str, float] = {}
-            t0 = time.perf_counter()
-            for b in range(steps_per_epoch):
-                tensors = policy.to_batch(ds.batch(perm[b * batch:(b + 1) * batch]))
-                loss, parts = model.loss(tensors)
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(model.parameters(), recipe.grad_clip)
-                opt.step()
-                sched.step()
-                ema.update(model)
-                value = loss.item()
-                for k, v in {"loss": value, **parts}.items():
-                    sums[k] = sums.get(k, 0.0) + v
-                if bar:
-                    bar.update(job, advance=1, info=f"epoch {epoch + 1}/{epochs} loss {value:.4f}")
-            last = {k: v / steps_per_epoch for k, v in sums.items()}
-            rate = steps_per_epoch * batch / (time.perf_counter() - t0)
-            with log_path.open("a") as f:
-                f.write(json.dumps({"epoch": epoch, "step": (epoch + 1) * steps_per_epoch, **last,
-                                    "lr": sched.get_last_lr()[0], "samples_per_s": rate}) + "\n")
-            train_meta = {"task": task, "profile": profile, "dataset": str(data), "dataset_hash": dhash,
-                          "image_size": ds.meta["image_size"],
-                          "epochs": epoch + 1, "epochs_planned": epochs, "final_losses": last,
-                          "recipe": recipe.__dict__, "versions": software_versions()}
-            save_policy(policy, out, state_dict=ema.model.state_dict(), train_meta=train_meta)
-            tensors, meta = state_tensors(model, ema, opt)
-            meta.update(epoch=epoch + 1, sched_step=sched.last_epoch, ema_step=ema.step)
-            atomic_save(tensors, {"train_state": json.dumps(meta)}, state_path)
+
+    def epoch_loss(epoch: int, ema):
+        torch.manual_seed(key_entropy(recipe.seed, "epoch", epoch) % 2**63)
+        perm = np.random.default_rng([recipe.seed, epoch]).permutation(len(ds))
+        return lambda b: model.loss(policy.to_batch(ds.batch(perm[b * batch:(b + 1) * batch])))
+
+    def save(epoch: int, last: dict, ema) -> None:
+        train_meta = {"task": task, "profile": profile, "dataset": str(data), "dataset_hash": dhash,
+                      "image_size": ds.meta["image_size"],
+                      "epochs": epoch + 1, "epochs_planned": epochs, "final_losses": last,
+                      "recipe": recipe.__dict__, "versions": software_versions()}
+        save_policy(policy, out, state_dict=ema.model.state_dict(), train_meta=train_meta)
+
+    fit(model, model.parameters(), epochs=epochs, steps_per_epoch=steps_per_epoch, batch_size=batch,
+        epoch_loss=epoch_loss, save=save, state_path=state_path, log_path=log_path, recipe=recipe, resume=resume,
+        progress=progress, description=f"train {policy_name} on {task}")
     model.eval()
     return out
 

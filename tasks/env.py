@@ -24,8 +24,7 @@ from robustbench_sf.tasks.render import Camera, apply_fast_visuals  # noqa: E402
 from robustbench_sf.tasks.rotations import to_rel_rotvec, to_world_rotvec  # noqa: E402
 from robustbench_sf.tasks.scene import BACKGROUND_MATERIALS, TABLE_TOP_Z, TableScene  # noqa: E402
 
-STATE_DIM = 7
-ACTION_DIM = 7
+from robustbench_sf.api import ACTION_DIM, STATE_DIM  # noqa: E402,F401  (defined once, in the core)
 PRIVILEGED_KEYS = ("target_mask", "object_poses")
 
 #: Panda joint configuration at reset (rad): robosuite's default pose, eef ~0.2 m above the table.

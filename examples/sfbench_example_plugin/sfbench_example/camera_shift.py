@@ -4,7 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 
-from robustbench_sf.perturbations.base import Perturbation
+from robustbench_sf.api import Perturbation
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ import json
 
 import numpy as np
 
-from robustbench_sf.policies.base import Policy
+from robustbench_sf.api import Policy
 
 
 class LegacyReacher:

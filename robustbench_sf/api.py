@@ -1,0 +1,144 @@
+"""The contracts plugins implement, owned by the core: import them from here.
+
+    ACTION_DIM, STATE_DIM   the action (7,) and proprioceptive state (7,) sizes
+    Policy                  the policy adapter interface (the window in, an action chunk out)
+    Perturbation            the perturbation hooks (frozen dataclass of parameters)
+
+The observation window a policy receives once per re-plan:
+    images   uint8   (n_obs_steps, H, W, 3)   the last n_obs_steps camera frames, oldest first
+    states   float32 (n_obs_steps, 7)         eef position (m, world), eef rotation vector relative to
+                                              the nominal gripper-down frame (rad), gripper opening (m)
+    history  float32 (T_h, 7)                 the last T_h executed actions, oldest first (the
+                                              runner owns this buffer; padded with "hold" actions)
+and it returns a chunk (T_p, 7) of absolute eef pose + gripper actions; the runner executes the
+first n_action_steps of it, then re-plans. Privileged fields never reach a policy.
+
+Perturbation hooks return the parameters they drew (JSON-able dict), recorded with the episode:
+    on_model(env, rng)    before the episode, on the model (textures, lights)
+    on_reset(env, rng)    after the task placed its objects (joints, object placement)
+    on_step(env, t, rng)  before control step ``t`` (mid-rollout changes)
+    undo(env)             restore what ``on_model`` changed, without rebuilding the env
+
+Task plugins subclass ``robustbench_sf.tasks.base.Task`` (it needs the simulator, so it is not
+imported here); the normaliser and EMA the core's training loop uses live in
+``robustbench_sf.normalizer`` and ``robustbench_sf.ema``.
+"""
+from __future__ import annotations
+
+import math
+import weakref
+from abc import ABC, abstractmethod
+from dataclasses import asdict, dataclass, fields
+from typing import Any, ClassVar
+
+import numpy as np
+
+ACTION_DIM = 7
+STATE_DIM = 7
+
+
+class Policy(ABC):
+    """Base class of every policy adapter (learned, scripted or foreign)."""
+
+    name: ClassVar[str] = "policy"
+    n_obs_steps: int = 1
+    history_steps: int = 8  #: T_h
+    horizon: int = 8  #: T_p
+    n_action_steps: int = 8
+    inference_steps: int = 0  #: network evaluations per act() (0 = not a generative model)
+    trainable: ClassVar[bool] = False
+    """True for policies the core can train (``sfbench train``): they provide ``config_cls`` and
+    ``build_model`` (``robustbench_sf.policies.torch_policy.TorchPolicy`` does)."""
+    privileged: ClassVar[bool] = False
+    """True for scripted checks that read the simulator (the runner then hands them the env)."""
+
+    @classmethod
+    def summary(cls) -> dict:
+        """What ``sfbench list`` shows, without building any network."""
+        kind = "privileged check" if cls.privileged else "baseline"
+        return {"steps": cls.inference_steps, "T_h": cls.history_steps, "T_p": cls.horizon,
+                "n_action_steps": cls.n_action_steps, "kind": kind}
+
+    def reset(self) -> None:
+        """Called at the start of every episode, after the scene is reset and perturbed."""
+
+    def pad_action(self, state: np.ndarray) -> np.ndarray:
+        """(7,) action that fills the executed-action history at episode start, from the first
+        ``state`` (7,). Default: hold the measured pose, gripper open. Trained policies pad with
+        their training actions' mid-range (what their demos were padded with)."""
+        from robustbench_sf.data import hold_action
+        return hold_action(state)
+
+    @abstractmethod
+    def act(self, window: dict, rng: np.random.Generator) -> np.ndarray:
+        """(T_p, 7) float32 action chunk for ``window`` (see module docstring); noise from ``rng``."""
+
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """Base class; subclasses are frozen dataclasses whose fields are the perturbation's parameters."""
+
+    name: ClassVar[str] = "none"
+    changes_physics: ClassVar[bool] = False
+    """True if the perturbation touches the simulator state (not only how it looks)."""
+    acts_mid_rollout: ClassVar[bool] = False
+    """True if ``on_step`` changes something during the rollout."""
+    limits: ClassVar[dict[str, tuple[float, float]]] = {}
+    """Parameter -> (low, high), inclusive: checked when the perturbation is built, so a bad
+    condition fails in one line before any episode runs."""
+
+    def __post_init__(self) -> None:
+        if type(self) is not Perturbation and self.name in ("", "none"):
+            raise ValueError(f"{type(self).__name__} has no name: set the class attribute `name` (records and "
+                             f"random streams are keyed by it)")
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ValueError (one line) for a parameter of the wrong type, non-finite or outside
+        ``limits``. Numeric fields (those with a numeric default) must be real numbers; None is
+        accepted where the default is None. Subclasses add cross-field checks."""
+        for f in fields(self):
+            value, default = getattr(self, f.name), f.default
+            if value is None and default is None:
+                continue
+            numeric = isinstance(default, (int, float)) and not isinstance(default, bool) or f.name in self.limits
+            if not numeric:
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"{self.name}: {f.name} must be a number, got {value!r}")
+            if isinstance(default, int) and not isinstance(default, bool) and not isinstance(value, int):
+                raise ValueError(f"{self.name}: {f.name} must be an integer, got {value!r}")
+            if not math.isfinite(value):
+                raise ValueError(f"{self.name}: {f.name} must be finite, got {value!r}")
+            lo, hi = self.limits.get(f.name, (-math.inf, math.inf))
+            if not lo <= value <= hi:
+                raise ValueError(f"{self.name}: {f.name}={value!r} is outside [{lo}, {hi}]")
+
+    def params(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def saved(self, env) -> dict:
+        """This perturbation's own note of what it changed on ``env``, for ``undo`` (kept on the
+        perturbation, per env, never on the env). Fill it in ``on_model`` only where a key is
+        absent (so a repeated on_model keeps the untouched originals); ``forget(env)`` after undo."""
+        notes = self.__dict__.get("_saved")
+        if notes is None:
+            notes = weakref.WeakKeyDictionary()
+            object.__setattr__(self, "_saved", notes)  # frozen dataclass; not a parameter
+        return notes.setdefault(env, {})
+
+    def forget(self, env) -> None:
+        self.__dict__.get("_saved", {}).pop(env, None)
+
+    def on_model(self, env, rng: np.random.Generator) -> dict:
+        return {}
+
+    def on_reset(self, env, rng: np.random.Generator) -> dict:
+        return {}
+
+    def on_step(self, env, t: int, rng: np.random.Generator) -> dict:
+        return {}
+
+    def undo(self, env) -> None:
+        return None
