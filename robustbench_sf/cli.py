@@ -289,7 +289,8 @@ def run(
 @user_errors
 def table(
     task: Optional[str] = typer.Option(None, help="Task name [default: every task in the store, one table each]."),
-    kind: str = typer.Option("main", help="main, displacement, ablation, controlled or latency."),
+    kind: str = typer.Option("main", help="main, displacement, ablation, controlled, all (every condition in "
+                             "the store, your TOML ones included) or latency."),
     fmt: str = typer.Option("md", "--format", help="md, latex, csv or json."),
     ci: bool = typer.Option(False, help="Show Wilson 95% intervals and episode counts."),
     per_seed: bool = typer.Option(False, help="Also print the per-seed success rates."),

@@ -59,12 +59,12 @@ def cell(frame: pd.DataFrame) -> Cell:
 
 def build_table(frame: pd.DataFrame, task: str, kind: str = "main", expected: int | None = None) -> dict:
     """{"columns": [...], "rows": [(policy, steps, [Cell...])]} for ``task``."""
-    if kind not in KINDS:
-        raise SfbenchError(f"unknown table kind '{kind}'; valid: {', '.join([*KINDS, 'latency'])}")
+    if kind not in KINDS and kind != "all":
+        raise SfbenchError(f"unknown table kind '{kind}'; valid: {', '.join([*KINDS, 'all', 'latency'])}")
     frame = frame[frame["task"] == task]
     if frame.empty:
         raise SfbenchError(f"no records for task '{task}' in the results store")
-    cols = KINDS[kind]
+    cols = KINDS[kind] if kind != "all" else all_columns(frame)
     policies = sorted(frame["policy"].unique())
     if kind in SELECTED_ROWS:
         order = {p: _table_order(p, kind) for p in policies}
@@ -96,6 +96,15 @@ def _policy_class(policy: str):
 def _steps(policy: str):
     cls = _policy_class(policy)
     return cls.summary()["steps"] if cls is not None else "?"
+
+
+def all_columns(frame: pd.DataFrame) -> list[tuple[str, str]]:
+    """Every condition in ``frame`` as a column (kind ``all``): the paper's conditions in their
+    order with their labels, then your own (TOML) conditions by name."""
+    labels = dict(KINDS["main"] + KINDS["displacement"])
+    present = set(frame["condition"])
+    known = [(c, labels[c]) for c in labels if c in present]
+    return known + [(c, c) for c in sorted(present - set(labels))]
 
 
 def _table_order(policy: str, kind: str) -> int | None:

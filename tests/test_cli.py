@@ -107,3 +107,17 @@ def test_reproduce_test_profile_end_to_end(tmp_path, monkeypatch):
     again = runner.invoke(app, args)  # everything is done: nothing is trained or run again
     assert again.exit_code == 0, again.output
     assert "0 episodes run, 4 already" in again.output
+
+
+def test_table_kind_all_shows_custom_conditions(tmp_path):
+    toml = tmp_path / "c.toml"
+    toml.write_text('[conditions.nudge]\nperturbations = [{name = "translation", max_offset = 0.03}]\n')
+    res = runner.invoke(app, ["run", "--task", "pick_cube", "--policy", "expert", "-c", "level0", "-c", "nudge",
+                              "--seeds", "42", "--episodes", "1", "--profile", "test", "--results", str(tmp_path / "r"),
+                              "--conditions-file", str(toml)])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(app, ["table", "--task", "pick_cube", "--kind", "all", "--results", str(tmp_path / "r"),
+                              "--conditions-file", str(toml)])
+    assert res.exit_code == 0, res.output
+    assert "| Method | Steps | Level 0 | nudge |" in res.output
+    assert "| expert (privileged) | 0 | 100 | 100 |" in res.output
