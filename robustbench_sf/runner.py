@@ -49,12 +49,15 @@ class RunSpec:
 @dataclass(frozen=True)
 class Job:
     policy: str
+    """The name records are keyed by: the registry name, or a ``--policy pkg.mod:Class``'s ``name``."""
     checkpoint_path: str | None
     checkpoint_id: str
     condition: str
     definition: str
     seed: int
     episode: int
+    source: str = ""
+    """What to resolve the policy from (the name the user typed; default: ``policy``)."""
 
     def key(self, task: str) -> EpisodeKey:
         return EpisodeKey(task, self.condition, self.definition, self.policy, self.checkpoint_id, self.seed,
@@ -81,13 +84,31 @@ def plan(spec: RunSpec) -> list[Job]:
         cls = POLICIES.get(name, allow_import=True)
         if getattr(cls, "privileged", False) and not callable(getattr(cls, "bind", None)):
             raise SfbenchError(f"policy '{name}' is privileged but has no bind(env) method to receive the env")
+        record_name = record_name_of(name, cls)
         path = checkpoint_path(name, spec.task, spec.profile, spec.checkpoints.get(name), spec.allow_partial)
         ckpt = file_hash(path) if path else "none"
         for cond in spec.conditions:
             for seed in spec.seeds:
-                jobs += [Job(name, str(path) if path else None, ckpt, cond, defs[cond], seed, i)
+                jobs += [Job(record_name, str(path) if path else None, ckpt, cond, defs[cond], seed, i, name)
                          for i in range(spec.episodes)]
     return jobs
+
+
+def record_name_of(name: str, cls) -> str:
+    """Records of a registered policy go under its registry name; those of a ``pkg.mod:Class`` the
+    user typed go under the class's own ``name`` (so moving the module keeps its rows), which must
+    be set and must not be another registered policy's name."""
+    from robustbench_sf.registry import POLICIES
+
+    if ":" not in name:
+        return name
+    own = getattr(cls, "name", "")
+    if not own or own == "policy" or ":" in own:
+        raise SfbenchError(f"policy class '{name}' needs its own `name` class attribute (records are keyed by it)")
+    if own in POLICIES.names() and POLICIES.get(own) is not cls:
+        raise SfbenchError(f"policy class '{name}' calls itself '{own}', the name of a registered policy; "
+                           f"give it its own name")
+    return own
 
 
 def checkpoint_path(name: str, task: str, profile: str, checkpoint: str | Path | None = None,
@@ -148,9 +169,9 @@ def run_job(spec: RunSpec, job: Job, write: bool = True) -> dict:
     from robustbench_sf.seeding import EpisodeStreams
     from robustbench_sf.versions import software_versions
 
-    pkey = (job.policy, job.checkpoint_path)
+    pkey = (job.source or job.policy, job.checkpoint_path)
     if pkey not in _CACHE:
-        cls = POLICIES.get(job.policy, allow_import=True)
+        cls = POLICIES.get(job.source or job.policy, allow_import=True)
         if job.checkpoint_path is None:
             _CACHE[pkey] = cls()
         elif getattr(cls, "trainable", False):

@@ -39,7 +39,7 @@ def healthy(tmp_path_factory):
 def test_a_bad_policy_costs_its_own_episodes_only(tmp_path, healthy, bad, reason, limits):
     out = run(spec(tmp_path, ("random", bad), **limits), workers=2, progress=False)
     assert out["ran"] == 4 and out["failures"] == 2
-    bad_rows = ResultsStore(tmp_path).read(policy=bad)
+    bad_rows = ResultsStore(tmp_path).read(policy=bad.split(":")[1].replace("Policy", "").lower())  # its `name`
     assert len(bad_rows) == 2 and bad_rows["failure"].str.contains(reason).all(), bad_rows["failure"].tolist()
     assert not bad_rows["success"].any()
     pd.testing.assert_frame_equal(records(tmp_path, "random"), healthy)

@@ -216,3 +216,20 @@ def test_a_perturbation_without_a_name_and_a_privileged_policy_without_bind_are_
     with pytest.raises(SfbenchError, match="privileged but has no bind"):
         run(RunSpec("pick_cube", ("level0",), ("peeker_test",), (42,), 1, "test", results=str(tmp_path)),
             progress=False)
+
+
+def test_module_path_policies_are_keyed_by_their_name_and_may_not_take_a_registered_one(tmp_path, monkeypatch):
+    from robustbench_sf.runner import RunSpec, run
+    (tmp_path / "mypols.py").write_text(
+        "from robustbench_sf.policies.base import RandomPolicy\n"
+        "class Mine(RandomPolicy):\n    name = 'mine'\n"
+        "class Impostor(RandomPolicy):\n    name = 'expert'\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    out = tmp_path / "runs"
+    run(RunSpec("pick_cube", ("level0",), ("mypols:Mine",), (42,), 1, "test", results=str(out)), progress=False,
+        isolate=False)
+    from robustbench_sf.store import ResultsStore
+    assert set(ResultsStore(out).read()["policy"]) == {"mine"}
+    with pytest.raises(SfbenchError, match="calls itself 'expert', the name of a registered policy"):
+        run(RunSpec("pick_cube", ("level0",), ("mypols:Impostor",), (42,), 1, "test", results=str(out)),
+            progress=False)

@@ -94,4 +94,4 @@ def test_wrong_shape_plugin_policy_is_a_recorded_fault(tmp_path):
                           str(tmp_path / "runs")], capture_output=True, text=True, cwd=ROOT,
                          env={**os.environ, "PYTHONPATH": f"{tmp_path}:{ROOT}", "COLUMNS": "200"})
     assert res.returncode == 3, res.stderr  # the documented exit code for recorded faults
-    assert "fault x1 badpol:Bad/level0: bad action shape (8, 5), expected (T_p, 7)" in res.stderr
+    assert "fault x1 bad/level0: bad action shape (8, 5), expected (T_p, 7)" in res.stderr  # keyed by its name
