@@ -196,7 +196,7 @@ def test_a_full_disk_is_one_line_and_leaves_no_temp_file(tmp_path, monkeypatch):
     assert not [p for p in tmp_path.rglob("*") if p.is_file()]
 
 
-def test_a_perturbation_without_a_name_and_a_privileged_policy_without_bind_are_one_line(tmp_path):
+def test_a_perturbation_without_a_name_and_a_privileged_policy_without_bind_are_one_line(tmp_path, monkeypatch):
     from dataclasses import dataclass
     from robustbench_sf.perturbations.base import Perturbation
     from robustbench_sf.policies.base import RandomPolicy
@@ -212,7 +212,7 @@ def test_a_perturbation_without_a_name_and_a_privileged_policy_without_bind_are_
     class Peeker(RandomPolicy):
         name = "peeker"
         privileged = True
-    POLICIES.register("peeker_test")(Peeker)
+    monkeypatch.setitem(POLICIES._items, "peeker_test", Peeker)  # registered for this test only
     with pytest.raises(SfbenchError, match="privileged but has no bind"):
         run(RunSpec("pick_cube", ("level0",), ("peeker_test",), (42,), 1, "test", results=str(tmp_path)),
             progress=False)
