@@ -233,3 +233,22 @@ def test_module_path_policies_are_keyed_by_their_name_and_may_not_take_a_registe
     with pytest.raises(SfbenchError, match="calls itself 'expert', the name of a registered policy"):
         run(RunSpec("pick_cube", ("level0",), ("mypols:Impostor",), (42,), 1, "test", results=str(out)),
             progress=False)
+
+
+def test_a_full_disk_while_saving_a_checkpoint_or_a_dataset_is_one_line_and_keeps_the_old_file(tmp_path,
+                                                                                               monkeypatch):
+    import robustbench_sf.checkpoint as ckpt
+    import robustbench_sf.data as data
+    old = tmp_path / "c.safetensors"
+    old.write_bytes(b"old checkpoint")
+
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+    monkeypatch.setattr(ckpt, "save_file", full)
+    with pytest.raises(SfbenchError, match="No space left on device"):
+        ckpt.atomic_save({}, {}, old)
+    assert old.read_bytes() == b"old checkpoint" and not list(tmp_path.glob("*.tmp"))
+    monkeypatch.setattr(data.pq, "write_table", full)
+    with pytest.raises(SfbenchError, match="could not write the dataset .*No space left"):
+        data.write_dataset(tmp_path / "ds", [], {})
+    assert not (tmp_path / "ds").exists() and not (tmp_path / "ds.tmp").exists()
