@@ -321,7 +321,10 @@ def table(
             console.print(heading, markup=False, highlight=False)
         text = _one_table(frame, chosen, name, kind, fmt, ci, per_seed, compare, improvement, episodes)
         texts.append(text if task or fmt == "json" else f"{heading}\n\n{text}")
-    if out:
+    if fmt == "json":  # one JSON document on stdout: the table, or a list of them without --task
+        doc = texts[0] if task else "[\n" + ",\n".join(texts) + "\n]"
+        emit(doc, out)
+    elif out:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text("\n\n".join(texts) + "\n")
 
@@ -346,11 +349,12 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
         from robustbench_sf.tables import improvement_markdown
         body, sep, footnote = text.partition("\n\n")  # the row goes above an "incomplete" footnote
         text = body + "\n" + improvement_markdown(tab, *pair) + sep + footnote
-    emit(text)
+    if fmt != "json":  # JSON is printed whole by the caller; the footer then goes to stderr
+        emit(text)
     ckpts = ", ".join(f"{p}={c}" for (t, p), c in sorted(chosen["checkpoints"].items()) if t == task)
-    console.print(f"checkpoints: {ckpts}" + (f"; {chosen['dropped']} records of other checkpoints or older "
-                                             f"condition definitions left out" if chosen["dropped"] else ""),
-                  markup=False, style="dim")
+    dropped = (f"; {chosen['dropped']} records of other checkpoints or older condition definitions left out"
+               if chosen["dropped"] else "")
+    (err_console if fmt == "json" else console).print(f"checkpoints: {ckpts}{dropped}", markup=False, style="dim")
     if per_seed:
         for pol, _, cells in tab["rows"]:
             console.print(f"{pol}: " + "  ".join(

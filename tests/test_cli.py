@@ -121,3 +121,14 @@ def test_table_kind_all_shows_custom_conditions(tmp_path):
     assert res.exit_code == 0, res.output
     assert "| Method | Steps | Level 0 | nudge |" in res.output
     assert "| expert (privileged) | 0 | 100 | 100 |" in res.output
+
+
+def test_table_json_is_one_document_on_stdout(tmp_path):
+    import json
+    res = runner.invoke(app, ["run", "--task", "pick_cube", "--policy", "expert", "--seeds", "42", "--episodes", "1",
+                              "--profile", "test", "--results", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    one = runner.invoke(app, ["table", "--task", "pick_cube", "--results", str(tmp_path), "--format", "json"])
+    assert json.loads(one.stdout)["rows"][0]["cells"]["Level 0"]["n"] == 1
+    every = runner.invoke(app, ["table", "--results", str(tmp_path), "--format", "json"])
+    assert [t["task"] for t in json.loads(every.stdout)] == ["pick_cube"]
