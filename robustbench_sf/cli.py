@@ -11,7 +11,7 @@ from rich.console import Console
 from rich.table import Table
 
 import robustbench_sf  # noqa: F401  (MUJOCO_GL=egl before anything imports mujoco)
-from robustbench_sf.cli_args import (cap_workers, parse_config_overrides, parse_pairs, parse_seeds,
+from robustbench_sf.cli_args import (cap_workers, parse_config_overrides, parse_seeds,
                                     resolve_condition_name)
 from robustbench_sf.errors import SfbenchError
 
@@ -287,92 +287,6 @@ def run(
 
 @app.command()
 @user_errors
-def table(
-    task: Optional[str] = typer.Option(None, help="Task name [default: every task in the store, one table each]."),
-    kind: str = typer.Option("main", help="main, displacement, ablation, controlled, all (every condition in "
-                             "the store, your TOML ones included) or latency."),
-    fmt: str = typer.Option("md", "--format", help="md, latex, csv or json."),
-    ci: bool = typer.Option(False, help="Show Wilson 95% intervals and episode counts."),
-    per_seed: bool = typer.Option(False, help="Also print the per-seed success rates."),
-    compare: Optional[str] = typer.Option(None, help="A,B: McNemar's exact test between two policies."),
-    improvement: Optional[str] = typer.Option(None, help="A,B: add a row with A's success minus B's (md)."),
-    episodes: Optional[int] = typer.Option(None, help="Expected episodes per cell (marks incomplete ones)."),
-    results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
-    out: Optional[Path] = typer.Option(None, help="Also write the table(s) to this file."),
-    conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),
-    checkpoint: List[str] = typer.Option([], "--checkpoint", help="POLICY=ID: table this checkpoint id of a "
-                                         "policy (repeatable) [default: the one with the newest records]."),
-) -> None:
-    """The paper's tables from the stored episode records (one checkpoint per policy and the current
-    definition of each condition: older records are left out, and the footer says so)."""
-    from robustbench_sf.conditions import read_current
-
-    if fmt not in ("md", "latex", "csv", "json"):
-        raise SfbenchError(f"unknown --format '{fmt}'; valid: md, latex, csv, json")
-    named = dict(parse_pairs(checkpoint, "--checkpoint"))
-    frame, chosen = read_current(results, conditions_file, named)
-    tasks = [task] if task else sorted(frame["task"].unique())
-    if not tasks:
-        raise SfbenchError(f"no records in {results}; run some with `sfbench run`")
-    texts = []
-    for name in tasks:
-        heading = f"{'%' if fmt == 'latex' else '#' if fmt == 'csv' else '###'} {name}"
-        if not task and fmt != "json":
-            console.print(heading, markup=False, highlight=False)
-        text = _one_table(frame, chosen, name, kind, fmt, ci, per_seed, compare, improvement, episodes)
-        texts.append(text if task or fmt == "json" else f"{heading}\n\n{text}")
-    if fmt == "json":  # one JSON document on stdout: the table, or a list of them without --task
-        doc = texts[0] if task else "[\n" + ",\n".join(texts) + "\n]"
-        emit(doc, out)
-    elif out:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text("\n\n".join(texts) + "\n")
-
-
-def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, per_seed: bool,
-               compare: Optional[str], improvement: Optional[str], episodes: Optional[int]) -> str:
-    """Print one task's table (+ footer, per-seed rates, McNemar) and return its text."""
-    from robustbench_sf.tables import (build_table, latency_markdown, latency_table, paired_comparison, to_csv,
-                                       to_json, to_latex, to_markdown)
-
-    if kind == "latency":
-        text = latency_markdown(latency_table(frame, task))
-        emit(text)
-        return text
-    tab = build_table(frame, task, kind, expected=episodes)
-    text = {"md": lambda: to_markdown(tab, ci), "latex": lambda: to_latex(tab), "csv": lambda: to_csv(tab),
-            "json": lambda: to_json(tab)}[fmt]()
-    if improvement:
-        pair = [x.strip() for x in improvement.split(",")]
-        if len(pair) != 2 or fmt != "md":
-            raise SfbenchError(f"--improvement takes two policies and --format md, got {improvement!r}")
-        from robustbench_sf.tables import improvement_markdown
-        body, sep, footnote = text.partition("\n\n")  # the row goes above an "incomplete" footnote
-        text = body + "\n" + improvement_markdown(tab, *pair) + sep + footnote
-    if fmt != "json":  # JSON is printed whole by the caller; the footer then goes to stderr
-        emit(text)
-    ckpts = ", ".join(f"{p}={c}" for (t, p), c in sorted(chosen["checkpoints"].items()) if t == task)
-    dropped = (f"; {chosen['dropped']} records of other checkpoints or older condition definitions left out"
-               if chosen["dropped"] else "")
-    (err_console if fmt == "json" else console).print(f"checkpoints: {ckpts}{dropped}", markup=False, style="dim")
-    if per_seed:
-        for pol, _, cells in tab["rows"]:
-            console.print(f"{pol}: " + "  ".join(
-                f"{col}: " + "/".join(f"{100 * v:.0f}" for v in c.per_seed.values())
-                for col, c in zip(tab["columns"], cells)), markup=False)
-    if compare:
-        names = [x.strip() for x in compare.split(",")]
-        if len(names) != 2:
-            raise SfbenchError(f"--compare takes two policies, got {compare!r}")
-        for r in paired_comparison(frame, task, *names):
-            console.print(f"{r['condition']}: {names[0]} {100 * r['a']:.0f}% vs {names[1]} {100 * r['b']:.0f}% on "
-                          f"{r['pairs']} paired episodes; discordant {r['only_a']}/{r['only_b']}, "
-                          f"McNemar exact p = {r['p']:.3g}", markup=False)
-    return text
-
-
-@app.command()
-@user_errors
 def reproduce(
     task: str = typer.Option("close_box", help="Task name."),
     profile: str = typer.Option("quick", help="Budget profile: test, quick or paper."),
@@ -421,7 +335,7 @@ def main() -> None:  # pragma: no cover
     sys.exit(app())
 
 
-from robustbench_sf import cli_analysis  # noqa: E402,F401  (registers probe and report)
+from robustbench_sf import cli_analysis, cli_tables  # noqa: E402,F401  (register probe, report, table)
 
 
 def _plugin_commands() -> None:

@@ -70,7 +70,8 @@ def run_episode(env, policy, streams: EpisodeStreams, perturbations: Sequence = 
         obs = episode.start(privileged=False)
     except Exception as exc:  # e.g. a perturbation that cannot place its object: this episode's fault
         episode.end()
-        return _setup_fault(f"scene setup failed: {type(exc).__name__}: {exc}", episode, t_start)
+        return fault_record(f"scene setup failed: {type(exc).__name__}: {exc}", episode.params,
+                            time.perf_counter() - t_start)
     policy.reset()
     images = deque([obs["image"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
     states = deque([obs["state"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
@@ -129,10 +130,12 @@ def run_episode(env, policy, streams: EpisodeStreams, perturbations: Sequence = 
     return rec
 
 
-def _setup_fault(reason: str, episode: PerturbedEpisode, t_start: float) -> dict:
+def fault_record(reason: str, params: dict | None = None, wall_s: float = float("nan")) -> dict:
+    """The record of an episode that ended before any control step (scene setup failed, or its
+    worker crashed, hung or outgrew its memory ceiling): a failure with ``reason``."""
     nan = float("nan")
-    return {"success": False, "success_end": False, "steps": 0, "wall_s": time.perf_counter() - t_start,
-            "infer_ms_mean": nan, "infer_ms_p90": nan, "failure": reason, "params": episode.params}
+    return {"success": False, "success_end": False, "steps": 0, "wall_s": wall_s, "infer_ms_mean": nan,
+            "infer_ms_p90": nan, "failure": reason, "params": params or {}}
 
 
 def _check_chunk(chunk: np.ndarray) -> str | None:

@@ -29,6 +29,7 @@ class Registry:
         self.base = base  # () -> the class an imported module:Class must subclass (lazy import)
         self.group = group or f"sfbench.{kind}s"
         self._items: dict[str, Any] = {}
+        self._imported: dict[str, Any] = {}  # module:Attr paths the user typed: used, never listed
         self._entry_points: dict[str, Any] | None = None
         self.load_errors: dict[str, str] = {}
 
@@ -71,7 +72,9 @@ class Registry:
             return self._items[name]
         ep = self._discover().get(name)
         if ep is None and ":" in name and allow_import:
-            return self._import_path(name)
+            if name not in self._imported:
+                self._imported[name] = self._import_path(name)
+            return self._imported[name]
         if ep is None:
             raise SfbenchError(f"unknown {self.kind} '{name}'; valid: {', '.join(self.names()) or '(none)'}")
         if isinstance(ep, list):
@@ -95,7 +98,6 @@ class Registry:
             raise SfbenchError(f"{self.kind} '{path}' could not be imported: {exc}") from exc
         if self.base is not None and not (isinstance(obj, type) and issubclass(obj, self.base())):
             raise SfbenchError(f"{self.kind} '{path}' is not a {self.base().__name__} subclass")
-        self._items[path] = obj
         return obj
 
     def items(self) -> list[tuple[str, Any]]:

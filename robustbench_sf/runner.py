@@ -223,13 +223,12 @@ def default_worker_memory_mb(workers: int) -> float:
     return 0.8 * psutil.virtual_memory().total / 2**20 / max(workers, 1)
 
 
-def fault_record(reason: str) -> dict:
-    """The record of an episode that ended without a result (worker crash, timeout, memory)."""
+def worker_fault_record(reason: str) -> dict:
+    """The record of an episode whose worker crashed, hung or outgrew its memory ceiling."""
+    from robustbench_sf.episode import fault_record
     from robustbench_sf.versions import software_versions
 
-    nan = float("nan")
-    return {"success": False, "success_end": False, "steps": 0, "wall_s": nan, "infer_ms_mean": nan,
-            "infer_ms_p90": nan, "failure": reason, "params": {}, "versions": software_versions()}
+    return {**fault_record(reason), "versions": software_versions()}
 
 
 def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "local",
@@ -278,7 +277,7 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
             for index, out in pool.imap_unordered([(spec, job) for job in todo]):
                 if isinstance(out, Fault):
                     job = todo[index]
-                    store.write(job.key(spec.task), fault_record(out.reason))
+                    store.write(job.key(spec.task), worker_fault_record(out.reason))
                     out = {"policy": job.policy, "condition": job.condition, "success": False,
                            "failure": out.reason}
                 failures += _account(spec, out, tally, bar)
