@@ -356,4 +356,8 @@ def _plugin_commands() -> None:
 _plugin_commands()
 
 if __name__ == "__main__":  # python -m robustbench_sf.cli
-    main()
+    # Run as a script this file is module ``__main__``, a second copy: the command modules above
+    # registered on ``robustbench_sf.cli.app``, so that is the app to run.
+    from robustbench_sf.cli import main as _main
+
+    _main()
