@@ -17,6 +17,7 @@ import torch
 from torch import nn
 
 from robustbench_sf.policies.base import ACTION_DIM, STATE_DIM, Policy
+from robustbench_sf.policies.nn.image_aug import random_shift
 from robustbench_sf.policies.nn.normalizer import MinMaxNormalizer
 
 BLIND_GREY = 128  #: the uint8 value of every pixel a blind policy sees
@@ -42,6 +43,9 @@ class TorchPolicyConfig:
     """How an image encoder turns its feature map into a vector: 'spatial_softmax' (keypoints:
     expected x, y of 32 learned feature maps, as robomimic / Diffusion Policy observers do; keeps
     where things are) or 'avg' (global average pooling: discards position)."""
+    shift_pad: int = 0
+    """Training-time random shift (pixels, per axis; 0 = off) of each sample's frames, border
+    repeated (DrQ / robomimic crop randomiser); evaluation never shifts."""
     blind: bool = False
     """Vision-necessity control: every image is replaced by a constant grey frame, at training and
     at evaluation; everything else is identical."""
@@ -104,6 +108,13 @@ class TorchPolicy(Policy):
             out["future"] = torch.as_tensor(self.action_norm.normalize(windows["future"]), dtype=torch.float32,
                                             device=self.device)
         return out
+
+    def train_batch(self, windows: dict) -> dict[str, torch.Tensor]:
+        """``to_batch`` plus the training-time augmentation (random shift by ``shift_pad`` px, drawn
+        from torch's global generator, which the training loop seeds per epoch)."""
+        batch = self.to_batch(windows)
+        batch["images"] = random_shift(batch["images"], self.config.shift_pad)
+        return batch
 
     @torch.no_grad()
     def act(self, window, rng):

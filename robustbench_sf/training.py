@@ -108,7 +108,7 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
     def epoch_loss(epoch: int, ema):
         torch.manual_seed(key_entropy(recipe.seed, "epoch", epoch) % 2**63)
         perm = np.random.default_rng([recipe.seed, epoch]).permutation(len(ds))
-        return lambda b: model.loss(policy.to_batch(ds.batch(perm[b * batch:(b + 1) * batch])))
+        return lambda b: model.loss(policy.train_batch(ds.batch(perm[b * batch:(b + 1) * batch])))
 
     def save(epoch: int, last: dict, ema) -> None:
         train_meta = {"task": task, "profile": profile, "dataset": str(data), "dataset_hash": dhash,
