@@ -87,6 +87,11 @@ class A2AModel(LatentFlowModel):
     def start_and_cond(self, batch, generator=None):
         return self.start_point(batch, generator), self.obs(batch["images"], batch["states"])
 
+    @property
+    def batch_independent(self) -> bool:
+        """False for the ``shuffle`` start, which pairs each sample with another sample's history."""
+        return self.c.start_mode != "shuffle"
+
     def start_point(self, batch, generator=None) -> torch.Tensor:
         """The flow's start z0 (B, latent) from the encoded history, per ``start_mode``."""
         z_his = self.hist_enc(batch["history"])

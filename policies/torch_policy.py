@@ -116,14 +116,43 @@ class TorchPolicy(Policy):
         batch["images"] = random_shift(batch["images"], self.config.shift_pad)
         return batch
 
+    @property
+    def batches(self) -> bool:  # type: ignore[override]
+        """Batched sampling is exact per episode (each window's noise from its own generator)
+        unless the model couples the samples of a batch (A2A's ``shuffle`` start)."""
+        return bool(getattr(self.model, "batch_independent", True))
+
+    def _generator(self, rng: np.random.Generator) -> torch.Generator:
+        return torch.Generator(device=self.device).manual_seed(int(rng.integers(2**63)))
+
     @torch.no_grad()
     def act(self, window, rng):
         batch = self.to_batch({k: np.asarray(v)[None] for k, v in window.items() if k in
                                ("images", "states", "history")})
-        gen = torch.Generator(device=self.device).manual_seed(int(rng.integers(2**63)))
-        chunk = self.model.sample(batch, gen)
+        chunk = self.model.sample(batch, self._generator(rng))
         return self.action_norm.unnormalize(chunk[0].float().cpu().numpy()).astype(np.float32)
 
+    @torch.no_grad()
+    def act_batch(self, windows, rngs):
+        """One forward pass for B windows; window i's noise is drawn from its own generator, so a
+        chunk equals ``act``'s for the same window and rng up to float rounding of the batched
+        arithmetic (about 1e-6)."""
+        if not self.batches or len(windows) == 1:
+            return super().act_batch(windows, rngs)
+        keys = ("images", "states", "history")
+        batch = self.to_batch({k: np.stack([np.asarray(w[k]) for w in windows]) for k in keys})
+        chunks = self.model.sample(batch, [self._generator(r) for r in rngs])
+        out = self.action_norm.unnormalize(chunks.float().cpu().numpy()).astype(np.float32)
+        return list(out)
 
-def randn(shape, generator: torch.Generator | None, like: torch.Tensor) -> torch.Tensor:
+
+def randn(shape, generator, like: torch.Tensor) -> torch.Tensor:
+    """Gaussian noise of ``shape`` (B, ...) like ``like``. ``generator``: None (global), one
+    ``torch.Generator`` for the whole tensor, or a list of B generators, row i drawn from the i-th
+    (batched inference: each episode's noise from its own stream, as at batch size 1)."""
+    if isinstance(generator, (list, tuple)):
+        if len(generator) != shape[0]:
+            raise ValueError(f"{len(generator)} generators for a batch of {shape[0]}")
+        return torch.cat([torch.randn((1, *shape[1:]), generator=g, device=like.device, dtype=like.dtype)
+                          for g in generator])
     return torch.randn(shape, generator=generator, device=like.device, dtype=like.dtype)

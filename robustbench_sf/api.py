@@ -51,6 +51,10 @@ class Policy(ABC):
     ``build_model`` (``robustbench_sf.policies.torch_policy.TorchPolicy`` does)."""
     privileged: ClassVar[bool] = False
     """True for scripted checks that read the simulator (the runner then hands them the env)."""
+    batches: ClassVar[bool] = False
+    """True if ``act_batch`` answers several episodes' windows in one call and ``act`` keeps no
+    per-episode state (``reset`` does nothing): the runner then steps ``--batch`` episodes in
+    lockstep and asks once per round. False: episodes run one at a time."""
 
     @classmethod
     def summary(cls) -> dict:
@@ -72,6 +76,12 @@ class Policy(ABC):
     @abstractmethod
     def act(self, window: dict, rng: np.random.Generator) -> np.ndarray:
         """(T_p, 7) float32 action chunk for ``window`` (see module docstring); noise from ``rng``."""
+
+    def act_batch(self, windows: list[dict], rngs: list[np.random.Generator]) -> list[np.ndarray]:
+        """One (T_p, 7) chunk per window, window i's noise from ``rngs[i]`` (each episode's own
+        stream). Default: ``act`` on each in turn; a policy that sets ``batches`` overrides it with
+        one batched forward pass."""
+        return [self.act(w, r) for w, r in zip(windows, rngs)]
 
 
 

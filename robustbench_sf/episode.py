@@ -52,82 +52,173 @@ class PerturbedEpisode:
             p.undo(self.env)
 
 
-def run_episode(env, policy, streams: EpisodeStreams, perturbations: Sequence = (), record: bool = False,
-                stop_on_success: bool = True) -> dict:
-    """Roll ``policy`` out for one episode key; returns the episode's record (a JSON-able dict).
+class Rollout:
+    """One episode as a stepper, so several can run in lockstep (``run_episodes``).
 
     The runner owns the observation window and the executed-action history (so a mid-rollout
     displacement leaves the history stale), executes the first n_action_steps of every chunk, caps
     the episode at the task's horizon, and never hands privileged fields to the policy. Faults
     (policy raises, returns the wrong shape or non-finite values, simulation goes unstable) end
-    the episode as a failure with a reason. With ``record``, frames are returned under "frames".
-    """
-    if policy.privileged:
-        policy.bind(env)
-    episode = PerturbedEpisode(env, streams, perturbations)
-    t_start = time.perf_counter()
-    try:
-        obs = episode.start(privileged=False)
-    except Exception as exc:  # e.g. a perturbation that cannot place its object: this episode's fault
-        episode.end()
-        return fault_record(f"scene setup failed: {type(exc).__name__}: {exc}", episode.params,
-                            time.perf_counter() - t_start)
-    policy.reset()
-    images = deque([obs["image"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
-    states = deque([obs["state"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
-    history = deque([policy.pad_action(obs["state"])] * policy.history_steps, maxlen=policy.history_steps)
-    rng = streams.policy()
-    frames = [obs["image"]] if record else None
-    chunk, k, success, failure, infer = None, 0, False, None, []
-    steps = 0
-    for t in range(env.config.horizon):
+    the episode as a failure with a reason. Use: ``start()``, then while ``advance()`` returns a
+    window, ``give(chunk)``; ``record()`` is the episode's record."""
+
+    def __init__(self, env, policy, streams: EpisodeStreams, perturbations: Sequence = (), record: bool = False,
+                 stop_on_success: bool = True):
+        self.env, self.policy, self.record_frames, self.stop_on_success = env, policy, record, stop_on_success
+        self.episode = PerturbedEpisode(env, streams, perturbations)
+        self.rng = streams.policy()
+        self.t_start = time.perf_counter()
+        self.done, self.success, self.failure, self.steps, self.infer = False, False, None, 0, []
+        self.chunk, self.k, self.t, self.frames = None, 0, 0, None
+
+    def start(self) -> None:
+        policy, env = self.policy, self.env
+        if policy.privileged:
+            policy.bind(env)
         try:
-            changed = episode.before_step(t)
-        except Exception as exc:
-            failure = f"perturbation failed at step {t}: {type(exc).__name__}: {exc}"
-            break
-        if changed:  # the scene changed: the latest frame must show it
-            obs = env.observe(privileged=False)
-            images[-1], states[-1] = obs["image"], obs["state"]
-        if chunk is None or k >= min(policy.n_action_steps, len(chunk)):
-            window = {"images": np.stack(images), "states": np.stack(states), "history": np.stack(history)}
-            t0 = time.perf_counter()
-            try:
-                chunk = np.asarray(policy.act(window, rng), dtype=np.float32)
-            except Exception as exc:  # a faulty policy fails its episode, not the run
-                failure = f"policy raised {type(exc).__name__}: {exc}"
+            obs = self.episode.start(privileged=False)
+        except Exception as exc:  # e.g. a perturbation that cannot place its object: this episode's fault
+            self.episode.end()
+            self.done, self._fault = True, fault_record(f"scene setup failed: {type(exc).__name__}: {exc}",
+                                                        self.episode.params, time.perf_counter() - self.t_start)
+            return
+        self._fault = None
+        policy.reset()
+        self.images = deque([obs["image"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
+        self.states = deque([obs["state"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
+        self.history = deque([policy.pad_action(obs["state"])] * policy.history_steps, maxlen=policy.history_steps)
+        self.frames = [obs["image"]] if self.record_frames else None
+
+    def advance(self) -> dict | None:
+        """Step the env until the policy must be asked for a new chunk (returns the window) or the
+        episode ends (returns None; ``done`` is then True)."""
+        env, policy = self.env, self.policy
+        while not self.done:
+            if self.t >= env.config.horizon:
+                self._finish()
                 break
-            infer.append(1000 * (time.perf_counter() - t0))
-            failure = _check_chunk(chunk)
-            if failure:
-                break
-            k = 0
-        action = chunk[k]
-        k += 1
+            if not self._stepped_hooks:
+                try:
+                    changed = self.episode.before_step(self.t)
+                except Exception as exc:
+                    self._finish(f"perturbation failed at step {self.t}: {type(exc).__name__}: {exc}")
+                    break
+                self._stepped_hooks = True
+                if changed:  # the scene changed: the latest frame must show it
+                    obs = env.observe(privileged=False)
+                    self.images[-1], self.states[-1] = obs["image"], obs["state"]
+            if self.chunk is None or self.k >= min(policy.n_action_steps, len(self.chunk)):
+                return {"images": np.stack(self.images), "states": np.stack(self.states),
+                        "history": np.stack(self.history)}
+            self._step()
+        return None
+
+    _stepped_hooks = False
+
+    def give(self, chunk, infer_ms: float = float("nan")) -> None:
+        """The policy's answer to the last window: a (T_p, 7) chunk, or the exception it raised."""
+        if isinstance(chunk, BaseException):
+            self._finish(f"policy raised {type(chunk).__name__}: {chunk}")
+            return
+        self.infer.append(infer_ms)
+        chunk = np.asarray(chunk, dtype=np.float32)
+        failure = _check_chunk(chunk)
+        if failure:
+            self._finish(failure)
+            return
+        self.chunk, self.k = chunk, 0
+        self._step()
+
+    def _step(self) -> None:
+        env = self.env
+        action = self.chunk[self.k]
+        self.k += 1
         obs = env.step(action, privileged=False)
-        steps = t + 1
+        self.steps = self.t + 1
+        self.t += 1
+        self._stepped_hooks = False
         if env.is_unstable():
-            failure = "simulation unstable"
-            break
-        history.append(action)
-        images.append(obs["image"])
-        states.append(obs["state"])
-        if record:
-            frames.append(obs["image"])
+            self._finish("simulation unstable")
+            return
+        self.history.append(action)
+        self.images.append(obs["image"])
+        self.states.append(obs["state"])
+        if self.frames is not None:
+            self.frames.append(obs["image"])
         if env.is_success():
-            success = True
-            if stop_on_success:
-                break
-    episode.end()
-    success_end = success if stop_on_success else env.is_success()
-    rec = {"success": success, "success_end": bool(success_end and not failure), "steps": steps,
-           "wall_s": time.perf_counter() - t_start,
-           "infer_ms_mean": float(np.mean(infer)) if infer else float("nan"),
-           "infer_ms_p90": float(np.percentile(infer, 90)) if infer else float("nan"),
-           "failure": failure, "params": episode.params}
-    if record:
-        rec["frames"] = frames
-    return rec
+            self.success = True
+            if self.stop_on_success:
+                self._finish()
+
+    def _finish(self, failure: str | None = None) -> None:
+        self.failure, self.done = failure, True
+        self.wall_s = time.perf_counter() - self.t_start
+        self.episode.end()
+        self.success_end = self.success if self.stop_on_success else self.env.is_success()
+
+    def record(self) -> dict:
+        if self._fault is not None:
+            return self._fault
+        infer = [x for x in self.infer if np.isfinite(x)]
+        rec = {"success": self.success, "success_end": bool(self.success_end and not self.failure),
+               "steps": self.steps, "wall_s": self.wall_s,
+               "infer_ms_mean": float(np.mean(infer)) if infer else float("nan"),
+               "infer_ms_p90": float(np.percentile(infer, 90)) if infer else float("nan"),
+               "failure": self.failure, "params": self.episode.params}
+        if self.frames is not None:
+            rec["frames"] = self.frames
+        return rec
+
+
+def run_episode(env, policy, streams: EpisodeStreams, perturbations: Sequence = (), record: bool = False,
+                stop_on_success: bool = True) -> dict:
+    """Roll ``policy`` out for one episode key; returns the episode's record (a JSON-able dict;
+    see ``Rollout``). With ``record``, frames are returned under "frames"."""
+    rollout = Rollout(env, policy, streams, perturbations, record, stop_on_success)
+    rollout.start()
+    while (window := rollout.advance()) is not None:
+        t0 = time.perf_counter()
+        try:
+            chunk = policy.act(window, rollout.rng)
+        except Exception as exc:  # a faulty policy fails its episode, not the run
+            rollout.give(exc)
+            continue
+        rollout.give(chunk, 1000 * (time.perf_counter() - t0))
+    return rollout.record()
+
+
+def run_episodes(envs: Sequence, policy, streams: Sequence[EpisodeStreams], perturbations: Sequence = (),
+                 record: Sequence[bool] | None = None, stop_on_success: bool = True) -> list[dict]:
+    """Roll out len(streams) episodes in lockstep, one env each (``envs[i]`` for ``streams[i]``),
+    asking the policy once per round for every episode that needs a new chunk
+    (``policy.act_batch``). Each record's ``infer_ms`` is the batched call's time (what the episode
+    waited). Records depend on the batch's composition only through the policy's batched
+    arithmetic; the runner keeps batches fixed (episode blocks) so they are reproducible."""
+    if len(streams) > 1 and not getattr(policy, "batches", False):
+        raise ValueError(f"policy '{policy.name}' does not batch (its act may keep per-episode state); "
+                         f"run its episodes one at a time")
+    if len(envs) < len(streams):
+        raise ValueError(f"{len(streams)} episodes need as many envs, got {len(envs)}")
+    record = list(record) if record is not None else [False] * len(streams)
+    rollouts = [Rollout(env, policy, s, perturbations, r, stop_on_success)
+                for env, s, r in zip(envs, streams, record)]
+    for r in rollouts:
+        r.start()
+    while True:
+        asking = [(r, w) for r in rollouts if not r.done and (w := r.advance()) is not None]
+        if not asking:
+            break
+        t0 = time.perf_counter()
+        try:
+            chunks = list(policy.act_batch([w for _, w in asking], [r.rng for r, _ in asking]))
+            if len(chunks) != len(asking):
+                raise ValueError(f"act_batch returned {len(chunks)} chunks for {len(asking)} windows")
+        except Exception as exc:  # the whole call failed: every asking episode fails with it
+            chunks = [exc] * len(asking)
+        ms = 1000 * (time.perf_counter() - t0)
+        for (r, _), chunk in zip(asking, chunks):
+            r.give(chunk, ms)
+    return [r.record() for r in rollouts]
 
 
 def fault_record(reason: str, params: dict | None = None, wall_s: float = float("nan")) -> dict:

@@ -1,10 +1,12 @@
 """Schedules episode keys over workers, skipping the ones already in the results store.
 
-Every episode runs through ``robustbench_sf.episode.run_episode``. Workers are supervised processes
+Every episode runs through ``robustbench_sf.episode`` (``run_episode``, or ``run_episodes`` for a
+block of ``--batch`` episodes stepped in lockstep). Workers are supervised processes
 started with ``spawn`` (MuJoCo and fork do not mix; ``robustbench_sf.workers``); each builds its own
 env and loads each checkpoint once; a worker that crashes, hangs or leaks costs one episode, which
-is recorded as a fault. Records are a function of the key only, so they are identical whatever the
-worker count or order (wall-clock and inference times aside).
+is recorded as a fault. Records are a function of the key and the batch size only (blocks are fixed
+by episode index), so they are identical whatever the worker count or order (wall-clock and
+inference times aside).
 """
 from __future__ import annotations
 
@@ -44,6 +46,11 @@ class RunSpec:
     """Re-run episodes whose record is a fault (by default a recorded fault counts as done)."""
     video_format: str = "mp4"
     """``mp4`` or ``gif``: the format of the ``record`` videos (``<results>/../videos/``)."""
+    batch: int = 1
+    """Episodes a worker steps in lockstep, with one batched policy call per round (policies that
+    ``batches``). Episode i of a (policy, condition, seed) belongs to block i // batch, always run
+    whole, so records are the same for any worker count and after a resume; each record notes
+    its ``batch``. Batched arithmetic may differ from batch 1 in float rounding (~1e-6)."""
 
 
 @dataclass(frozen=True)
@@ -73,6 +80,8 @@ def plan(spec: RunSpec) -> list[Job]:
     TASKS.get(spec.task)
     if spec.episodes <= 0:
         raise SfbenchError(f"--episodes must be positive, got {spec.episodes}")
+    if spec.batch <= 0:
+        raise SfbenchError(f"--batch must be positive, got {spec.batch}")
     if spec.video_format not in ("mp4", "gif"):
         raise SfbenchError(f"--video-format must be mp4 or gif, got {spec.video_format!r}")
     if not spec.policies:
@@ -156,18 +165,9 @@ def warm_worker() -> None:
     import robustbench_sf.episode  # noqa: F401
 
 
-def run_job(spec: RunSpec, job: Job, write: bool = True) -> dict:
-    """Run one episode in this process (env, policy and perturbations cached). With ``write`` the
-    record goes to the store here; otherwise it is returned (under "record") for the caller to
-    write: the Ray backend writes on the driver, so workers need no shared filesystem."""
+def _policy_for(job: Job):
     from robustbench_sf.checkpoint import load_policy
-    from robustbench_sf.conditions import get_condition
-    from robustbench_sf.demos import make_task
-    from robustbench_sf.episode import run_episode
-    from robustbench_sf.profiles import get_profile
     from robustbench_sf.registry import POLICIES
-    from robustbench_sf.seeding import EpisodeStreams
-    from robustbench_sf.versions import software_versions
 
     pkey = (job.source or job.policy, job.checkpoint_path)
     if pkey not in _CACHE:
@@ -178,33 +178,87 @@ def run_job(spec: RunSpec, job: Job, write: bool = True) -> dict:
             _CACHE[pkey] = load_policy(job.checkpoint_path, expect=job.policy)
         else:
             _CACHE[pkey] = cls.from_checkpoint(job.checkpoint_path)
-    policy = _CACHE[pkey]
-    size = getattr(policy, "train_meta", {}).get("image_size") or get_profile(spec.profile).image_size
-    ekey = ("env", spec.task, size)
+    return _CACHE[pkey]
+
+
+def _env(spec: RunSpec, size: int, slot: int):
+    """This worker's ``slot``-th env for the task at ``size`` px (one per episode of a batch)."""
+    from robustbench_sf.demos import make_task
+
+    ekey = ("env", spec.task, size, slot)
     if ekey not in _CACHE:
         _CACHE[ekey] = make_task(spec.task, image_size=size).make_env()
-    ckey = ("condition", job.condition)
+    return _CACHE[ekey]
+
+
+def run_block(spec: RunSpec, block: list[Job], write: list[bool] | None = None, store_here: bool = True) -> list[dict]:
+    """Run one block of episodes (same policy, checkpoint, condition and seed; ``spec.batch``
+    consecutive episode indices) in this process; env, policy and perturbations are cached per
+    worker. A policy that ``batches`` steps the block's episodes in lockstep with one batched
+    policy call per round; any other runs them one by one. Only the episodes with ``write[i]``
+    are stored (a resumed block re-runs whole, so its batch is the same as in an uninterrupted run)
+    and reported. With ``store_here`` False the records are returned (under "record") for the
+    caller to write: the Ray backend writes on the driver, so workers need no shared filesystem."""
+    from robustbench_sf.conditions import get_condition
+    from robustbench_sf.episode import run_episode, run_episodes
+    from robustbench_sf.profiles import get_profile
+    from robustbench_sf.seeding import EpisodeStreams
+    from robustbench_sf.versions import software_versions
+
+    write = [True] * len(block) if write is None else write
+    job0 = block[0]
+    policy = _policy_for(job0)
+    size = getattr(policy, "train_meta", {}).get("image_size") or get_profile(spec.profile).image_size
+    ckey = ("condition", job0.condition)
     if ckey not in _CACHE:
-        _CACHE[ckey] = get_condition(job.condition, spec.conditions_file).build()
-    record_video = job.episode < spec.record and job.seed == spec.seeds[0]
-    rec = run_episode(_CACHE[ekey], policy, EpisodeStreams(job.seed, spec.task, job.condition, job.episode),
-                      _CACHE[ckey], record=record_video)
-    rec["versions"] = software_versions()
-    store = ResultsStore(spec.results)
-    key = job.key(spec.task)
-    if record_video and rec.get("frames"):
-        from robustbench_sf.video import write_video
-        outcome = "success" if rec["success"] else "failure"
-        write_video(Path(spec.results).parent / "videos" / spec.task / job.condition /
-                    f"{job.policy.replace(':', '_')}_seed{job.seed}_ep{job.episode}_{outcome}.{spec.video_format}",
-                    rec["frames"])
-    rec.pop("frames", None)
-    out = {"policy": job.policy, "condition": job.condition, "success": rec["success"], "failure": rec["failure"]}
-    if write:
-        store.write(key, rec)
+        _CACHE[ckey] = get_condition(job0.condition, spec.conditions_file).build()
+    perturbations = _CACHE[ckey]
+    streams = [EpisodeStreams(j.seed, spec.task, j.condition, j.episode) for j in block]
+    videos = [j.episode < spec.record and j.seed == spec.seeds[0] for j in block]
+    if len(block) > 1 and getattr(policy, "batches", False):
+        recs = run_episodes([_env(spec, size, i) for i in range(len(block))], policy, streams, perturbations,
+                            record=videos)
+        batch = len(block)
     else:
-        out.update(key=key, record=rec)
-    return out
+        recs = [run_episode(_env(spec, size, 0), policy, st, perturbations, record=v) for st, v in zip(streams, videos)]
+        batch = 1
+    store = ResultsStore(spec.results)
+    outs = []
+    for job, rec, video, keep in zip(block, recs, videos, write):
+        frames = rec.pop("frames", None)
+        if not keep:
+            continue
+        rec["versions"] = software_versions()
+        rec["batch"] = batch
+        if video and frames:
+            from robustbench_sf.video import write_video
+            outcome = "success" if rec["success"] else "failure"
+            write_video(Path(spec.results).parent / "videos" / spec.task / job.condition /
+                        f"{job.policy.replace(':', '_')}_seed{job.seed}_ep{job.episode}_{outcome}.{spec.video_format}",
+                        frames)
+        out = {"policy": job.policy, "condition": job.condition, "success": rec["success"], "failure": rec["failure"]}
+        if store_here:
+            store.write(job.key(spec.task), rec)
+        else:
+            out.update(key=job.key(spec.task), record=rec)
+        outs.append(out)
+    return outs
+
+
+def run_job(spec: RunSpec, job: Job, write: bool = True) -> dict:
+    """One episode alone (batch 1) in this process; see ``run_block``."""
+    return run_block(spec, [job], store_here=write)[0]
+
+
+def blocks(spec: RunSpec, jobs: list[Job], todo: set[int]) -> list[tuple[list[Job], list[bool]]]:
+    """Group ``jobs`` into blocks of ``spec.batch`` consecutive episodes of one (policy, checkpoint,
+    condition, seed): episode i is in block i // batch whatever the worker count or what is already
+    stored. Returns the blocks holding any job index in ``todo``, each whole, with which to write."""
+    groups: dict = {}
+    for i, j in enumerate(jobs):
+        groups.setdefault((j.policy, j.checkpoint_id, j.condition, j.seed, j.episode // spec.batch), []).append(i)
+    return [([jobs[i] for i in idx], [i in todo for i in idx])
+            for idx in groups.values() if any(i in todo for i in idx)]
 
 
 def default_episode_timeout(task: str) -> float:
@@ -250,37 +304,44 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
     store = ResultsStore(spec.results)
     jobs = plan(spec)
     store.check_writable()
-    todo, recorded_faults, corrupt = [], 0, 0
-    for job in jobs:
+    todo, recorded_faults, corrupt = set(), 0, 0
+    for i, job in enumerate(jobs):
         status = store.status(job.key(spec.task))
         if status == "corrupt":
             store.quarantine(job.key(spec.task))
             corrupt += 1
         if status in ("missing", "corrupt") or (status == "fault" and spec.retry_faults):
-            todo.append(job)
+            todo.add(i)
         elif status == "fault":
             recorded_faults += 1
+    work = blocks(spec, jobs, todo)
     tally: dict = {}
     bar = _Bar(len(todo), progress)
     failures = 0
     try:
-        if backend == "ray" and todo:
-            failures += _run_ray(spec, todo, workers, address, store, tally, bar)
+        if backend == "ray" and work:
+            failures += _run_ray(spec, work, workers, address, store, tally, bar)
         elif workers == 1 and not isolate:
-            for job in todo:
-                failures += _account(spec, run_job(spec, job), tally, bar)
-        elif todo:
+            for block, write in work:
+                for out in run_block(spec, block, write):
+                    failures += _account(spec, out, tally, bar)
+        elif work:
             timeout = default_episode_timeout(spec.task) if spec.episode_timeout is None else spec.episode_timeout
             memory = default_worker_memory_mb(workers) if spec.worker_memory_mb is None else spec.worker_memory_mb
-            pool = SupervisedPool(run_job, workers, timeout_s=timeout or None, memory_mb=memory or None,
-                                  recycle_after=spec.recycle_after, warm=warm_worker)
-            for index, out in pool.imap_unordered([(spec, job) for job in todo]):
-                if isinstance(out, Fault):
-                    job = todo[index]
-                    store.write(job.key(spec.task), worker_fault_record(out.reason))
-                    out = {"policy": job.policy, "condition": job.condition, "success": False,
-                           "failure": out.reason}
-                failures += _account(spec, out, tally, bar)
+            pool = SupervisedPool(run_block, workers, timeout_s=(timeout * spec.batch) or None,
+                                  memory_mb=memory or None, recycle_after=spec.recycle_after, warm=warm_worker)
+            for index, outs in pool.imap_unordered([(spec, block, write) for block, write in work]):
+                if isinstance(outs, Fault):  # the worker died: every episode of its block is a fault
+                    block, write = work[index]
+                    reason = outs.reason
+                    outs = []
+                    for job, keep in zip(block, write):
+                        if keep:
+                            store.write(job.key(spec.task), worker_fault_record(reason))
+                            outs.append({"policy": job.policy, "condition": job.condition, "success": False,
+                                         "failure": reason})
+                for out in outs:
+                    failures += _account(spec, out, tally, bar)
     finally:
         bar.close()
     faults = tally.pop("_faults", {})
@@ -290,7 +351,7 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
             "faults": {f"{p}/{c}: {reason}": n for ((p, c), reason), n in faults.items()}}
 
 
-def _run_ray(spec: RunSpec, todo: list[Job], workers: int, address: str | None, store: ResultsStore, tally: dict,
+def _run_ray(spec: RunSpec, work: list, workers: int, address: str | None, store: ResultsStore, tally: dict,
              bar) -> int:
     try:
         import ray
@@ -300,15 +361,15 @@ def _run_ray(spec: RunSpec, todo: list[Job], workers: int, address: str | None, 
     if started:
         ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
                  log_to_driver=False, configure_logging=False)
-    remote = ray.remote(num_cpus=1)(run_job)
+    remote = ray.remote(num_cpus=1)(run_block)
     failures = 0
     try:
-        pending = [remote.remote(spec, job, False) for job in todo]
+        pending = [remote.remote(spec, block, write, False) for block, write in work]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
-            out = ray.get(done[0])
-            store.write(out.pop("key"), out.pop("record"))
-            failures += _account(spec, out, tally, bar)
+            for out in ray.get(done[0]):
+                store.write(out.pop("key"), out.pop("record"))
+                failures += _account(spec, out, tally, bar)
     finally:
         if started:
             ray.shutdown()

@@ -24,7 +24,9 @@ from robustbench_sf.errors import SfbenchError
 RECORD_FORMAT = "sfbench-episode-2"
 KEY = ("task", "condition", "definition", "policy", "checkpoint", "seed", "episode")
 COLUMNS = KEY + ("success", "success_end", "steps", "wall_s", "infer_ms_mean", "infer_ms_p90", "failure",
-                 "params", "versions", "format")
+                 "params", "versions", "batch", "format")
+"""``batch``: episodes stepped in lockstep with this one (``sfbench run --batch``); records written
+before it existed read as 1."""
 
 
 @dataclass(frozen=True)
@@ -117,6 +119,7 @@ class ResultsStore:
             rows.extend(table.to_pylist())
             written.append(path.stat().st_mtime)
         frame = pd.DataFrame(rows, columns=list(COLUMNS))
+        frame["batch"] = pd.to_numeric(frame["batch"]).fillna(1).astype(int)
         frame["written"] = written  # file mtime (s): which checkpoint / definition is the newest
         for k, v in filters.items():
             if v is not None:
