@@ -1,7 +1,13 @@
-"""Is data loading a bottleneck? Training steps/s with real batches from the demo dataset vs the
-same batch repeated in memory (no loading at all), plus the loading time alone.
+"""Training steps/s per policy, before/after in one run: AdamW's multi-tensor kernel (the old
+default) vs its fused kernel (the default now), at 1 torch thread, and the fused kernel at 2
+threads (one job using both cores, against two one-thread jobs side by side).
 
-    python benchmarks/train_throughput.py [--data data/demos/close_box_quick] [--policy a2a] [--steps 20]
+    python benchmarks/train_throughput.py [--policies a2a,fm_dit] [--steps 8] [--data DIR]
+
+Batches are random tensors of the profile's shapes (the compute does not depend on the values); with
+``--data`` a demo dataset's real batches are also timed, to show whether loading costs anything.
+Each figure is the median step time over ``--steps`` steps after 2 warm-up steps (optimiser and
+EMA update included, as in ``sfbench train``).
 """
 from __future__ import annotations
 
@@ -13,57 +19,80 @@ import numpy as np
 import torch
 
 import robustbench_sf  # noqa: F401
-from robustbench_sf.policies.nn.normalizer import MinMaxNormalizer
-from robustbench_sf.data import DemoDataset
+from robustbench_sf.ema import EMA
 from robustbench_sf.profiles import get_profile
 from robustbench_sf.registry import POLICIES
 
+DEFAULT_POLICIES = "a2a,vita,fm_dit,ddpm_dit,score_unet"
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--data", default="data/demos/close_box_quick")
-    ap.add_argument("--policy", default="a2a")
-    ap.add_argument("--profile", default="quick")
-    ap.add_argument("--steps", type=int, default=20)
-    args = ap.parse_args()
-    prof = get_profile(args.profile)
-    cls = POLICIES.get(args.policy)
+
+def random_windows(policy, batch: int, size: int) -> dict:
+    c, r = policy.config, np.random.default_rng(0)
+    return {"images": r.integers(0, 256, (batch, c.n_obs_steps, size, size, 3), dtype=np.uint8),
+            "states": r.uniform(-1, 1, (batch, c.n_obs_steps, 7)).astype(np.float32),
+            "history": r.uniform(-1, 1, (batch, c.history_steps, 7)).astype(np.float32),
+            "future": r.uniform(-1, 1, (batch, c.horizon, 7)).astype(np.float32)}
+
+
+def step_time(name: str, prof, fused: bool, threads: int, steps: int, batches=None) -> float:
+    """Median seconds per optimiser step."""
+    torch.set_num_threads(threads)
+    cls = POLICIES.get(name)
+    torch.manual_seed(0)
     policy = cls(**prof.policy_overrides(cls))
-    c = policy.config
-    ds = DemoDataset(args.data, c.n_obs_steps, c.history_steps, c.horizon)
-    policy.action_norm, policy.state_norm = MinMaxNormalizer.fit(ds.actions), MinMaxNormalizer.fit(ds.states)
     model = policy.model.train()
-    opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
-    rng = np.random.default_rng(0)
-    bs = prof.batch_size
-
-    def step(batch):
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-4, fused=fused or None)
+    ema = EMA(model, power=0.75)
+    fixed = policy.train_batch(random_windows(policy, prof.batch_size, prof.image_size))
+    times = []
+    for i in range(steps + 2):
+        t0 = time.perf_counter()
+        batch = policy.train_batch(batches(policy)) if batches else fixed
         loss, _ = model.loss(batch)
         opt.zero_grad()
         loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         opt.step()
+        ema.update(model)
+        if i >= 2:
+            times.append(time.perf_counter() - t0)
+    return statistics.median(times)
 
-    fixed = policy.to_batch(ds.batch(rng.integers(len(ds), size=bs)))
-    for _ in range(3):
-        step(fixed)
-    load_times, real, repeated = [], [], []
-    for _ in range(args.steps):
-        t0 = time.perf_counter()
-        batch = policy.to_batch(ds.batch(rng.integers(len(ds), size=bs)))
-        t1 = time.perf_counter()
-        step(batch)
-        t2 = time.perf_counter()
-        step(fixed)
-        t3 = time.perf_counter()
-        load_times.append(t1 - t0)
-        real.append(t2 - t0)
-        repeated.append(t3 - t2)
-    med = statistics.median
-    print(f"{args.policy} on {args.data} ({len(ds)} windows, batch {bs}, {torch.get_num_threads()} threads)")
-    print(f"  real data      : {1 / med(real):7.2f} steps/s ({bs / med(real):7.1f} samples/s)")
-    print(f"  repeated batch : {1 / med(repeated):7.2f} steps/s")
-    print(f"  loading alone  : {1000 * med(load_times):7.2f} ms per batch")
-    print(f"  ratio real / repeated = {med(repeated) / med(real):.3f} (1.0 = loading costs nothing)")
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--policies", default=DEFAULT_POLICIES)
+    ap.add_argument("--profile", default="quick")
+    ap.add_argument("--steps", type=int, default=8)
+    ap.add_argument("--data", default=None, help="a demo dataset: also time real batches (fused, 1 thread)")
+    args = ap.parse_args()
+    prof = get_profile(args.profile)
+    print(f"profile {args.profile}: {prof.image_size} px, batch {prof.batch_size}; steps/s (median of {args.steps})")
+    print(f"{'policy':12s} {'foreach 1t':>10s} {'fused 1t':>9s} {'x':>5s} {'fused 2t':>9s} {'2t/1t':>6s}"
+          + (f" {'real data':>9s}" if args.data else ""))
+    loader = None
+    if args.data:
+        from robustbench_sf.data import DemoDataset
+        cache: dict = {}
+        rng = np.random.default_rng(0)
+
+        def loader(policy):
+            c = policy.config
+            key = (c.n_obs_steps, c.history_steps, c.horizon)
+            if key not in cache:
+                cache[key] = DemoDataset(args.data, *key)
+            ds = cache[key]
+            return ds.batch(rng.integers(len(ds), size=prof.batch_size))
+    for name in args.policies.split(","):
+        old = step_time(name, prof, False, 1, args.steps)
+        new = step_time(name, prof, True, 1, args.steps)
+        two = step_time(name, prof, True, 2, args.steps)
+        line = f"{name:12s} {1 / old:10.2f} {1 / new:9.2f} {old / new:5.2f} {1 / two:9.2f} {new / two:6.2f}"
+        if loader:
+            line += f" {1 / step_time(name, prof, True, 1, args.steps, loader):9.2f}"
+        print(line)
+    print("two one-thread jobs side by side give 2x the one-thread rate in total when the cores are free; "
+          "one job at 2 threads gives 2t/1t x.")
 
 
 if __name__ == "__main__":

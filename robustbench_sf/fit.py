@@ -36,6 +36,9 @@ class Recipe:
     ema_power: float = 0.75
     grad_clip: float = 1.0
     seed: int = 42
+    fused: bool = True
+    """AdamW's fused kernel (one pass over every parameter per step; same update as the default
+    multi-tensor kernel up to float rounding): ~15 % of a quick A2A step is the optimiser."""
 
 
 def lr_lambda(warmup: int, total: int):
@@ -95,7 +98,8 @@ def fit(model: torch.nn.Module, params: Iterable[torch.nn.Parameter], *, epochs:
     ``save(epoch, mean_losses, ema)`` writes the deliverable
     after each epoch. Returns the EMA (its ``model`` holds the averaged weights)."""
     params = list(params)
-    opt = torch.optim.AdamW(params, lr=recipe.lr, weight_decay=recipe.weight_decay, betas=recipe.betas)
+    opt = torch.optim.AdamW(params, lr=recipe.lr, weight_decay=recipe.weight_decay, betas=recipe.betas,
+                            fused=recipe.fused or None)
     schedule = lr_lambda(recipe.warmup_steps, epochs * steps_per_epoch)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, schedule)
     ema = EMA(model, power=recipe.ema_power)

@@ -80,7 +80,10 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
     state_path = out.with_name(out.stem + ".train.safetensors")
     log_path = out.with_name(out.stem + ".log.jsonl")
     overrides = {**prof.policy_overrides(cls), **config_overrides}
-    if out.exists() and _stored_config(out) not in (None, _config_json(cls, overrides)):
+    stored = _stored_config(out) if out.exists() else None
+    if stored is not None:  # fields added to the config since (their defaults change nothing) are not a change
+        stored = {**_config_json(cls, {}), **stored}
+    if stored is not None and stored != _config_json(cls, overrides):
         if log_path.exists():  # a changed config (--set, profile, variant) trains a new checkpoint
             log_path.unlink()
         state_path.unlink(missing_ok=True)
