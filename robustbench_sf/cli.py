@@ -237,8 +237,8 @@ def run(
     worker_memory: Optional[float] = typer.Option(None, help="MB a worker may grow to before its episode is a "
                                                   "recorded fault [default: 80% of RAM / workers; 0 = none]."),
     retry_faults: bool = typer.Option(False, help="Re-run episodes recorded as faults (crash, timeout, memory)."),
-    batch: int = typer.Option(1, help="Episodes each worker steps in lockstep, one batched policy call per "
-                              "round (policies that batch; records note it)."),
+    batch: int = typer.Option(10, help="Episodes each worker steps in lockstep, one batched policy call per "
+                              "round (policies that batch; records note it; 1 = one at a time)."),
 ) -> None:
     """Evaluate policies on a task under conditions; resumes, skipping episodes already stored.
     Exit code 0: every planned episode has a record without a fault; 3: some episodes are
@@ -298,18 +298,27 @@ def reproduce(
     workers: int = typer.Option(1, help="Parallel evaluation workers."),
     results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
     out_dir: Path = typer.Option(Path("results"), help="Where the tables and the plot go."),
+    all_tasks: bool = typer.Option(False, help="Every registered task, one after the other (ignores --task)."),
+    batch: int = typer.Option(10, help="Episodes each evaluation worker steps in lockstep (see `run --batch`)."),
+    train_jobs: int = typer.Option(1, help="Training jobs at a time (spawned processes, one thread each)."),
 ) -> None:
     """demos -> train every baseline -> run every condition -> tables + plot; resumable at every stage."""
+    from robustbench_sf.registry import TASKS
     from robustbench_sf.reproduce import reproduce as run_all
 
-    out = run_all(task, profile, policies=policy or None, conditions=condition or None, episodes=episodes,
-                  workers=workers,
-                  results=results, out_dir=out_dir, log=console.print)
-    for path in out["files"]:
-        console.print(f"wrote [bold]{path}[/bold]")
-    if out["files"] and out["files"][0].endswith(".md"):
-        console.print(Path(out["files"][0]).read_text(), markup=False, highlight=False, soft_wrap=True)
-    console.print("stage times (s): " + ", ".join(f"{k} {v:.0f}" for k, v in out["timings"].items()))
+    if batch <= 0 or train_jobs <= 0:
+        raise SfbenchError("--batch and --train-jobs must be positive")
+    stages = {}
+    for name in (TASKS.names() if all_tasks else [task]):
+        out = run_all(name, profile, policies=policy or None, conditions=condition or None, episodes=episodes,
+                      workers=workers, results=results, out_dir=out_dir, log=console.print, batch=batch,
+                      train_jobs=train_jobs)
+        for path in out["files"]:
+            console.print(f"wrote [bold]{path}[/bold]")
+        if out["files"] and out["files"][0].endswith(".md"):
+            console.print(Path(out["files"][0]).read_text(), markup=False, highlight=False, soft_wrap=True)
+        stages.update({f"{name}: {k}": v for k, v in out["timings"].items()})
+    console.print("stage times (s): " + ", ".join(f"{k} {v:.0f}" for k, v in stages.items()), soft_wrap=True)
 
 
 @app.command()

@@ -13,24 +13,62 @@ from robustbench_sf.tables import build_table, to_latex, to_markdown
 from robustbench_sf.training import default_checkpoint, default_demo_dir, train_policy, trainable_policies
 
 
+def _train_one(name: str, task: str, profile: str) -> tuple[str, float]:
+    """One training job in its own (spawned) process, one torch thread: two of these side by side
+    use both cores better than one job with two threads (``benchmarks/train_throughput.py``)."""
+    import torch
+    torch.set_num_threads(1)
+    t = time.perf_counter()
+    train_policy(name, task, profile, progress=False)
+    return name, time.perf_counter() - t
+
+
+def train_all(policies: Sequence[str], task: str, profile: str, jobs: int = 2, progress: bool = True,
+              log=print) -> dict[str, float]:
+    """Train every policy (each resumes; a finished one returns at once), ``jobs`` at a time in
+    spawned processes (1: in this process, with a progress bar). Returns seconds per policy."""
+    from robustbench_sf.demos import generate_demos
+
+    prof = get_profile(profile)
+    data = default_demo_dir(task, profile)
+    if not (data / "meta.json").exists():  # once, before any job: parallel jobs must not race for it
+        generate_demos(task, prof.n_demos, data, image_size=prof.image_size, progress=progress)
+    timings = {}
+    if jobs <= 1 or len(policies) <= 1:
+        for name in policies:
+            t = time.perf_counter()
+            train_policy(name, task, profile, progress=progress)
+            timings[name] = time.perf_counter() - t
+            log(f"trained {name}: {default_checkpoint(task, name, profile)} ({timings[name]:.0f} s)")
+        return timings
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    log(f"training {len(policies)} policies on {task}, {jobs} jobs at a time (one thread each)")
+    with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
+        futures = [pool.submit(_train_one, name, task, profile) for name in policies]
+        for fut in as_completed(futures):
+            name, seconds = fut.result()
+            timings[name] = seconds
+            log(f"trained {name}: {default_checkpoint(task, name, profile)} ({seconds:.0f} s)")
+    return timings
+
+
 def reproduce(task: str, profile: str = "quick", policies: Sequence[str] | None = None,
               conditions: Sequence[str] | None = None, episodes: int | None = None, workers: int = 1,
               results: str | Path = "results/runs", out_dir: str | Path = "results", progress: bool = True,
-              log=print) -> dict:
+              log=print, batch: int = 10, train_jobs: int = 1) -> dict:
+    """demos -> train (``train_jobs`` at a time) -> evaluate (``workers`` processes, ``batch``
+    episodes in lockstep each) -> tables and a plot. Returns files written and stage times (s)."""
     prof = get_profile(profile)
     policies = list(policies or trainable_policies(ablations=False))
     conditions = list(conditions or builtin_conditions())
     episodes = episodes or prof.eval_episodes
-    timings = {}
     t0 = time.perf_counter()
-    for name in policies:
-        t = time.perf_counter()
-        train_policy(name, task, profile, progress=progress)  # resumes; a finished run returns at once
-        timings[f"train {name}"] = time.perf_counter() - t
-        log(f"trained {name}: {default_checkpoint(task, name, profile)} ({timings[f'train {name}']:.0f} s)")
+    timings = {f"train {k}": v for k, v in train_all(policies, task, profile, train_jobs, progress, log).items()}
     t = time.perf_counter()
     spec = RunSpec(task, tuple(conditions), tuple(policies), tuple(prof.eval_seeds), episodes, profile,
-                   results=str(results))
+                   results=str(results), batch=batch)
     summary = run(spec, workers=workers, progress=progress)
     timings["evaluate"] = time.perf_counter() - t
     log(f"{summary['ran']} episodes run, {summary['skipped']} already in {results}")

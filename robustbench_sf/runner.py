@@ -65,6 +65,8 @@ class Job:
     episode: int
     source: str = ""
     """What to resolve the policy from (the name the user typed; default: ``policy``)."""
+    batch: int = 1
+    """Block size: ``spec.batch`` for a policy that batches, else 1 (episodes one at a time)."""
 
     def key(self, task: str) -> EpisodeKey:
         return EpisodeKey(task, self.condition, self.definition, self.policy, self.checkpoint_id, self.seed,
@@ -94,13 +96,21 @@ def plan(spec: RunSpec) -> list[Job]:
         if getattr(cls, "privileged", False) and not callable(getattr(cls, "bind", None)):
             raise SfbenchError(f"policy '{name}' is privileged but has no bind(env) method to receive the env")
         record_name = record_name_of(name, cls)
+        batch = spec.batch if class_batches(cls) else 1
         path = checkpoint_path(name, spec.task, spec.profile, spec.checkpoints.get(name), spec.allow_partial)
         ckpt = file_hash(path) if path else "none"
         for cond in spec.conditions:
             for seed in spec.seeds:
-                jobs += [Job(record_name, str(path) if path else None, ckpt, cond, defs[cond], seed, i, name)
+                jobs += [Job(record_name, str(path) if path else None, ckpt, cond, defs[cond], seed, i, name, batch)
                          for i in range(spec.episodes)]
     return jobs
+
+
+def class_batches(cls) -> bool:
+    """Whether a policy class may batch (``batches`` true, or a property its instances decide)."""
+    import inspect
+    attr = inspect.getattr_static(cls, "batches", False)
+    return True if isinstance(attr, property) else bool(attr)
 
 
 def record_name_of(name: str, cls) -> str:
@@ -251,12 +261,13 @@ def run_job(spec: RunSpec, job: Job, write: bool = True) -> dict:
 
 
 def blocks(spec: RunSpec, jobs: list[Job], todo: set[int]) -> list[tuple[list[Job], list[bool]]]:
-    """Group ``jobs`` into blocks of ``spec.batch`` consecutive episodes of one (policy, checkpoint,
+    """Group ``jobs`` into blocks of ``job.batch`` consecutive episodes of one (policy, checkpoint,
     condition, seed): episode i is in block i // batch whatever the worker count or what is already
-    stored. Returns the blocks holding any job index in ``todo``, each whole, with which to write."""
+    stored (a policy that does not batch has blocks of one). Returns the blocks holding any job
+    index in ``todo``, each whole, with which of its episodes to write."""
     groups: dict = {}
     for i, j in enumerate(jobs):
-        groups.setdefault((j.policy, j.checkpoint_id, j.condition, j.seed, j.episode // spec.batch), []).append(i)
+        groups.setdefault((j.policy, j.checkpoint_id, j.condition, j.seed, j.episode // j.batch), []).append(i)
     return [([jobs[i] for i in idx], [i in todo for i in idx])
             for idx in groups.values() if any(i in todo for i in idx)]
 

@@ -37,12 +37,15 @@ def test_a_policy_that_does_not_batch_is_refused_lockstep(envs):
         run_episodes([envs["pick_cube"]] * 2, RandomPolicy(), s)
 
 
-def test_blocks_are_fixed_by_episode_index_and_rerun_whole():
-    spec = RunSpec("pick_cube", ("level0",), ("random",), seeds=(42,), episodes=7, profile="test", batch=3)
+def test_blocks_are_fixed_by_episode_index_and_rerun_whole(checkpoint):
+    spec = RunSpec("pick_cube", ("level0",), ("fm_dit",), seeds=(42,), episodes=7, profile="test", batch=3,
+                   checkpoints={"fm_dit": str(checkpoint)})
     jobs = plan(spec)
     assert [[j.episode for j in b] for b, _ in blocks(spec, jobs, set(range(7)))] == [[0, 1, 2], [3, 4, 5], [6]]
     (block, write), = blocks(spec, jobs, {4})
     assert [j.episode for j in block] == [3, 4, 5] and write == [False, True, False]
+    scripted = RunSpec("pick_cube", ("level0",), ("random",), seeds=(42,), episodes=3, profile="test", batch=3)
+    assert len(blocks(scripted, plan(scripted), {0, 1, 2})) == 3  # a policy that does not batch: blocks of one
 
 
 @pytest.fixture(scope="module")

@@ -96,7 +96,7 @@ def test_run_then_table(tmp_path):
 def test_reproduce_test_profile_end_to_end(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # demos and checkpoints go to the default paths under tmp
     args = ["reproduce", "--task", "pick_cube", "--profile", "test", "-c", "level0", "-c", "pos", "--episodes", "1",
-            "--policy", "a2a", "--policy", "fm_dit"]
+            "--policy", "a2a", "--policy", "fm_dit", "--train-jobs", "2"]
     res = runner.invoke(app, args)
     assert res.exit_code == 0, res.output
     assert (tmp_path / "results" / "pick_cube_test_main.md").exists()
