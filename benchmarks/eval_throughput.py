@@ -29,7 +29,8 @@ DEFAULT_POLICIES = "a2a,vita,fm_dit,ddpm_dit,score_unet,slotflow"
 
 
 def env_only(env, task: str, steps: int, episodes: int) -> float:
-    """Env steps/s (camera on) holding the first observed pose: simulation + rendering alone."""
+    """Env steps/s (camera on, resets included as in an episode) holding the first observed pose:
+    simulation + rendering alone."""
     t0, total = time.perf_counter(), 0
     for i in range(episodes):
         env.reset(EpisodeStreams(42, task, "level0", i).scene())
@@ -70,7 +71,9 @@ def main() -> None:
     prof = get_profile(args.profile)
     envs = [make_task(args.task, image_size=prof.image_size, horizon=args.steps).make_env()
             for _ in range(args.batch)]
-    base = env_only(envs[0], args.task, args.steps, 2)
+    for env in envs:  # first reset and render of each env (GL context, buffers) outside the clock
+        env_only(env, args.task, 2, 1)
+    base = env_only(envs[0], args.task, args.steps, args.batch)
     print(f"{args.task}, profile {args.profile} ({prof.image_size} px), {args.steps} steps per episode, "
           f"1 torch thread; env alone: {base:.1f} steps/s")
     print(f"{'policy':12s} {'batch':>5s} {'eps/s':>7s} {'steps/s':>8s} {'policy %':>9s} {'x batch 1':>9s} "
