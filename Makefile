@@ -19,7 +19,7 @@ $(BIN)/sfbench: pyproject.toml
 setup: $(BIN)/sfbench
 
 demo: setup
-	$(BIN)/sfbench reproduce --task close_box --profile test
+	$(BIN)/sfbench reproduce --task close_box --profile test --train-jobs 2
 
 test: setup
 	$(BIN)/ruff check .

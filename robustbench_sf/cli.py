@@ -239,6 +239,7 @@ def run(
     retry_faults: bool = typer.Option(False, help="Re-run episodes recorded as faults (crash, timeout, memory)."),
     batch: int = typer.Option(10, help="Episodes each worker steps in lockstep, one batched policy call per "
                               "round (policies that batch; records note it; 1 = one at a time)."),
+    device: str = typer.Option("cpu", help="cpu or cuda: where trained policies run."),
 ) -> None:
     """Evaluate policies on a task under conditions; resumes, skipping episodes already stored.
     Exit code 0: every planned episode has a record without a fault; 3: some episodes are
@@ -272,7 +273,7 @@ def run(
                    {policies[0]: str(checkpoint)} if checkpoint else {}, str(results), record,
                    str(conditions_file) if conditions_file else None, fail_fast, allow_partial,
                    episode_timeout=episode_timeout, worker_memory_mb=worker_memory, retry_faults=retry_faults,
-                   video_format=video_format, batch=batch)
+                   video_format=video_format, batch=batch, device=device)
     out = run_spec(spec, workers=workers, backend=backend, address=address)
     console.print(f"{out['ran']} episodes run, {out['skipped']} already in {results}, {out['failures']} faults"
                   + (f" ({out['faults_recorded']} more recorded before; --retry-faults re-runs them)"

@@ -80,7 +80,11 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
     ckpts = ", ".join(f"{p}={c}" for (t, p), c in sorted(chosen["checkpoints"].items()) if t == task)
     dropped = (f"; {chosen['dropped']} records of other checkpoints or older condition definitions left out"
                if chosen["dropped"] else "")
-    (err_console if fmt == "json" else console).print(f"checkpoints: {ckpts}{dropped}", markup=False, style="dim")
+    rows = frame[frame["task"] == task]
+    batches = sorted({int(b) for b in rows["batch"]}) if "batch" in rows and len(rows) else []
+    batch = f"; evaluated at --batch {', '.join(map(str, batches))}" if batches and batches != [1] else ""
+    (err_console if fmt == "json" else console).print(f"checkpoints: {ckpts}{dropped}{batch}", markup=False,
+                                                      style="dim")
     if per_seed:
         for pol, _, cells in tab["rows"]:
             console.print(f"{pol}: " + "  ".join(

@@ -46,6 +46,8 @@ class RunSpec:
     """Re-run episodes whose record is a fault (by default a recorded fault counts as done)."""
     video_format: str = "mp4"
     """``mp4`` or ``gif``: the format of the ``record`` videos (``<results>/../videos/``)."""
+    device: str = "cpu"
+    """Where trained policies run: ``cpu`` or ``cuda`` (each worker loads its copy there)."""
     batch: int = 1
     """Episodes a worker steps in lockstep, with one batched policy call per round (policies that
     ``batches``). Episode i of a (policy, condition, seed) belongs to block i // batch, always run
@@ -84,6 +86,12 @@ def plan(spec: RunSpec) -> list[Job]:
         raise SfbenchError(f"--episodes must be positive, got {spec.episodes}")
     if spec.batch <= 0:
         raise SfbenchError(f"--batch must be positive, got {spec.batch}")
+    if spec.device not in ("cpu", "cuda"):
+        raise SfbenchError(f"--device must be cpu or cuda, got {spec.device!r}")
+    if spec.device == "cuda":
+        import torch
+        if not torch.cuda.is_available():
+            raise SfbenchError("--device cuda but no CUDA device is available")
     if spec.video_format not in ("mp4", "gif"):
         raise SfbenchError(f"--video-format must be mp4 or gif, got {spec.video_format!r}")
     if not spec.policies:
@@ -175,7 +183,7 @@ def warm_worker() -> None:
     import robustbench_sf.episode  # noqa: F401
 
 
-def _policy_for(job: Job):
+def _policy_for(job: Job, device: str = "cpu"):
     from robustbench_sf.checkpoint import load_policy
     from robustbench_sf.registry import POLICIES
 
@@ -185,7 +193,7 @@ def _policy_for(job: Job):
         if job.checkpoint_path is None:
             _CACHE[pkey] = cls()
         elif getattr(cls, "trainable", False):
-            _CACHE[pkey] = load_policy(job.checkpoint_path, expect=job.policy)
+            _CACHE[pkey] = load_policy(job.checkpoint_path, expect=job.policy, device=device)
         else:
             _CACHE[pkey] = cls.from_checkpoint(job.checkpoint_path)
     return _CACHE[pkey]
@@ -217,7 +225,7 @@ def run_block(spec: RunSpec, block: list[Job], write: list[bool] | None = None, 
 
     write = [True] * len(block) if write is None else write
     job0 = block[0]
-    policy = _policy_for(job0)
+    policy = _policy_for(job0, spec.device)
     size = getattr(policy, "train_meta", {}).get("image_size") or get_profile(spec.profile).image_size
     ckey = ("condition", job0.condition)
     if ckey not in _CACHE:

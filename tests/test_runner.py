@@ -68,6 +68,15 @@ def test_bad_specs_fail_before_running(tmp_path):
             progress=False)
     with pytest.raises(SfbenchError, match="--episodes must be positive"):
         run(spec(tmp_path, episodes=0), progress=False)
+    with pytest.raises(SfbenchError, match="--batch must be positive"):
+        run(spec(tmp_path, batch=0), progress=False)
+    with pytest.raises(SfbenchError, match="--device must be cpu or cuda"):
+        run(spec(tmp_path, device="tpu"), progress=False)
+    import torch
+    if not torch.cuda.is_available():
+        with pytest.raises(SfbenchError, match="no CUDA device"):
+            run(spec(tmp_path, device="cuda"), progress=False)
+    assert not list(ResultsStore(tmp_path).files())  # nothing ran
 
 
 def fake_records(tmp_path):
