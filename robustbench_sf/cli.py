@@ -240,6 +240,8 @@ def run(
     batch: int = typer.Option(10, help="Episodes each worker steps in lockstep, one batched policy call per "
                               "round (policies that batch; records note it; 1 = one at a time)."),
     device: str = typer.Option("cpu", help="cpu or cuda: where trained policies run."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the run's summary here (per cell: "
+                                            "success, Wilson 95 % interval, n, every episode; config, versions)."),
 ) -> None:
     """Evaluate policies on a task under conditions; resumes, skipping episodes already stored.
     Exit code 0: every planned episode has a record without a fault; 3: some episodes are
@@ -274,7 +276,14 @@ def run(
                    str(conditions_file) if conditions_file else None, fail_fast, allow_partial,
                    episode_timeout=episode_timeout, worker_memory_mb=worker_memory, retry_faults=retry_faults,
                    video_format=video_format, batch=batch, device=device)
-    out = run_spec(spec, workers=workers, backend=backend, address=address)
+    from robustbench_sf.runner import plan
+    jobs = plan(spec) if json_out is not None else None  # bad input fails here, before any summary
+    try:
+        out = run_spec(spec, workers=workers, backend=backend, address=address)
+    finally:  # a --fail-fast stop still leaves the summary of what ran
+        if jobs is not None:
+            from robustbench_sf.run_summary import write_run_summary
+            console.print(f"summary: [bold]{write_run_summary(spec, jobs, json_out)}[/bold]")
     console.print(f"{out['ran']} episodes run, {out['skipped']} already in {results}, {out['failures']} faults"
                   + (f" ({out['faults_recorded']} more recorded before; --retry-faults re-runs them)"
                      if out["faults_recorded"] else "")

@@ -109,6 +109,24 @@ def test_reproduce_test_profile_end_to_end(tmp_path, monkeypatch):
     assert "0 episodes run, 4 already" in again.output
 
 
+def test_run_json_summary_has_every_cell_and_episode(tmp_path):
+    import json
+    out = tmp_path / "eval_info.json"
+    res = runner.invoke(app, ["run", "--task", "pick_cube", "--policy", "random", "-c", "level0", "-c", "pos",
+                              "--seeds", "42,43", "--episodes", "2", "--profile", "test",
+                              "--results", str(tmp_path / "runs"), "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(out.read_text())
+    assert doc["task"] == "pick_cube" and doc["config"]["episodes"] == 2 and "mujoco" in doc["versions"]
+    cells = {c["condition"]: c for c in doc["cells"]}
+    assert set(cells) == {"level0", "pos"}
+    for c in cells.values():
+        assert c["n"] == 4 and c["missing"] == 0 and len(c["episodes"]) == 4
+        assert c["successes"] == sum(e["success"] for e in c["episodes"])
+        lo, hi = c["ci95"]
+        assert lo <= c["success"] <= hi
+
+
 def test_table_kind_all_shows_custom_conditions(tmp_path):
     toml = tmp_path / "c.toml"
     toml.write_text('[conditions.nudge]\nperturbations = [{name = "translation", max_offset = 0.03}]\n')
