@@ -222,7 +222,8 @@ def run(
     episodes: int = typer.Option(50, help="Episodes per seed."),
     workers: int = typer.Option(1, help="Parallel worker processes (local) or CPUs of a local Ray instance."),
     backend: str = typer.Option("local", help="local (processes on this machine) or ray."),
-    address: Optional[str] = typer.Option(None, help="Ray cluster address (with --backend ray)."),
+    address: Optional[str] = typer.Option(None, help="Ray cluster address (with --backend ray), or the HOST:PORT "
+                                          "of a policy server (with --policy remote)."),
     checkpoint: Optional[Path] = typer.Option(None, help="Checkpoint (with a single --policy)."),
     record: int = typer.Option(0, help="Rollout videos per (policy, condition), under RESULTS/../videos."),
     video_format: str = typer.Option("mp4", help="mp4 or gif (for --record)."),
@@ -271,8 +272,14 @@ def run(
         err_console.print(f"[yellow]note:[/yellow] {note}", highlight=False, soft_wrap=True)
     if checkpoint is not None and checkpoint.is_dir():
         raise SfbenchError(f"--checkpoint {checkpoint} is a directory, not a checkpoint file")
+    checkpoints = {policies[0]: str(checkpoint)} if checkpoint else {}
+    if "remote" in policies:
+        if backend == "ray":
+            raise SfbenchError("--policy remote runs with the local backend (its --address is the policy server's)")
+        checkpoints["remote"] = address or ""
+        address = None
     spec = RunSpec(task, tuple(conds), tuple(policies), tuple(seed_list), episodes, profile,
-                   {policies[0]: str(checkpoint)} if checkpoint else {}, str(results), record,
+                   checkpoints, str(results), record,
                    str(conditions_file) if conditions_file else None, fail_fast, allow_partial,
                    episode_timeout=episode_timeout, worker_memory_mb=worker_memory, retry_faults=retry_faults,
                    video_format=video_format, batch=batch, device=device)
@@ -356,7 +363,7 @@ def main() -> None:  # pragma: no cover
     sys.exit(app())
 
 
-from robustbench_sf import cli_analysis, cli_tables  # noqa: E402,F401  (register probe, report, table)
+from robustbench_sf import cli_analysis, cli_serve, cli_tables  # noqa: E402,F401  (probe, report, serve, table)
 
 
 def _plugin_commands() -> None:

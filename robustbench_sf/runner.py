@@ -103,15 +103,31 @@ def plan(spec: RunSpec) -> list[Job]:
         cls = POLICIES.get(name, allow_import=True)
         if getattr(cls, "privileged", False) and not callable(getattr(cls, "bind", None)):
             raise SfbenchError(f"policy '{name}' is privileged but has no bind(env) method to receive the env")
-        record_name = record_name_of(name, cls)
         batch = spec.batch if class_batches(cls) else 1
-        path = checkpoint_path(name, spec.task, spec.profile, spec.checkpoints.get(name), spec.allow_partial)
-        ckpt = file_hash(path) if path else "none"
+        if getattr(cls, "remote", False):  # a policy server: it says who it is
+            path, record_name, ckpt = _remote_identity(cls, spec.checkpoints.get(name))
+        else:
+            record_name = record_name_of(name, cls)
+            path = checkpoint_path(name, spec.task, spec.profile, spec.checkpoints.get(name), spec.allow_partial)
+            ckpt = file_hash(path) if path else "none"
         for cond in spec.conditions:
             for seed in spec.seeds:
                 jobs += [Job(record_name, str(path) if path else None, ckpt, cond, defs[cond], seed, i, name, batch)
                          for i in range(spec.episodes)]
     return jobs
+
+
+def _remote_identity(cls, address: str | None) -> tuple[str, str, str]:
+    """(address, record name, checkpoint id) of a policy server, from its validated handshake."""
+    if not address:
+        raise SfbenchError("--policy remote needs --address HOST:PORT of a policy server (sfbench serve)")
+    try:
+        meta = cls.handshake(address)
+    except (OSError, ValueError, RuntimeError) as exc:
+        raise SfbenchError(str(exc)) from None
+    if not isinstance(meta.get("checkpoint"), str) or not meta["checkpoint"]:
+        raise SfbenchError(f"the policy server at {address} declares no checkpoint id")
+    return address, meta["name"], meta["checkpoint"]
 
 
 def class_batches(cls) -> bool:

@@ -50,7 +50,12 @@ def test_every_registered_policy_honours_the_contract():
         if cls.privileged:
             assert callable(getattr(cls, "bind", None)), f"{name} is privileged without bind"
             continue
-        policy = cls(**prof.policy_overrides(cls)) if cls.trainable else cls()
+        if getattr(cls, "remote", False):  # the adapter, talking to a served scripted policy
+            from robustbench_sf.policies.base import RandomPolicy
+            from robustbench_sf.remote import PolicyServer
+            policy = cls(PolicyServer(RandomPolicy()).start().address)
+        else:
+            policy = cls(**prof.policy_overrides(cls)) if cls.trainable else cls()
         n = policy.n_obs_steps
         window = {"images": rng.integers(0, 256, (n, prof.image_size, prof.image_size, 3), dtype=np.uint8),
                   "states": rng.normal(size=(n, STATE_DIM)).astype(np.float32),

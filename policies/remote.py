@@ -1,0 +1,55 @@
+"""``--policy remote --address HOST:PORT``: a policy served by another process (``sfbench serve``,
+or ``robustbench_sf.remote.PolicyServer`` in a few lines of any Python environment; the protocol
+is in ``robustbench_sf.remote``). Records are keyed by the name and checkpoint id the server
+declares; a dead or hung server fails the episodes it should have answered, as recorded faults."""
+from __future__ import annotations
+
+import json
+from typing import ClassVar
+
+import numpy as np
+
+from robustbench_sf.api import Policy
+from robustbench_sf.registry import POLICIES
+from robustbench_sf.remote import PolicyClient, rng_state
+
+
+@POLICIES.register("remote")
+class RemotePolicy(Policy):
+    name = "remote"
+    remote: ClassVar[bool] = True
+    """The runner asks the server who it is (``handshake``) instead of reading a checkpoint file."""
+
+    def __init__(self, address: str, timeout: float = 60.0):
+        self.client = PolicyClient(address, timeout)
+        self.meta = self.client.hello()
+        for key in ("n_obs_steps", "history_steps", "horizon", "n_action_steps"):
+            setattr(self, key, self.meta[key])
+        self.train_meta = {"image_size": self.meta["image_size"]}
+
+    @classmethod
+    def from_checkpoint(cls, address: str) -> "RemotePolicy":
+        return cls(address)
+
+    @classmethod
+    def handshake(cls, address: str) -> dict:
+        """The server's validated metadata (one connection, closed again)."""
+        client = PolicyClient(address, timeout=10.0)
+        try:
+            return client.hello()
+        finally:
+            client.close()
+
+    def reset(self) -> None:
+        self.client.call({"cmd": "reset"})
+
+    def act(self, window, rng):
+        reply = self.client.call({"cmd": "act", "window": {k: window[k] for k in ("images", "states", "history")},
+                                  "rng": rng_state(rng)})
+        rng.bit_generator.state = json.loads(reply["rng"])
+        return reply["chunk"]
+
+    def pad_action(self, state: np.ndarray) -> np.ndarray:
+        """The server's own history padding (trained policies pad with their training mid-range)."""
+        return np.asarray(self.client.call({"cmd": "pad", "state": np.asarray(state, dtype=np.float32)})["action"],
+                          dtype=np.float32)

@@ -1,0 +1,50 @@
+"""`sfbench serve`: one policy behind the policy server protocol (``robustbench_sf.remote``)."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from robustbench_sf.cli import app, console, user_errors
+from robustbench_sf.errors import SfbenchError
+
+
+@app.command()
+@user_errors
+def serve(
+    policy: str = typer.Option(..., help="Policy to serve (registry name or pkg.mod:Class)."),
+    checkpoint: Optional[Path] = typer.Option(None, help="Its checkpoint (trainable policies)."),
+    host: str = typer.Option("127.0.0.1", help="Interface to listen on (0.0.0.0: every one)."),
+    port: int = typer.Option(5555, help="TCP port (0: any free one; the address is printed)."),
+    device: str = typer.Option("cpu", help="cpu or cuda."),
+) -> None:
+    """Serve a policy so `sfbench run --policy remote --address HOST:PORT` can evaluate it from
+    another process or machine. Prints `serving NAME (CHECKPOINT) on HOST:PORT`, then serves until
+    interrupted."""
+    from robustbench_sf.checkpoint import file_hash, load_policy
+    from robustbench_sf.registry import POLICIES
+    from robustbench_sf.remote import PolicyServer
+
+    cls = POLICIES.get(policy, allow_import=True)
+    if getattr(cls, "remote", False):
+        raise SfbenchError("cannot serve the remote adapter itself")
+    if getattr(cls, "privileged", False):
+        raise SfbenchError(f"policy '{policy}' reads the simulator (privileged): it cannot be served")
+    if checkpoint is not None and not checkpoint.is_file():
+        raise SfbenchError(f"no checkpoint at {checkpoint}")
+    if getattr(cls, "trainable", False):
+        if checkpoint is None:
+            raise SfbenchError(f"policy '{policy}' needs --checkpoint")
+        instance = load_policy(checkpoint, expect=cls.name, device=device)
+    elif checkpoint is not None:
+        instance = cls.from_checkpoint(str(checkpoint))
+    else:
+        instance = cls()
+    server = PolicyServer(instance, host, port, checkpoint=file_hash(checkpoint) if checkpoint else "none")
+    console.print(f"serving {instance.name} ({server.meta['checkpoint']}) on {server.address}", markup=False,
+                  highlight=False)
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass

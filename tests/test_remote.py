@@ -1,0 +1,97 @@
+"""The policy server protocol: a served policy gives the in-process records; bad servers fail clearly."""
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from robustbench_sf.errors import SfbenchError
+from robustbench_sf.policies.base import RandomPolicy
+from robustbench_sf.remote import PolicyServer, recv, send
+from robustbench_sf.runner import RunSpec, run
+from robustbench_sf.store import ResultsStore
+
+DETERMINISTIC = ["policy", "checkpoint", "seed", "episode", "success", "steps", "failure", "params"]
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    from robustbench_sf.checkpoint import save_policy
+    from robustbench_sf.profiles import get_profile
+    from robustbench_sf.registry import POLICIES
+    cls = POLICIES.get("fm_dit")  # draws sampling noise from the episode's stream: the rng must round-trip
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("ckpt") / "fm.safetensors"
+    save_policy(cls(**get_profile("test").policy_overrides(cls)), path, train_meta={"task": "pick_cube",
+                                                                                    "image_size": 32})
+    return path
+
+
+@pytest.fixture(scope="module")
+def served(checkpoint):
+    proc = subprocess.Popen([sys.executable, "-m", "robustbench_sf.cli", "serve", "--policy", "fm_dit",
+                             "--checkpoint", str(checkpoint), "--port", "0"], stdout=subprocess.PIPE, text=True)
+    line = proc.stdout.readline()
+    assert line.startswith("serving fm_dit"), line
+    yield line.split()[-1]
+    proc.kill()
+    proc.wait()
+
+
+def _frame(results):
+    return ResultsStore(results).read().sort_values(["seed", "episode"])[DETERMINISTIC].reset_index(drop=True)
+
+
+def test_a_served_policy_gives_the_in_process_records(tmp_path, checkpoint, served):
+    common = dict(task="pick_cube", conditions=("level0",), seeds=(42,), episodes=3, profile="test", batch=1)
+    run(RunSpec(policies=("fm_dit",), checkpoints={"fm_dit": str(checkpoint)}, results=str(tmp_path / "local"),
+                **common), progress=False, isolate=False)
+    run(RunSpec(policies=("remote",), checkpoints={"remote": served}, results=str(tmp_path / "remote"), **common),
+        progress=False, isolate=False)
+    local, remote = _frame(tmp_path / "local"), _frame(tmp_path / "remote")
+    assert list(remote["policy"]) == ["fm_dit"] * 3  # keyed by the name and checkpoint the server declares
+    pd.testing.assert_frame_equal(local, remote)
+
+
+def test_no_server_is_one_line_before_any_episode(tmp_path):
+    import socket
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    spec = RunSpec("pick_cube", ("level0",), ("remote",), seeds=(42,), episodes=1, profile="test",
+                   checkpoints={"remote": f"127.0.0.1:{port}"}, results=str(tmp_path))
+    with pytest.raises(SfbenchError, match="no policy server at"):
+        run(spec, progress=False, isolate=False)
+    with pytest.raises(SfbenchError, match="needs --address"):
+        run(RunSpec("pick_cube", ("level0",), ("remote",), profile="test", results=str(tmp_path)), progress=False)
+
+
+class Broken(RandomPolicy):
+    name = "broken"
+
+    def act(self, window, rng):
+        raise RuntimeError("out of GPU memory")
+
+
+def test_a_server_error_is_the_episodes_recorded_fault(tmp_path):
+    server = PolicyServer(Broken(), checkpoint="b0").start()
+    out = run(RunSpec("pick_cube", ("level0",), ("remote",), seeds=(42,), episodes=2, profile="test",
+                      checkpoints={"remote": server.address}, results=str(tmp_path)), progress=False, isolate=False)
+    assert out["failures"] == 2
+    frame = ResultsStore(tmp_path).read()
+    assert set(frame["policy"]) == {"broken"} and frame["failure"].str.contains("out of GPU memory").all()
+
+
+def test_the_wire_format_round_trips_arrays_and_refuses_a_wrong_protocol():
+    import socket
+    server = PolicyServer(RandomPolicy()).start()
+    host, port = server.address.split(":")
+    with socket.create_connection((host, int(port))) as sock:
+        send(sock, {"cmd": "hello", "protocol": 99})
+        assert not recv(sock)["ok"]
+        state = np.arange(7, dtype=np.float32)
+        send(sock, {"cmd": "pad", "state": state})
+        reply = recv(sock)
+        assert reply["ok"] and reply["action"].dtype == np.float32 and reply["action"].shape == (7,)
