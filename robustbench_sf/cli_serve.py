@@ -1,4 +1,4 @@
-"""`sfbench serve`: one policy behind the policy server protocol (``robustbench_sf.remote``)."""
+"""`sfbench serve` (one policy behind the policy server protocol) and `sfbench export` (demos out)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -48,3 +48,17 @@ def serve(
         server.serve_forever()
     except KeyboardInterrupt:
         pass
+
+
+@app.command()
+@user_errors
+def export(
+    data: Path = typer.Option(..., help="A demo dataset directory (sfbench demos)."),
+    out: Path = typer.Option(..., help="The file to write (a new one)."),
+    fmt: str = typer.Option("robomimic", "--format", help="robomimic (hdf5)."),
+) -> None:
+    """Write a demo dataset in another tool's format (robomimic hdf5: data/demo_i/{obs, actions,
+    rewards, dones}, env metadata, a train/valid mask)."""
+    from robustbench_sf.export import export as run_export
+
+    console.print(f"wrote [bold]{run_export(data, out, fmt)}[/bold]")
