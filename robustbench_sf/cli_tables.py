@@ -66,7 +66,7 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
         emit(text)
         return text
     tab = build_table(frame, task, kind, expected=episodes)
-    text = {"md": lambda: to_markdown(tab, ci), "latex": lambda: to_latex(tab), "csv": lambda: to_csv(tab),
+    text = {"md": lambda: to_markdown(tab, ci), "latex": lambda: to_latex(tab, ci), "csv": lambda: to_csv(tab),
             "json": lambda: to_json(tab)}[fmt]()
     if improvement:
         pair = [x.strip() for x in improvement.split(",")]

@@ -186,29 +186,54 @@ def _ranks(values: list[float]) -> tuple[float | None, float | None]:
     return (distinct[0] if distinct else None, distinct[1] if len(distinct) > 1 else None)
 
 
-def to_latex(table: dict) -> str:
-    """booktabs table; best per column in bold, second underlined, as in the paper."""
+def to_latex(table: dict, ci: bool = False) -> str:
+    """booktabs table; best per column in bold, second underlined, as in the paper, except where
+    they would mean nothing (a column where every row ties); ``ci`` adds the Wilson 95 % interval
+    and n under each rate; incomplete cells get a footnote mark. Preamble: booktabs, amssymb."""
     n = len(table["columns"])
     extra = [label for _, label in TRAIT_COLUMNS.get(table["kind"], [])]
-    out = ["\\begin{tabular}{ll" + "c" * (len(extra) + n) + "}", "\\toprule",
+    out = ["% needs \\usepackage{booktabs} and \\usepackage{amssymb} (\\checkmark)",
+           "\\begin{tabular}{ll" + "c" * (len(extra) + n) + "}", "\\toprule",
            "Method & Steps & " + "".join(f"{e} & " for e in extra) + " & ".join(table["columns"]) + " \\\\",
            "\\midrule"]
-    best = [_ranks([cells[j].rate for _, _, cells in table["rows"]]) for j in range(n)]
+    best = []
+    for j in range(n):
+        rates = [round(100 * cells[j].rate) for _, _, cells in table["rows"] if cells[j].n]  # as printed
+        first, second = _ranks(rates)
+        if len(rates) > 1 and first is not None and all(r == first for r in rates):
+            first = second = None  # a saturated (or all-equal) column: nothing is best
+        rest = [r for r in rates if r != first]
+        if len(rest) > 1 and all(r == second for r in rest):
+            second = None  # "second" would be every other row
+        best.append((first, second))
+    incomplete = False
     for policy, steps, cells in table["rows"]:
         parts = []
         for j, c in enumerate(cells):
-            s = c.text().split(" f=")[0]
-            if c.n and c.rate == best[j][0]:
+            if not c.n:
+                parts.append("--")
+                continue
+            s = f"{100 * c.rate:.0f}"
+            if round(100 * c.rate) == best[j][0]:
                 s = f"\\textbf{{{s}}}"
-            elif c.n and c.rate == best[j][1]:
+            elif round(100 * c.rate) == best[j][1]:
                 s = f"\\underline{{{s}}}"
+            if not c.complete:
+                s += "$^{*}$"
+                incomplete = True
             if c.faults:
                 s += f"$^{{f{c.faults}}}$"
+            if ci:
+                s += f"\\,{{\\scriptsize [{100 * c.lo:.0f}--{100 * c.hi:.0f}], {c.n}}}"
             parts.append(s)
         marks = [{"yes": "\\checkmark", "-": "--"}.get(t, t.replace("_", "-")) for t in _trait_cells(table, policy)]
         out.append(f"{row_label(policy).replace('_', '-')} & {steps} & " + "".join(f"{m} & " for m in marks)
                    + " & ".join(parts) + " \\\\")
     out += ["\\bottomrule", "\\end{tabular}"]
+    if ci:
+        out.append("% cells: success % (bold best, underlined second), [Wilson 95 % interval], episodes")
+    if incomplete:
+        out.append("\\\\[2pt]{\\footnotesize $^{*}$ fewer episodes than the other cells}")
     return "\n".join(out)
 
 

@@ -103,8 +103,25 @@ def test_tables_come_from_records(tmp_path):
     assert "\\textbf{100}" in latex and "\\underline{75}" in latex
     tab = build_table(store.read(), "close_box", expected=16)
     assert not tab["rows"][0][2][0].complete  # 8 of the 16 expected episodes
+    latex = to_latex(tab, ci=True)
+    assert "\\textbf{100}$^{*}$\\,{\\scriptsize [68--100], 8}" in latex  # rate, footnote mark, interval, n
+    assert "fewer episodes than the other cells" in latex and "booktabs" in latex
     (cmp,) = [r for r in paired_comparison(store.read(), "close_box", "a2a", "fm_dit") if r["condition"] == "level1"]
     assert cmp["pairs"] == 8 and cmp["only_a"] == 4 and cmp["only_b"] == 0 and cmp["p"] == pytest.approx(0.125)
+
+
+def test_latex_marks_nothing_best_in_a_saturated_column(tmp_path):
+    from robustbench_sf.store import EpisodeKey
+    store = ResultsStore(tmp_path)
+    for policy in ("a2a", "fm_dit", "vita"):
+        for i in range(4):
+            store.write(EpisodeKey("close_box", "level0", "d", policy, "h", 42, i), {"success": True, "steps": 5})
+            store.write(EpisodeKey("close_box", "level1", "d", policy, "h", 42, i),
+                        {"success": policy == "a2a" or i == 0, "steps": 5})
+    latex = to_latex(build_table(store.read(), "close_box"))
+    assert "\\textbf{100}" in latex.split("\\midrule")[1].splitlines()[1]  # a2a best at level 1 only
+    assert latex.count("\\textbf") == 1  # every row ties at 100 % at level 0: no bold there
+    assert "\\underline" not in latex  # the "second" at level 1 would be every other row
 
 
 def test_latency_table_from_records(tmp_path):
