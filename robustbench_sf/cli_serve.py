@@ -1,4 +1,4 @@
-"""`sfbench serve` (one policy behind the policy server protocol) and `sfbench export` (demos out)."""
+"""`sfbench serve` (a policy behind the policy server protocol), `export` (demos out), `gallery` (failures)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -62,3 +62,17 @@ def export(
     from robustbench_sf.export import export as run_export
 
     console.print(f"wrote [bold]{run_export(data, out, fmt)}[/bold]")
+
+
+@app.command()
+@user_errors
+def gallery(
+    task: str = typer.Option("close_box", help="Task name."),
+    results: Path = typer.Option(Path("results/runs"), help="Results store (videos are in its ../videos)."),
+) -> None:
+    """The failure gallery of a task's recorded episodes (`run --record N`): gallery.html (every
+    failure video with its reason, by condition) and gallery.png (their last frames)."""
+    from robustbench_sf.gallery import build_gallery
+
+    page, sheet = build_gallery(results, task)
+    console.print(f"wrote [bold]{page}[/bold] and [bold]{sheet}[/bold]")

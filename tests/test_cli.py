@@ -150,3 +150,19 @@ def test_table_json_is_one_document_on_stdout(tmp_path):
     assert json.loads(one.stdout)["rows"][0]["cells"]["Level 0"]["n"] == 1
     every = runner.invoke(app, ["table", "--results", str(tmp_path), "--format", "json"])
     assert [t["task"] for t in json.loads(every.stdout)] == ["pick_cube"]
+
+
+def test_gallery_collects_the_recorded_failures(tmp_path):
+    results = tmp_path / "runs"
+    res = runner.invoke(app, ["run", "--task", "pick_cube", "--policy", "random", "-c", "level0", "--seeds", "42",
+                              "--episodes", "2", "--profile", "test", "--results", str(results), "--record", "2"])
+    assert res.exit_code == 0, res.output
+    videos = sorted((tmp_path / "videos" / "pick_cube" / "level0").glob("*.mp4"))
+    assert len(videos) == 2 and all(v.name.endswith("_failure.mp4") for v in videos)  # random never picks
+    res = runner.invoke(app, ["gallery", "--task", "pick_cube", "--results", str(results)])
+    assert res.exit_code == 0, res.output
+    page = (tmp_path / "videos" / "pick_cube" / "gallery.html").read_text()
+    assert page.count("<video") == 2 and "level0" in page
+    assert (tmp_path / "videos" / "pick_cube" / "gallery.png").stat().st_size > 1000
+    res = runner.invoke(app, ["gallery", "--task", "close_box", "--results", str(results)])
+    assert res.exit_code == 2 and "no recorded failures" in res.output
