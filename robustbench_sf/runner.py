@@ -396,10 +396,15 @@ def _run_ray(spec: RunSpec, work: list, workers: int, address: str | None, store
     if started:
         ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
                  log_to_driver=False, configure_logging=False)
-    remote = ray.remote(num_cpus=1)(run_block)
+    remote = ray.remote(num_cpus=1)(_ray_block)
+    shipped = {}  # checkpoint path -> (its content hash, the bytes in Ray's object store)
+    for block, _ in work:
+        path, ckpt = block[0].checkpoint_path, block[0].checkpoint_id
+        if path and ckpt != "none" and Path(path).is_file() and path not in shipped:
+            shipped[path] = (ckpt, ray.put(Path(path).read_bytes()))
     failures = 0
     try:
-        pending = [remote.remote(spec, block, write, False) for block, write in work]
+        pending = [remote.remote(spec, block, write, shipped.get(block[0].checkpoint_path)) for block, write in work]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for out in ray.get(done[0]):
@@ -409,6 +414,40 @@ def _run_ray(spec: RunSpec, work: list, workers: int, address: str | None, store
         if started:
             ray.shutdown()
     return failures
+
+
+def _ray_block(spec: RunSpec, block: list[Job], write: list[bool], shipped) -> list[dict]:
+    """A Ray task: the block's checkpoint comes through the object store (``shipped``: its hash and
+    bytes), is written to this node's cache under its hash and checked against it, so workers
+    need no shared files and never evaluate other weights than the driver planned."""
+    import dataclasses
+    import tempfile
+
+    if shipped is not None:
+        import ray
+        ckpt, ref = shipped
+        data = ray.get(ref)
+        local = materialise_checkpoint(data, ckpt, Path(tempfile.gettempdir()) / "sfbench-checkpoints")
+        block = [dataclasses.replace(j, checkpoint_path=str(local)) for j in block]
+    return run_block(spec, block, write, store_here=False)
+
+
+def materialise_checkpoint(data: bytes, expected: str, cache: Path) -> Path:
+    """Write checkpoint ``data`` to ``cache/<hash>.safetensors`` (once) and check its content hash is
+    ``expected`` (the id the driver keys the records by); a mismatch is an error, never a record."""
+    import hashlib
+    import os
+
+    got = hashlib.blake2b(data, digest_size=8).hexdigest()
+    if got != expected:
+        raise SfbenchError(f"shipped checkpoint has hash {got}, the run planned {expected}")
+    cache.mkdir(parents=True, exist_ok=True)
+    path = cache / f"{expected}.safetensors"
+    if not path.exists():
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    return path
 
 
 def _account(spec: RunSpec, out: dict, tally: dict, bar) -> int:

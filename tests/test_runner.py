@@ -157,6 +157,29 @@ def test_ray_backend_gives_the_local_records(tmp_path):
     pd.testing.assert_frame_equal(frame(tmp_path / "local"), frame(tmp_path / "ray"))
     again = run(spec(tmp_path / "ray", **quick), workers=2, progress=False, backend="ray")
     assert again["ran"] == 0 and again["skipped"] == 4
+    # a checkpoint travels through Ray's object store (workers need no copy of the file) and is
+    # checked against the hash the driver planned with
+    from robustbench_sf.checkpoint import save_policy
+    from robustbench_sf.profiles import get_profile
+    from robustbench_sf.registry import POLICIES
+    cls = POLICIES.get("fm_dit")
+    ckpt = save_policy(cls(**get_profile("test").policy_overrides(cls)), tmp_path / "fm.safetensors",
+                       train_meta={"task": "pick_cube"})
+    trained = dict(conditions=("level0",), policies=("fm_dit",), seeds=(42,), checkpoints={"fm_dit": str(ckpt)})
+    run(spec(tmp_path / "local_fm", **trained), workers=1, progress=False)
+    run(spec(tmp_path / "ray_fm", **trained), workers=2, progress=False, backend="ray")
+    pd.testing.assert_frame_equal(frame(tmp_path / "local_fm"), frame(tmp_path / "ray_fm"))
+
+
+def test_a_shipped_checkpoint_is_checked_against_the_planned_hash(tmp_path):
+    from robustbench_sf.checkpoint import file_hash
+    from robustbench_sf.runner import materialise_checkpoint
+    src = tmp_path / "w.safetensors"
+    src.write_bytes(b"weights")
+    path = materialise_checkpoint(src.read_bytes(), file_hash(src), tmp_path / "cache")
+    assert path.read_bytes() == b"weights" and path.name == f"{file_hash(src)}.safetensors"
+    with pytest.raises(SfbenchError, match="planned 0000"):
+        materialise_checkpoint(b"other weights", "0000", tmp_path / "cache")
 
 
 def test_editing_a_condition_runs_new_episodes_instead_of_reusing_old_ones(tmp_path):
