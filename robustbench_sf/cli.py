@@ -328,7 +328,8 @@ def reproduce(
     stages = {}
     for name in (TASKS.names() if all_tasks else [task]):
         out = run_all(name, profile, policies=policy or None, conditions=condition or None, episodes=episodes,
-                      workers=workers, results=results, out_dir=out_dir, log=console.print, batch=batch,
+                      workers=workers, results=results, out_dir=out_dir,
+                      log=lambda m: console.print(m, soft_wrap=True), batch=batch,
                       train_jobs=train_jobs)
         for path in out["files"]:
             console.print(f"wrote [bold]{path}[/bold]")

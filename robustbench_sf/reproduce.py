@@ -8,6 +8,7 @@ from typing import Sequence
 
 from robustbench_sf.conditions import builtin_conditions, read_current
 from robustbench_sf.profiles import get_profile
+from robustbench_sf.registry import POLICIES
 from robustbench_sf.runner import RunSpec, run
 from robustbench_sf.tables import build_table, to_latex, to_markdown
 from robustbench_sf.training import default_checkpoint, default_demo_dir, train_policy, trainable_policies
@@ -30,6 +31,7 @@ def train_all(policies: Sequence[str], task: str, profile: str, jobs: int = 2, p
     from robustbench_sf.demos import generate_demos
 
     prof = get_profile(profile)
+    policies = [p for p in policies if getattr(POLICIES.get(p), "trainable", False)]  # scripted ones need none
     data = default_demo_dir(task, profile)
     if not (data / "meta.json").exists():  # once, before any job: parallel jobs must not race for it
         generate_demos(task, prof.n_demos, data, image_size=prof.image_size, progress=progress)
@@ -65,10 +67,11 @@ def reproduce(task: str, profile: str = "quick", policies: Sequence[str] | None 
     conditions = list(conditions or builtin_conditions())
     episodes = episodes or prof.eval_episodes
     t0 = time.perf_counter()
-    timings = {f"train {k}": v for k, v in train_all(policies, task, profile, train_jobs, progress, log).items()}
-    t = time.perf_counter()
     spec = RunSpec(task, tuple(conditions), tuple(policies), tuple(prof.eval_seeds), episodes, profile,
                    results=str(results), batch=batch)
+    log(eta_line(spec, policies, workers, train_jobs, progress))
+    timings = {f"train {k}": v for k, v in train_all(policies, task, profile, train_jobs, progress, log).items()}
+    t = time.perf_counter()
     summary = run(spec, workers=workers, progress=progress)
     timings["evaluate"] = time.perf_counter() - t
     log(f"{summary['ran']} episodes run, {summary['skipped']} already in {results}")
@@ -89,6 +92,43 @@ def reproduce(task: str, profile: str = "quick", policies: Sequence[str] | None 
     timings["total"] = time.perf_counter() - t0
     return {"demos": str(default_demo_dir(task, profile)), "run": summary, "files": [str(p) for p in written],
             "timings": timings}
+
+
+def eta_line(spec: RunSpec, policies: Sequence[str], workers: int, train_jobs: int, progress: bool = True) -> str:
+    """Demos made (if missing), then one line: what is left to train and to run, and the measured
+    estimate of how long it takes (``robustbench_sf.estimate``)."""
+    import json
+
+    from robustbench_sf.demos import generate_demos
+    from robustbench_sf.estimate import estimate, fmt_duration
+    from robustbench_sf.fit import finished_epochs
+    from robustbench_sf.store import ResultsStore
+
+    prof = get_profile(spec.profile)
+    data = default_demo_dir(spec.task, spec.profile)
+    if not (data / "meta.json").exists():
+        generate_demos(spec.task, prof.n_demos, data, image_size=prof.image_size, progress=progress)
+    windows = sum(e["length"] for e in json.loads((data / "meta.json").read_text())["episodes"])
+    to_train = {}
+    for name in policies:
+        if not getattr(POLICIES.get(name), "trainable", False):
+            continue
+        ckpt = default_checkpoint(spec.task, name, spec.profile)
+        left = prof.epochs - finished_epochs(ckpt.with_name(ckpt.stem + ".train.safetensors"))
+        if left > 0:
+            to_train[name] = left * max(1, windows // prof.batch_size)
+    per_policy = len(spec.conditions) * len(spec.seeds) * spec.episodes
+    if not to_train:  # every checkpoint exists: count only the episodes not stored yet
+        from robustbench_sf.runner import plan
+        store = ResultsStore(spec.results)
+        missing = [j for j in plan(spec) if store.status(j.key(spec.task)) == "missing"]
+        per_policy = max((sum(j.policy == p for j in missing) for p in policies), default=0)
+    est = estimate(spec.task, spec.profile, to_train, policies if per_policy else [], per_policy, spec.batch,
+                   workers, train_jobs)
+    return (f"plan: train {len(to_train)} of {len(policies)} policies, run up to {per_policy} episodes each; "
+            f"estimate: training {fmt_duration(est['train']) if to_train else 'nothing'}"
+            + (" + SlotFlow's CFM stage" if any(n.startswith("slotflow") for n in to_train) else "")
+            + f", evaluation at most {fmt_duration(est['evaluate'])} (measured on this machine just now)")
 
 
 def _kind_conditions(kind: str) -> list[str]:
