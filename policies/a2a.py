@@ -44,10 +44,14 @@ class LatentFlowModel(nn.Module):
             raise ValueError(f"start_mode must be one of {START_MODES}, got {c.start_mode!r}")
         self.c = c
         self.inference_steps = c.flow_steps
-        self.obs = ObsEncoder(c.n_obs_steps, c.encoder, c.feat_dim, cond_dim=c.cond_dim, pool=c.pool)
+        self.obs = self.build_obs(c)
         self.chunk_enc = SequenceEncoder(c.horizon, channels=c.latent_dim, latent=c.latent_dim)
         self.chunk_dec = ChunkDecoder(c.horizon, latent=c.latent_dim)
         self.flow = SimpleFlowNet(c.latent_dim, c.cond_dim, hidden=4 * c.latent_dim)
+
+    def build_obs(self, c: A2AConfig) -> nn.Module | None:
+        """The observation encoder (image + state -> condition); a subclass with its own returns None."""
+        return ObsEncoder(c.n_obs_steps, c.encoder, c.feat_dim, cond_dim=c.cond_dim, pool=c.pool)
 
     def start_and_cond(self, batch, generator=None) -> tuple[torch.Tensor, torch.Tensor]:
         raise NotImplementedError

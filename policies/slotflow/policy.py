@@ -12,7 +12,7 @@ stage 2; during training its outputs for every demo frame are computed once
 c_slot + c_geo per sample (p = visual_dropout); FuseMLP has dropout fuse_dropout. Extra loss:
 w_gate (1 - mean g)^2 + w_feat mean(c_slot^2).
 
-Variants pin config fields (``pinned_config``), nothing else: see ``VARIANTS``.
+Variants are explicit subclasses of ``SlotFlowVariant`` that pin config fields (``pinned_config``), nothing else.
 """
 from __future__ import annotations
 
@@ -136,9 +136,11 @@ class ObjectCentricCondition(nn.Module):
 class SlotFlowModel(A2AModel):
     def __init__(self, c: SlotFlowConfig):
         super().__init__(c)
-        del self.obs  # replaced by the object-centric condition
         self.cfm = CFM(c.cfm_config()).requires_grad_(False)
         self.cond = ObjectCentricCondition(c, self.cfm.backbone.out_channels)
+
+    def build_obs(self, c):
+        return None  # the object-centric condition (``self.cond``) replaces A2A's observation encoder
 
     def train(self, mode: bool = True):
         super().train(mode)
@@ -238,34 +240,72 @@ class SlotFlowPolicy(A2APolicy):
         return batch
 
 
-TABLE_ROWS = {"slotflow_semantic_only": {"ablation": 1}, "slotflow_effnet": {"ablation": 4},
-              "slotflow_gaussian_init": {"controlled": 1}, "a2a_mask_pooled": {"controlled": 2},
-              "slotflow_spatial_only": {"controlled": 3}, "slotflow_no_crop": {"controlled": 4}}
-"""Where each variant sits in the paper's ablation tables (a2a, slotflow and a2a_effnet declare theirs)."""
-
-VARIANTS: dict[str, dict] = {
-    "slotflow_gaussian_init": {"start_mode": "gaussian"},
-    "slotflow_spatial_only": {"semantic": "none"},
-    "slotflow_semantic_only": {"spatial": False},
-    "slotflow_no_crop": {"crop": False},
-    "a2a_mask_pooled": {"semantic": "mask_pooled", "spatial": False, "crop": False},
-    "slotflow_effnet": {"encoder": "efficientnet_lite0"},
-}
-"""Variant name -> the SlotFlowConfig fields it changes (and nothing else)."""
-
-
-def _variant(name: str, pinned: dict) -> type[SlotFlowPolicy]:
-    cls = type(f"SlotFlow_{name}", (SlotFlowPolicy,), {"name": name, "pinned_config": pinned, "ablation": True,
-                                                       "tables": TABLE_ROWS.get(name, {}),
-                                                       "__doc__": f"SlotFlow ablation {name}: {pinned}"})
-    cls.__module__ = __name__
-    globals()[cls.__name__] = cls
-    return POLICIES.register(name)(cls)
-
-
 POLICIES.register("slotflow")(SlotFlowPolicy)
-for _name, _pinned in VARIANTS.items():
-    _variant(_name, _pinned)
+
+
+class SlotFlowVariant(SlotFlowPolicy):
+    """Base of the paper's SlotFlow ablations: each pins only the config fields its name says
+    (``pinned_config``) and says where it sits in the ablation tables (``tables``)."""
+
+    ablation = True
+
+
+@POLICIES.register("slotflow_gaussian_init")
+class SlotFlowGaussianInit(SlotFlowVariant):
+    """The flow starts from Gaussian noise instead of the encoded action history."""
+
+    name = "slotflow_gaussian_init"
+    pinned_config = {"start_mode": "gaussian"}
+    tables = {"controlled": 1}
+
+
+@POLICIES.register("slotflow_spatial_only")
+class SlotFlowSpatialOnly(SlotFlowVariant):
+    """Only the spatial anchor of the object: no semantic slot term."""
+
+    name = "slotflow_spatial_only"
+    pinned_config = {"semantic": "none"}
+    tables = {"controlled": 3}
+
+
+@POLICIES.register("slotflow_semantic_only")
+class SlotFlowSemanticOnly(SlotFlowVariant):
+    """Only the object slot: no spatial anchor."""
+
+    name = "slotflow_semantic_only"
+    pinned_config = {"spatial": False}
+    tables = {"ablation": 1}
+
+
+@POLICIES.register("slotflow_no_crop")
+class SlotFlowNoCrop(SlotFlowVariant):
+    """The fine stage sees the whole image instead of the foveated crop."""
+
+    name = "slotflow_no_crop"
+    pinned_config = {"crop": False}
+    tables = {"controlled": 4}
+
+
+@POLICIES.register("a2a_mask_pooled")
+class A2AMaskPooled(SlotFlowVariant):
+    """A2A conditioned on mask-pooled backbone features: no slot, no anchor, no crop."""
+
+    name = "a2a_mask_pooled"
+    pinned_config = {"semantic": "mask_pooled", "spatial": False, "crop": False}
+    tables = {"controlled": 2}
+
+
+@POLICIES.register("slotflow_effnet")
+class SlotFlowEffNet(SlotFlowVariant):
+    """SlotFlow on the second backbone (frozen ImageNet EfficientNet-lite0 features + trainable head)."""
+
+    name = "slotflow_effnet"
+    pinned_config = {"encoder": "efficientnet_lite0"}
+    tables = {"ablation": 4}
+
+
+VARIANTS: dict[str, dict] = {cls.name: cls.pinned_config for cls in SlotFlowVariant.__subclasses__()}
+"""Variant name -> the SlotFlowConfig fields it changes (and nothing else)."""
 
 
 @POLICIES.register("a2a_effnet")
