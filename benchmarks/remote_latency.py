@@ -21,16 +21,10 @@ import torch
 
 import robustbench_sf  # noqa: F401
 from robustbench_sf.checkpoint import load_policy, save_policy
+from robustbench_sf.latency import random_window
 from robustbench_sf.policies.remote import RemotePolicy
 from robustbench_sf.profiles import get_profile
 from robustbench_sf.registry import POLICIES
-
-
-def window(policy, size: int) -> dict:
-    r = np.random.default_rng(0)
-    return {"images": r.integers(0, 256, (policy.n_obs_steps, size, size, 3), dtype=np.uint8),
-            "states": r.uniform(-1, 1, (policy.n_obs_steps, 7)).astype(np.float32),
-            "history": r.uniform(-1, 1, (policy.history_steps, 7)).astype(np.float32)}
 
 
 def timed(policy, w, repeats: int) -> np.ndarray:
@@ -68,7 +62,7 @@ def main() -> None:
         try:
             address = proc.stdout.readline().split()[-1]
             remote = RemotePolicy(address)
-            w = window(local, prof.image_size)
+            w = random_window(local, prof.image_size, np.random.default_rng(0))
             a, b = timed(local, w, args.repeats), timed(remote, w, args.repeats)
         finally:
             proc.kill()

@@ -20,18 +20,11 @@ import torch
 
 import robustbench_sf  # noqa: F401
 from robustbench_sf.ema import EMA
+from robustbench_sf.estimate import random_training_windows
 from robustbench_sf.profiles import get_profile
 from robustbench_sf.registry import POLICIES
 
 DEFAULT_POLICIES = "a2a,vita,fm_dit,ddpm_dit,score_unet"
-
-
-def random_windows(policy, batch: int, size: int) -> dict:
-    c, r = policy.config, np.random.default_rng(0)
-    return {"images": r.integers(0, 256, (batch, c.n_obs_steps, size, size, 3), dtype=np.uint8),
-            "states": r.uniform(-1, 1, (batch, c.n_obs_steps, 7)).astype(np.float32),
-            "history": r.uniform(-1, 1, (batch, c.history_steps, 7)).astype(np.float32),
-            "future": r.uniform(-1, 1, (batch, c.horizon, 7)).astype(np.float32)}
 
 
 def step_time(name: str, prof, fused: bool, threads: int, steps: int, batches=None) -> float:
@@ -43,7 +36,7 @@ def step_time(name: str, prof, fused: bool, threads: int, steps: int, batches=No
     model = policy.model.train()
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4, fused=fused or None)
     ema = EMA(model, power=0.75)
-    fixed = policy.train_batch(random_windows(policy, prof.batch_size, prof.image_size))
+    fixed = policy.train_batch(random_training_windows(policy, prof.batch_size, prof.image_size))
     times = []
     for i in range(steps + 2):
         t0 = time.perf_counter()

@@ -125,6 +125,11 @@ def _normaliser(doc, key: str, path) -> MinMaxNormalizer:
     return norm
 
 
-def file_hash(path: str | Path) -> str:
+def bytes_hash(data: bytes) -> str:
     """Short content hash (identifies a checkpoint in episode records)."""
-    return hashlib.blake2b(Path(path).read_bytes(), digest_size=8).hexdigest()
+    return hashlib.blake2b(data, digest_size=8).hexdigest()
+
+
+def file_hash(path: str | Path) -> str:
+    """``bytes_hash`` of a file's content."""
+    return bytes_hash(Path(path).read_bytes())

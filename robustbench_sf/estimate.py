@@ -21,13 +21,18 @@ from robustbench_sf.profiles import get_profile
 from robustbench_sf.registry import POLICIES
 
 
-def _train_step_seconds(policy, prof, steps: int = 2) -> float:
+def random_training_windows(policy, batch: int, size: int) -> dict:
+    """A random training batch of ``policy``'s window shapes at ``size`` px (the compute of a step
+    does not depend on the values)."""
     c, r = policy.config, np.random.default_rng(0)
-    b = prof.batch_size
-    windows = {"images": r.integers(0, 256, (b, c.n_obs_steps, prof.image_size, prof.image_size, 3), dtype=np.uint8),
-               "states": r.uniform(-1, 1, (b, c.n_obs_steps, 7)).astype(np.float32),
-               "history": r.uniform(-1, 1, (b, c.history_steps, 7)).astype(np.float32),
-               "future": r.uniform(-1, 1, (b, c.horizon, 7)).astype(np.float32)}
+    return {"images": r.integers(0, 256, (batch, c.n_obs_steps, size, size, 3), dtype=np.uint8),
+            "states": r.uniform(-1, 1, (batch, c.n_obs_steps, 7)).astype(np.float32),
+            "history": r.uniform(-1, 1, (batch, c.history_steps, 7)).astype(np.float32),
+            "future": r.uniform(-1, 1, (batch, c.horizon, 7)).astype(np.float32)}
+
+
+def _train_step_seconds(policy, prof, steps: int = 2) -> float:
+    windows = random_training_windows(policy, prof.batch_size, prof.image_size)
     model = policy.model.train()
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
     times = []
@@ -44,10 +49,10 @@ def _train_step_seconds(policy, prof, steps: int = 2) -> float:
 
 
 def _act_seconds(policy, size: int) -> float:
+    from robustbench_sf.latency import random_window
+
     r = np.random.default_rng(0)
-    window = {"images": r.integers(0, 256, (policy.n_obs_steps, size, size, 3), dtype=np.uint8),
-              "states": r.uniform(-1, 1, (policy.n_obs_steps, 7)).astype(np.float32),
-              "history": r.uniform(-1, 1, (policy.history_steps, 7)).astype(np.float32)}
+    window = random_window(policy, size, r)
     policy.act(window, r)
     t0 = time.perf_counter()
     policy.act(window, r)

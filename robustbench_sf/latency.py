@@ -12,6 +12,14 @@ from robustbench_sf.profiles import get_profile
 from robustbench_sf.registry import POLICIES
 
 
+def random_window(policy, size: int, rng: np.random.Generator) -> dict:
+    """One random observation window of ``policy``'s shapes at ``size`` px (latency does not depend
+    on the values)."""
+    return {"images": rng.integers(0, 256, (policy.n_obs_steps, size, size, 3), dtype=np.uint8),
+            "states": rng.normal(size=(policy.n_obs_steps, 7)).astype(np.float32),
+            "history": rng.normal(size=(policy.history_steps, 7)).astype(np.float32)}
+
+
 def measure_latency(policies: Sequence[str], profile: str = "quick", repeats: int = 20, warmup: int = 3,
                     image_size: int | None = None, threads: int | None = None) -> list[dict]:
     """Untrained weights time exactly like trained ones (same architecture and step count)."""
@@ -24,9 +32,7 @@ def measure_latency(policies: Sequence[str], profile: str = "quick", repeats: in
     for name in policies:
         cls = POLICIES.get(name, allow_import=True)
         policy = cls(**prof.policy_overrides(cls))
-        window = {"images": rng.integers(0, 256, (policy.n_obs_steps, size, size, 3), dtype=np.uint8),
-                  "states": rng.normal(size=(policy.n_obs_steps, 7)).astype(np.float32),
-                  "history": rng.normal(size=(policy.history_steps, 7)).astype(np.float32)}
+        window = random_window(policy, size, rng)
         for _ in range(warmup):
             policy.act(window, rng)
         times = []

@@ -80,6 +80,24 @@ class LogProgress:
         print(line + (f" | {info}" if info else ""), file=self.stream, flush=True)
 
 
+class CountBar:
+    """One counting bar (``total`` units, an info line); does nothing when disabled or empty."""
+
+    def __init__(self, label: str, total: int, enabled: bool):
+        self.progress = progress_bar(enabled and total > 0)
+        if self.progress:
+            self.progress.start()
+            self.job = self.progress.add_task(label, total=total, info="")
+
+    def advance(self, info: str) -> None:
+        if self.progress:
+            self.progress.update(self.job, advance=1, info=info)
+
+    def close(self) -> None:
+        if self.progress:
+            self.progress.stop()
+
+
 def _duration(seconds: float) -> str:
     m, s = divmod(int(seconds), 60)
     h, m = divmod(m, 60)

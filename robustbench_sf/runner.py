@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from robustbench_sf.errors import SfbenchError
+from robustbench_sf.progress import CountBar
 from robustbench_sf.store import EpisodeKey, ResultsStore
 from robustbench_sf.workers import Fault, SupervisedPool
 
@@ -351,11 +352,12 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
             recorded_faults += 1
     work = blocks(spec, jobs, todo)
     tally: dict = {}
-    bar = _Bar(len(todo), progress)
+    bar = CountBar("episodes", len(todo), progress)
     failures = 0
     try:
         if backend == "ray" and work:
-            failures += _run_ray(spec, work, workers, address, store, tally, bar)
+            from robustbench_sf.ray_backend import run_ray
+            failures += run_ray(spec, work, workers, address, store, tally, bar)
         elif workers == 1 and not isolate:
             for block, write in work:
                 for out in run_block(spec, block, write):
@@ -386,70 +388,6 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
             "faults": {f"{p}/{c}: {reason}": n for ((p, c), reason), n in faults.items()}}
 
 
-def _run_ray(spec: RunSpec, work: list, workers: int, address: str | None, store: ResultsStore, tally: dict,
-             bar) -> int:
-    try:
-        import ray
-    except ImportError:
-        raise SfbenchError("--backend ray needs Ray: pip install 'sfbench[ray]'") from None
-    started = not ray.is_initialized()
-    if started:
-        ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
-                 log_to_driver=False, configure_logging=False)
-    remote = ray.remote(num_cpus=1)(_ray_block)
-    shipped = {}  # checkpoint path -> (its content hash, the bytes in Ray's object store)
-    for block, _ in work:
-        path, ckpt = block[0].checkpoint_path, block[0].checkpoint_id
-        if path and ckpt != "none" and Path(path).is_file() and path not in shipped:
-            shipped[path] = (ckpt, ray.put(Path(path).read_bytes()))
-    failures = 0
-    try:
-        pending = [remote.remote(spec, block, write, shipped.get(block[0].checkpoint_path)) for block, write in work]
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            for out in ray.get(done[0]):
-                store.write(out.pop("key"), out.pop("record"))
-                failures += _account(spec, out, tally, bar)
-    finally:
-        if started:
-            ray.shutdown()
-    return failures
-
-
-def _ray_block(spec: RunSpec, block: list[Job], write: list[bool], shipped) -> list[dict]:
-    """A Ray task: the block's checkpoint comes through the object store (``shipped``: its hash and
-    bytes), is written to this node's cache under its hash and checked against it, so workers
-    need no shared files and never evaluate other weights than the driver planned."""
-    import dataclasses
-    import tempfile
-
-    if shipped is not None:
-        import ray
-        ckpt, ref = shipped
-        data = ray.get(ref)
-        local = materialise_checkpoint(data, ckpt, Path(tempfile.gettempdir()) / "sfbench-checkpoints")
-        block = [dataclasses.replace(j, checkpoint_path=str(local)) for j in block]
-    return run_block(spec, block, write, store_here=False)
-
-
-def materialise_checkpoint(data: bytes, expected: str, cache: Path) -> Path:
-    """Write checkpoint ``data`` to ``cache/<hash>.safetensors`` (once) and check its content hash is
-    ``expected`` (the id the driver keys the records by); a mismatch is an error, never a record."""
-    import hashlib
-    import os
-
-    got = hashlib.blake2b(data, digest_size=8).hexdigest()
-    if got != expected:
-        raise SfbenchError(f"shipped checkpoint has hash {got}, the run planned {expected}")
-    cache.mkdir(parents=True, exist_ok=True)
-    path = cache / f"{expected}.safetensors"
-    if not path.exists():
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
-    return path
-
-
 def _account(spec: RunSpec, out: dict, tally: dict, bar) -> int:
     k = (out["policy"], out["condition"])
     if out["failure"]:
@@ -462,21 +400,3 @@ def _account(spec: RunSpec, out: dict, tally: dict, bar) -> int:
     if out["failure"] and spec.fail_fast:
         raise SfbenchError(f"--fail-fast: {out['policy']} on {out['condition']} failed: {out['failure']}")
     return int(bool(out["failure"]))
-
-
-class _Bar:
-    def __init__(self, total: int, enabled: bool):
-        from robustbench_sf.progress import progress_bar
-
-        self.progress = progress_bar(enabled and total > 0)
-        if self.progress:
-            self.progress.start()
-            self.job = self.progress.add_task("episodes", total=total, info="")
-
-    def advance(self, info: str) -> None:
-        if self.progress:
-            self.progress.update(self.job, advance=1, info=info)
-
-    def close(self) -> None:
-        if self.progress:
-            self.progress.stop()

@@ -173,7 +173,7 @@ def test_ray_backend_gives_the_local_records(tmp_path):
 
 def test_a_shipped_checkpoint_is_checked_against_the_planned_hash(tmp_path):
     from robustbench_sf.checkpoint import file_hash
-    from robustbench_sf.runner import materialise_checkpoint
+    from robustbench_sf.ray_backend import materialise_checkpoint
     src = tmp_path / "w.safetensors"
     src.write_bytes(b"weights")
     path = materialise_checkpoint(src.read_bytes(), file_hash(src), tmp_path / "cache")
