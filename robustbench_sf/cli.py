@@ -295,7 +295,11 @@ def run(
                   + (f" ({out['faults_recorded']} more recorded before; --retry-faults re-runs them)"
                      if out["faults_recorded"] else "")
                   + (f"; {out['corrupt']} corrupt records moved to {results}/.corrupt and re-run"
-                     if out["corrupt"] else ""), soft_wrap=True)
+                     if out["corrupt"] else "")
+                  + (f"; {out['claimed_elsewhere']} being run by another sfbench run on this store"
+                     " (rerun later to check they landed)" if out["claimed_elsewhere"] else "")
+                  + (f"; {out['done_elsewhere']} finished by another run meanwhile" if out["done_elsewhere"] else ""),
+                  soft_wrap=True)
     for (pol, cond), rate in sorted(out["success"].items()):
         console.print(f"  {pol:12s} {cond:14s} success {100 * rate:.0f}% (this run)")
     for what, n in out["faults"].items():

@@ -15,8 +15,9 @@ from robustbench_sf.errors import SfbenchError
 @user_errors
 def table(
     task: Optional[str] = typer.Option(None, help="Task name [default: every task in the store, one table each]."),
-    kind: str = typer.Option("main", help="main, displacement, ablation, controlled, all (every condition in "
-                             "the store, your TOML ones included) or latency."),
+    kind: str = typer.Option("main", help="A registered table layout (the paper's: main, displacement, "
+                             "ablation, controlled, latency; yours: [tables.NAME] in --conditions-file) or all "
+                             "(every condition in the store)."),
     fmt: str = typer.Option("md", "--format", help="md, latex, csv or json."),
     ci: bool = typer.Option(False, help="Show Wilson 95% intervals and episode counts."),
     per_seed: bool = typer.Option(False, help="Also print the per-seed success rates."),
@@ -45,7 +46,8 @@ def table(
         heading = f"{'%' if fmt == 'latex' else '#' if fmt == 'csv' else '###'} {name}"
         if not task and fmt != "json":
             console.print(heading, markup=False, highlight=False)
-        text = _one_table(frame, chosen, name, kind, fmt, ci, per_seed, compare, improvement, episodes)
+        text = _one_table(frame, chosen, name, kind, fmt, ci, per_seed, compare, improvement, episodes,
+                          str(conditions_file) if conditions_file else None)
         texts.append(text if task or fmt == "json" else f"{heading}\n\n{text}")
     if fmt == "json":  # one JSON document on stdout: the table, or a list of them without --task
         doc = texts[0] if task else "[\n" + ",\n".join(texts) + "\n]"
@@ -56,16 +58,18 @@ def table(
 
 
 def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, per_seed: bool,
-               compare: Optional[str], improvement: Optional[str], episodes: Optional[int]) -> str:
+               compare: Optional[str], improvement: Optional[str], episodes: Optional[int],
+               conditions_file: Optional[str] = None) -> str:
     """Print one task's table (+ footer, per-seed rates, McNemar) and return its text."""
+    from robustbench_sf.table_layouts import get_layout
     from robustbench_sf.tables import (build_table, latency_markdown, latency_table, paired_comparison, to_csv,
                                        to_json, to_latex, to_markdown)
 
-    if kind == "latency":
-        text = latency_markdown(latency_table(frame, task))
+    if kind != "all" and get_layout(kind, conditions_file).measure == "latency":
+        text = latency_markdown(latency_table(frame, task, kind, conditions_file))
         emit(text)
         return text
-    tab = build_table(frame, task, kind, expected=episodes)
+    tab = build_table(frame, task, kind, expected=episodes, conditions_file=conditions_file)
     text = {"md": lambda: to_markdown(tab, ci), "latex": lambda: to_latex(tab, ci), "csv": lambda: to_csv(tab),
             "json": lambda: to_json(tab)}[fmt]()
     if improvement:
@@ -83,8 +87,10 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
     rows = frame[frame["task"] == task]
     batches = sorted({int(b) for b in rows["batch"]}) if "batch" in rows and len(rows) else []
     batch = f"; evaluated at --batch {', '.join(map(str, batches))}" if batches and batches != [1] else ""
-    (err_console if fmt == "json" else console).print(f"checkpoints: {ckpts}{dropped}{batch}", markup=False,
-                                                      style="dim")
+    hidden = (f"; also in the store, not in this table: {', '.join(tab['not_shown'])} (--kind all shows every "
+              "condition)" if tab["not_shown"] else "")
+    (err_console if fmt == "json" else console).print(f"checkpoints: {ckpts}{dropped}{batch}{hidden}", markup=False,
+                                                      style="dim", soft_wrap=True)
     if per_seed:
         for pol, _, cells in tab["rows"]:
             console.print(f"{pol}: " + "  ".join(

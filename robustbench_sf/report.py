@@ -13,7 +13,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from robustbench_sf.tables import KINDS, build_table, paired_comparison, row_label, to_markdown
+from robustbench_sf.table_layouts import condition_labels, get_layout
+from robustbench_sf.tables import build_table, paired_comparison, row_label, to_markdown
 
 SATURATED = 0.95
 """A column where every sighted policy reaches this success rate cannot rank them."""
@@ -66,7 +67,7 @@ def comparison_lines(frame: pd.DataFrame, task: str, a: str, b: str) -> list[str
         return []
     lines = [f"McNemar's exact test, `{a}` vs `{b}` on the same episodes (discordant pairs a-only/b-only):", "",
              "| condition | pairs | " + f"{a} | {b} | a-only | b-only | p |", "|---|---|---|---|---|---|---|"]
-    order = [c for kind in ("main", "displacement") for c, _ in KINDS[kind]]
+    order = list(condition_labels())
     rows = sorted(paired_comparison(frame, task, a, b), key=lambda r: order.index(r["condition"])
                   if r["condition"] in order else len(order))
     for r in rows:
@@ -89,7 +90,7 @@ def write_report(frame: pd.DataFrame, task: str, out: str | Path, command: str, 
              "## Does the task need the image?", "", *necessity_lines(frame, task), ""]
     conditions = set(frame["condition"])
     for kind, title in (("main", "Main table"), ("displacement", "Mid-rollout displacement")):
-        if not conditions & {c for c, _ in KINDS[kind]}:
+        if not conditions & {c for c, _ in get_layout(kind).columns}:
             continue
         table = build_table(frame, task, kind)
         parts += [f"## {title}", "", to_markdown(table, ci=True), ""]

@@ -132,5 +132,5 @@ def eta_line(spec: RunSpec, policies: Sequence[str], workers: int, train_jobs: i
 
 
 def _kind_conditions(kind: str) -> list[str]:
-    from robustbench_sf.tables import KINDS
-    return [c for c, _ in KINDS[kind]]
+    from robustbench_sf.table_layouts import get_layout
+    return [c for c, _ in get_layout(kind).columns]

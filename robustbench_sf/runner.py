@@ -346,28 +346,34 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
         if status == "corrupt":
             store.quarantine(job.key(spec.task))
             corrupt += 1
-        if status in ("missing", "corrupt") or (status == "fault" and spec.retry_faults):
+        if _to_run(status, spec):
             todo.add(i)
         elif status == "fault":
             recorded_faults += 1
     work = blocks(spec, jobs, todo)
+    timeout = default_episode_timeout(spec.task) if spec.episode_timeout is None else spec.episode_timeout
+    gate = _ClaimGate(spec, store, work, stale_s=2 * timeout * spec.batch + 300 if timeout else None)
     tally: dict = {}
     bar = CountBar("episodes", len(todo), progress)
     failures = 0
     try:
         if backend == "ray" and work:
             from robustbench_sf.ray_backend import run_ray
-            failures += run_ray(spec, work, workers, address, store, tally, bar)
+            admitted = [(b, w) for b, w in (gate.admit(i) for i in range(len(work))) if b is not None]
+            failures += run_ray(spec, admitted, workers, address, store, tally, bar)
         elif workers == 1 and not isolate:
-            for block, write in work:
-                for out in run_block(spec, block, write):
-                    failures += _account(spec, out, tally, bar)
+            for i in range(len(work)):
+                block, write = gate.admit(i)
+                if block is not None:
+                    for out in run_block(spec, block, write):
+                        failures += _account(spec, out, tally, bar)
+                    gate.finished(i)
         elif work:
-            timeout = default_episode_timeout(spec.task) if spec.episode_timeout is None else spec.episode_timeout
             memory = default_worker_memory_mb(workers) if spec.worker_memory_mb is None else spec.worker_memory_mb
             pool = SupervisedPool(run_block, workers, timeout_s=(timeout * spec.batch) or None,
                                   memory_mb=memory or None, recycle_after=spec.recycle_after, warm=warm_worker)
-            for index, outs in pool.imap_unordered([(spec, block, write) for block, write in work]):
+            for index, outs in pool.imap_unordered([(spec, block, write) for block, write in work],
+                                                   admit=gate.admit_args):
                 if isinstance(outs, Fault):  # the worker died: every episode of its block is a fault
                     block, write = work[index]
                     reason = outs.reason
@@ -377,15 +383,68 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
                             store.write(job.key(spec.task), worker_fault_record(reason))
                             outs.append({"policy": job.policy, "condition": job.condition, "success": False,
                                          "failure": reason})
+                gate.finished(index)
                 for out in outs:
                     failures += _account(spec, out, tally, bar)
     finally:
+        gate.claims.release_all()
         bar.close()
     faults = tally.pop("_faults", {})
-    return {"planned": len(jobs), "skipped": len(jobs) - len(todo), "ran": len(todo), "failures": failures,
+    ran = sum(n for n in (v[1] for v in tally.values()))
+    return {"planned": len(jobs), "skipped": len(jobs) - len(todo), "ran": ran, "failures": failures,
             "faults_recorded": recorded_faults, "corrupt": corrupt,
+            "claimed_elsewhere": gate.claimed_elsewhere, "done_elsewhere": gate.done_elsewhere,
             "success": {k: v[0] / v[1] for k, v in tally.items()},
             "faults": {f"{p}/{c}: {reason}": n for ((p, c), reason), n in faults.items()}}
+
+
+def _to_run(status: str, spec: RunSpec) -> bool:
+    """Whether an episode whose record has ``status`` (``ResultsStore.status``) is to be run."""
+    return status in ("missing", "corrupt") or (status == "fault" and spec.retry_faults)
+
+
+class _ClaimGate:
+    """Admits a block of ``work`` just before it runs: claims the episodes it will write
+    (``robustbench_sf.claims``) so a concurrent run on the same store skips them, and drops the
+    ones another run finished since this run planned. ``work`` is updated in place with the
+    episodes actually to write; ``finished(i)`` releases block i's claims."""
+
+    def __init__(self, spec: RunSpec, store: ResultsStore, work: list, stale_s: float | None):
+        from robustbench_sf.claims import Claims
+
+        self.spec, self.store, self.work = spec, store, work
+        self.claims = Claims(store, stale_s)
+        self.claimed_elsewhere = self.done_elsewhere = 0
+
+    def _keys(self, block, write) -> list[EpisodeKey]:
+        return [job.key(self.spec.task) for job, keep in zip(block, write) if keep]
+
+    def admit(self, index: int):
+        """(block, write) to run now, or (None, None) if there is nothing left of it to run here."""
+        block, write = self.work[index]
+        if not self.claims.acquire_all(self._keys(block, write)):
+            self.claimed_elsewhere += sum(write)
+            return None, None
+        fresh = [keep and _to_run(self.store.status(job.key(self.spec.task)), self.spec)
+                 for job, keep in zip(block, write)]
+        for job, keep, now in zip(block, write, fresh):
+            if keep and not now:
+                self.done_elsewhere += 1
+                self.claims.release(job.key(self.spec.task))
+        if not any(fresh):
+            return None, None
+        self.work[index] = (block, fresh)
+        return block, fresh
+
+    def admit_args(self, index: int, args: tuple):
+        """``SupervisedPool`` form of ``admit``: the worker's arguments, or None to skip."""
+        block, write = self.admit(index)
+        return None if block is None else (args[0], block, write)
+
+    def finished(self, index: int) -> None:
+        block, write = self.work[index]
+        for key in self._keys(block, write):
+            self.claims.release(key)
 
 
 def _account(spec: RunSpec, out: dict, tally: dict, bar) -> int:

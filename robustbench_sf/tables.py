@@ -13,19 +13,7 @@ import pandas as pd
 
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.stats import mcnemar_exact, wilson
-
-KINDS = {
-    "main": [("level0", "Level 0"), ("level1", "Level 1"), ("level2", "Level 2"), ("level3", "Level 3"),
-             ("pos", "Pos Pert.")],
-    "displacement": [("displace_5cm", "5 cm"), ("displace_10cm", "10 cm"), ("displace_15cm", "15 cm")],
-    "ablation": [("level0", "Level 0"), ("level1", "Level 1"), ("level2", "Level 2"), ("level3", "Level 3"),
-                 ("pos", "Pos Pert.")],
-    "controlled": [("level1", "Level 1"), ("level2", "Level 2"), ("level3", "Level 3"), ("pos", "Pos Pert.")],
-}
-SELECTED_ROWS = ("ablation", "controlled")
-"""Kinds whose rows are the policies that declare the kind in their class attribute ``tables``
-({kind: row order}), in that order; the other kinds show every policy in the store."""
-
+from robustbench_sf.table_layouts import TableLayout, condition_labels, get_layout
 
 @dataclass
 class Cell:
@@ -57,16 +45,18 @@ def cell(frame: pd.DataFrame) -> Cell:
     return Cell(float(np.mean(list(per_seed.values()))), lo, hi, len(frame), per_seed, faults=faults)
 
 
-def build_table(frame: pd.DataFrame, task: str, kind: str = "main", expected: int | None = None) -> dict:
-    """{"columns": [...], "rows": [(policy, steps, [Cell...])]} for ``task``."""
-    if kind not in KINDS and kind != "all":
-        raise SfbenchError(f"unknown table kind '{kind}'; valid: {', '.join([*KINDS, 'all', 'latency'])}")
+def build_table(frame: pd.DataFrame, task: str, kind: str = "main", expected: int | None = None,
+                conditions_file: str | None = None) -> dict:
+    """{"columns": [...], "rows": [(policy, steps, [Cell...])], "traits": [...]} for ``task``, laid
+    out by the registered table layout ``kind`` (``table_layouts``; ``all``: every condition in the
+    store), your TOML layouts included when ``conditions_file`` has them."""
+    layout = _success_layout(frame, kind, conditions_file)
     frame = frame[frame["task"] == task]
     if frame.empty:
         raise SfbenchError(f"no records for task '{task}' in the results store")
-    cols = KINDS[kind] if kind != "all" else all_columns(frame)
+    cols = list(layout.columns)
     policies = sorted(frame["policy"].unique())
-    if kind in SELECTED_ROWS:
+    if layout.rows == "declared":
         order = {p: _table_order(p, kind) for p in policies}
         policies = sorted((p for p in policies if order[p] is not None), key=order.get)
         if not policies:
@@ -81,7 +71,18 @@ def build_table(frame: pd.DataFrame, task: str, kind: str = "main", expected: in
     for _, _, cells in rows:
         for c in cells:
             c.complete = c.n == 0 or c.n >= full  # an empty cell shows "-" on its own
-    return {"task": task, "kind": kind, "columns": [label for _, label in cols], "rows": rows}
+    return {"task": task, "kind": kind, "columns": [label for _, label in cols], "rows": rows,
+            "conditions": [c for c, _ in cols], "traits": list(layout.traits),
+            "not_shown": sorted(set(frame["condition"]) - {c for c, _ in cols})}
+
+
+def _success_layout(frame: pd.DataFrame, kind: str, conditions_file: str | None) -> TableLayout:
+    if kind == "all":
+        return TableLayout(tuple(all_columns(frame, conditions_file)))
+    layout = get_layout(kind, conditions_file)
+    if layout.measure != "success":
+        raise SfbenchError(f"table kind '{kind}' is a {layout.measure} table, not a success table")
+    return layout
 
 
 def _policy_class(policy: str):
@@ -98,10 +99,10 @@ def _steps(policy: str):
     return cls.summary()["steps"] if cls is not None else "?"
 
 
-def all_columns(frame: pd.DataFrame) -> list[tuple[str, str]]:
-    """Every condition in ``frame`` as a column (kind ``all``): the paper's conditions in their
-    order with their labels, then your own (TOML) conditions by name."""
-    labels = dict(KINDS["main"] + KINDS["displacement"])
+def all_columns(frame: pd.DataFrame, conditions_file: str | None = None) -> list[tuple[str, str]]:
+    """Every condition in ``frame`` as a column (kind ``all``): the conditions of the registered
+    layouts in their order with their labels, then the others (your TOML ones) by name."""
+    labels = condition_labels(conditions_file)
     present = set(frame["condition"])
     known = [(c, labels[c]) for c in labels if c in present]
     return known + [(c, c) for c in sorted(present - set(labels))]
@@ -133,40 +134,40 @@ def traits(policy: str) -> dict:
     return fn() if fn else {}
 
 
-def latency_table(frame: pd.DataFrame, task: str) -> dict:
-    """Mean act() time per policy over every stored episode of ``task`` (ms) and its ratio to A2A."""
+def latency_table(frame: pd.DataFrame, task: str, kind: str = "latency", conditions_file: str | None = None) -> dict:
+    """Mean act() time per policy over every stored episode of ``task`` (ms) and its ratio to the
+    layout's ``baseline`` policy (the paper's: A2A)."""
+    layout = get_layout(kind, conditions_file)
     frame = frame[frame["task"] == task]
     if frame.empty:
         raise SfbenchError(f"no records for task '{task}' in the results store")
     means = frame.groupby("policy")["infer_ms_mean"].mean().to_dict()
     p90 = frame.groupby("policy")["infer_ms_p90"].median().to_dict()
-    base = means.get("a2a")
+    base = means.get(layout.baseline) if layout.baseline else None
     rows = []
     for pol in sorted(means, key=means.get):
         rows.append((pol, _steps(pol), means[pol], p90[pol], means[pol] / base if base else float("nan")))
-    return {"task": task, "kind": "latency", "rows": rows}
+    return {"task": task, "kind": kind, "rows": rows, "baseline": layout.baseline}
 
 
 def latency_markdown(table: dict) -> str:
-    lines = ["| Method | Steps | act() ms (mean) | p90 ms (median over episodes) | x A2A |", "|---|---|---|---|---|"]
+    lines = [f"| Method | Steps | act() ms (mean) | p90 ms (median over episodes) | x {table['baseline']} |",
+             "|---|---|---|---|---|"]
     lines += [f"| {p} | {s} | {m:.2f} | {q:.2f} | {r:.2f} |" for p, s, m, q, r in table["rows"]]
     return "\n".join(lines)
-
-
-TRAIT_COLUMNS = {"ablation": [("backbone", "Backbone"), ("semantic", "Semantic"), ("spatial", "Spatial")]}
 
 
 def _trait_cells(table: dict, policy: str) -> list[str]:
     t = traits(policy)
     out = []
-    for key, _ in TRAIT_COLUMNS.get(table["kind"], []):
+    for key, _ in table.get("traits", []):
         v = t.get(key, "?")
         out.append(("yes" if v else "-") if isinstance(v, bool) else str(v))
     return out
 
 
 def to_markdown(table: dict, ci: bool = False) -> str:
-    extra = [label for _, label in TRAIT_COLUMNS.get(table["kind"], [])]
+    extra = [label for _, label in table.get("traits", [])]
     head = "| Method | Steps | " + "".join(f"{e} | " for e in extra) + " | ".join(table["columns"]) + " |"
     lines = [head, "|" + "---|" * (len(table["columns"]) + len(extra) + 2)]
     for policy, steps, cells in table["rows"]:
@@ -191,7 +192,7 @@ def to_latex(table: dict, ci: bool = False) -> str:
     they would mean nothing (a column where every row ties); ``ci`` adds the Wilson 95 % interval
     and n under each rate; incomplete cells get a footnote mark. Preamble: booktabs, amssymb."""
     n = len(table["columns"])
-    extra = [label for _, label in TRAIT_COLUMNS.get(table["kind"], [])]
+    extra = [label for _, label in table.get("traits", [])]
     out = ["% needs \\usepackage{booktabs} and \\usepackage{amssymb} (\\checkmark)",
            "\\begin{tabular}{ll" + "c" * (len(extra) + n) + "}", "\\toprule",
            "Method & Steps & " + "".join(f"{e} & " for e in extra) + " & ".join(table["columns"]) + " \\\\",
@@ -243,7 +244,7 @@ def improvement_markdown(table: dict, a: str, b: str) -> str:
     missing = [p for p in (a, b) if p not in rows]
     if missing:
         raise SfbenchError(f"--improvement: no records of {', '.join(missing)} in this table")
-    extra = len(TRAIT_COLUMNS.get(table["kind"], []))
+    extra = len(table.get("traits", []))
     diffs = [f"{100 * (x.rate - y.rate):+.0f}" if x.n and y.n else "-" for x, y in zip(rows[a], rows[b])]
     return f"| Improvement ({a} - {b}) | | " + "| " * extra + " | ".join(diffs) + " |"
 

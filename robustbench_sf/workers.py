@@ -114,16 +114,22 @@ class SupervisedPool:
         self.ctx = mp.get_context("spawn")  # MuJoCo's render contexts and fork do not mix
         self.replaced = 0
 
-    def imap_unordered(self, items: Sequence[tuple]) -> Iterator[tuple[int, Any]]:
+    def imap_unordered(self, items: Sequence[tuple],
+                       admit: Callable[[int, tuple], tuple | None] | None = None) -> Iterator[tuple[int, Any]]:
         """Yield (index into ``items``, result or Fault) as jobs finish. A job that raised
-        SfbenchError in its worker is re-raised here (bad input stops the run, in one line)."""
+        SfbenchError in its worker is re-raised here (bad input stops the run, in one line).
+        ``admit(index, args)``, called just before a job is handed to a free worker, returns the
+        arguments to run it with, or None to skip it (nothing is yielded for a skipped job)."""
         pending = deque(enumerate(items))
         pool = [_Worker(self.ctx, self.fn, self.warm) for _ in range(min(self.n, len(items)))]
         try:
             while pending or any(w.index is not None for w in pool):
                 for w in pool:
-                    if w.index is None and pending:
-                        w.assign(*pending.popleft())
+                    while w.index is None and pending:
+                        index, args = pending.popleft()
+                        args = args if admit is None else admit(index, args)
+                        if args is not None:
+                            w.assign(index, args)
                 busy = [w for w in pool if w.index is not None]
                 wait([w.conn for w in busy] + [w.proc.sentinel for w in busy], timeout=self.poll_s)
                 for i, w in enumerate(pool):

@@ -38,3 +38,12 @@ class LeakingPolicy(RandomPolicy):
     def act(self, window, rng):
         self.kept.append(np.ones(25_000_000))
         return super().act(window, rng)
+
+
+class SlowPolicy(RandomPolicy):
+    """A healthy random policy that takes 50 ms per act() call (for concurrent-run tests)."""
+    name = "slow"
+
+    def act(self, window, rng):
+        time.sleep(0.05)
+        return super().act(window, rng)

@@ -49,6 +49,23 @@ def test_example_plugin_runs_through_run_and_table(installed, tmp_path):
     assert "example_reacher" in listing and "camera_shift" in listing
 
 
+def test_example_task_plugin_runs_its_expert_and_tables(installed, tmp_path):
+    """The example package's `reach_ball` task (entry point `sfbench.tasks`) runs under the paper's
+    conditions, its privileged expert solves it and a random policy does not."""
+    results = str(tmp_path / "runs")
+    common = ["--task", "reach_ball", "--seeds", "42", "--episodes", "2", "--profile", "test", "--results", results,
+              "-c", "level0", "-c", "pos"]
+    for policy in ("expert", "random"):
+        res = sfbench("run", "--policy", policy, *common)
+        assert res.returncode == 0, res.stderr
+    res = sfbench("table", "--results", results, "--format", "csv", "--kind", "all")
+    assert res.returncode == 0, res.stderr
+    rows = {r.split(",")[0]: r.split(",") for r in res.stdout.splitlines() if r.startswith(("expert", "random"))}
+    assert rows["expert (privileged)"][2] == rows["expert (privileged)"][7] == "1.0000"  # level0, pos
+    assert rows["random"][2] == "0.0000"
+    assert "reach_ball" in sfbench("list").stdout
+
+
 def test_module_path_policy_without_registration(tmp_path):
     res = sfbench("run", "--task", "pick_cube", "--policy", "sfbench_example.policy:ReacherAdapter", "--seeds", "42",
                   "--episodes", "1", "--profile", "test", "--results", str(tmp_path))
