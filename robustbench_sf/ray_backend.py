@@ -32,6 +32,11 @@ def run_ray(spec: RunSpec, work: list, workers: int, address: str | None, store:
             done, pending = ray.wait(pending, num_returns=1)
             for out in ray.get(done[0]):
                 store.write(out.pop("key"), out.pop("record"))
+                if "video" in out:  # recorded on a worker, written here beside the driver's store
+                    rel, data = out.pop("video")
+                    dest = Path(spec.results).parent / rel
+                    dest.parent.mkdir(parents=True, exist_ok=True)
+                    dest.write_bytes(data)
                 failures += _account(spec, out, tally, bar)
     finally:
         if started:

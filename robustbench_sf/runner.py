@@ -265,19 +265,39 @@ def run_block(spec: RunSpec, block: list[Job], write: list[bool] | None = None, 
             continue
         rec["versions"] = software_versions()
         rec["batch"] = batch
-        if video and frames:
-            from robustbench_sf.video import write_video
-            outcome = "success" if rec["success"] else "failure"
-            write_video(Path(spec.results).parent / "videos" / spec.task / job.condition /
-                        f"{job.policy.replace(':', '_')}_seed{job.seed}_ep{job.episode}_{outcome}.{spec.video_format}",
-                        frames)
         out = {"policy": job.policy, "condition": job.condition, "success": rec["success"], "failure": rec["failure"]}
+        if video and frames:
+            rel = video_path(spec, job, rec["success"])
+            if store_here:
+                from robustbench_sf.video import write_video
+                write_video(Path(spec.results).parent / rel, frames)
+            else:
+                out["video"] = (str(rel), encoded_video(rel.suffix, frames))
         if store_here:
             store.write(job.key(spec.task), rec)
         else:
             out.update(key=job.key(spec.task), record=rec)
         outs.append(out)
     return outs
+
+
+def video_path(spec: RunSpec, job: Job, success: bool) -> Path:
+    """Where a recorded episode's video goes, relative to the results store's parent directory:
+    ``videos/<task>/<condition>/<policy>_seed<s>_ep<i>_<success|failure>.<mp4|gif>``."""
+    outcome = "success" if success else "failure"
+    return (Path("videos") / spec.task / job.condition /
+            f"{job.policy.replace(':', '_')}_seed{job.seed}_ep{job.episode}_{outcome}.{spec.video_format}")
+
+
+def encoded_video(suffix: str, frames) -> bytes:
+    """The bytes of ``frames`` written as a ``suffix`` (.mp4/.gif) video (for a remote worker to
+    send to the driver)."""
+    import tempfile
+
+    from robustbench_sf.video import write_video
+
+    with tempfile.TemporaryDirectory() as tmp:
+        return write_video(Path(tmp) / f"v{suffix}", frames).read_bytes()
 
 
 def run_job(spec: RunSpec, job: Job, write: bool = True) -> dict:
