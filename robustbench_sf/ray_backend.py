@@ -17,7 +17,9 @@ def run_ray(spec: RunSpec, work: list, workers: int, address: str | None, store:
         raise SfbenchError("--backend ray needs Ray: pip install 'sfbench[ray]'") from None
     started = not ray.is_initialized()
     if started:
-        ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
+        # no --address: a fresh local instance with --workers CPUs, even when a `ray start` cluster
+        # runs on this machine (address=None would attach to it and refuse num_cpus)
+        ray.init(address=address or "local", num_cpus=None if address else workers, include_dashboard=False,
                  log_to_driver=False, configure_logging=False)
     remote = ray.remote(num_cpus=1)(ray_block)
     shipped = {}  # checkpoint path -> (its content hash, the bytes in Ray's object store)
