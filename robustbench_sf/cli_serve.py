@@ -1,8 +1,9 @@
-"""`sfbench serve` (a policy behind the policy server protocol), `export` (demos out), `gallery` (failures)."""
+"""`sfbench serve` (a policy behind the policy server protocol), `export` and `replay` (demos out,
+re-rendered), `gallery` (failures)."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import List, Optional
 
 import typer
 
@@ -62,6 +63,28 @@ def export(
     from robustbench_sf.export import export as run_export
 
     console.print(f"wrote [bold]{run_export(data, out, fmt)}[/bold]")
+
+
+@app.command()
+@user_errors
+def replay(
+    data: Path = typer.Option(..., help="A demo dataset directory (sfbench demos) with simulator states."),
+    out: Optional[Path] = typer.Option(None, help="Write the re-rendered demos as a new dataset here."),
+    condition: str = typer.Option("level0", "--condition", "-c", help="A visual condition to render under."),
+    image_size: Optional[int] = typer.Option(None, help="Camera side in pixels [default: the dataset's]."),
+    episode: List[int] = typer.Option([], "--episode", help="Episode index (repeatable) [default: all]."),
+    video: Optional[Path] = typer.Option(None, help="Also write the first replayed episode as .mp4/.gif."),
+    conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),
+) -> None:
+    """Re-render recorded demos from their simulator states: under another (visual) condition or at
+    another resolution, without rerunning the expert; states and actions are kept."""
+    from robustbench_sf.replay import replay_dataset
+
+    done = replay_dataset(data, out, condition, image_size, episode or None, video,
+                          str(conditions_file) if conditions_file else None)
+    console.print(f"replayed {done['episodes']} episodes ({done['steps']} steps) under {condition}"
+                  + (f"; dataset [bold]{done['out']}[/bold]" if done["out"] else "")
+                  + (f"; video [bold]{done['video']}[/bold]" if done["video"] else ""))
 
 
 @app.command()

@@ -3,7 +3,8 @@
 Layout of a dataset directory:
     meta.json      task name and config, image size, dims, seeds, episode table, versions
     steps.parquet  one row per control step: episode, t, state (7 float32), action (7 float32),
-                   object_poses (flat float32), image (PNG bytes, lossless), target_mask (packbits)
+                   object_poses (flat float32), image (PNG bytes, lossless), target_mask (packbits),
+                   sim_state (MuJoCo physics state, float64; absent in older datasets)
 A window at (episode, t) holds the n_obs_steps observations ending at t, the T_h executed actions
 before t, and the T_p actions from t (see ``DemoDataset.window``). Episode starts are padded with
 the first observation and with "hold" actions (the initial eef position, rotation and gripper at the
@@ -60,6 +61,9 @@ class Episode:
     masks: np.ndarray  #: (T, H, W) bool
     object_poses: np.ndarray  #: (T, n_objects * 7) float32
     seed: int = 0
+    sim_states: np.ndarray | None = None
+    """(T, S) float64 MuJoCo physics state at each observation (``SfEnv.sim_state``), for
+    ``sfbench replay``; None in datasets written before it was recorded."""
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -119,6 +123,8 @@ def _write_dataset(path: Path, tmp: Path, episodes: Iterable[Episode], meta: dic
         cols["object_poses"] += list(ep.object_poses.astype(np.float32))
         cols["image"] += [encode_png(im) for im in ep.images]
         cols["target_mask"] += [np.packbits(m).tobytes() for m in ep.masks]
+        if ep.sim_states is not None:
+            cols.setdefault("sim_state", []).extend(ep.sim_states.astype(np.float64))
         table.append({"index": idx, "seed": int(ep.seed), "length": n, "offset": offset})
         offset += n
     arrays = {
@@ -130,6 +136,8 @@ def _write_dataset(path: Path, tmp: Path, episodes: Iterable[Episode], meta: dic
         "image": pa.array(cols["image"], pa.binary()),
         "target_mask": pa.array(cols["target_mask"], pa.binary()),
     }
+    if len(cols.get("sim_state", [])) == offset:  # every episode has them
+        arrays["sim_state"] = pa.array(cols["sim_state"], pa.list_(pa.float64()))
     pq.write_table(pa.table(arrays), tmp / "steps.parquet", compression="zstd")
     meta = {**meta, "format_version": FORMAT_VERSION, "episodes": table, "n_steps": offset}
     (tmp / "meta.json").write_text(json.dumps(meta, indent=1))
@@ -185,6 +193,8 @@ class DemoDataset:
         self.images = np.stack([decode_png(b) for b in table.column("image").to_pylist()])
         self.masks = np.stack([np.unpackbits(np.frombuffer(b, np.uint8), count=size * size).reshape(size, size)
                                for b in table.column("target_mask").to_pylist()]).astype(bool)
+        self.sim_states = (np.stack(table.column("sim_state").to_numpy(zero_copy_only=False))
+                           if "sim_state" in table.column_names else None)
         self.episodes = self.meta["episodes"]
         self.action_center = (self.actions.min(axis=0) + self.actions.max(axis=0)) / 2
         """(7,) mid-range of the actions: the history padding (= the fitted normaliser's centre)."""
@@ -197,7 +207,7 @@ class DemoDataset:
         e = self.episodes[index]
         s = slice(e["offset"], e["offset"] + e["length"])
         return Episode(self.images[s], self.states[s], self.actions[s], self.masks[s], self.object_poses[s],
-                       e["seed"])
+                       e["seed"], None if self.sim_states is None else self.sim_states[s])
 
     def batch(self, indices) -> dict[str, np.ndarray]:
         """Windows at ``indices`` stacked along a new leading batch axis."""

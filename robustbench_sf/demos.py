@@ -45,10 +45,12 @@ def expert_episode(env, streams: EpisodeStreams, perturbations: Sequence = (), r
                    tail: int = DEMO_TAIL_STEPS) -> ExpertOutcome:
     """One expert rollout of episode ``streams``; records images/masks/states/actions if ``record``."""
     episode = PerturbedEpisode(env, streams, perturbations)
+    env.track_render_state = record
     obs = episode.start(privileged=record)
     expert = env.task.make_expert()
     expert.reset(env)
-    frames: dict[str, list] = {"images": [], "states": [], "actions": [], "masks": [], "object_poses": []}
+    frames: dict[str, list] = {"images": [], "states": [], "actions": [], "masks": [], "object_poses": [],
+                               "sim_states": []}
     success_at = None
     horizon = env.config.horizon
     for t in range(horizon):
@@ -61,6 +63,7 @@ def expert_episode(env, streams: EpisodeStreams, perturbations: Sequence = (), r
             frames["actions"].append(action)
             frames["masks"].append(obs["target_mask"])
             frames["object_poses"].append(obs["object_poses"].ravel())
+            frames["sim_states"].append(env.render_state())  # the state the observation was rendered from
             obs = env.step(action, privileged=True)
         else:
             env.apply(action)  # the expert reads simulator state: no need to render
@@ -69,6 +72,7 @@ def expert_episode(env, streams: EpisodeStreams, perturbations: Sequence = (), r
         if success_at is not None and (not record or t + 1 >= success_at + tail):
             break
     episode.end()
+    env.track_render_state = False
     recorded = Episode(**{k: np.stack(v) for k, v in frames.items()}) if record else None
     return ExpertOutcome(success_at is not None, success_at or horizon, episode.params, recorded)
 

@@ -15,8 +15,8 @@ users' loaders expect::
         rewards, dones             (T,) float32 / uint8: 1 on the last step (every demo succeeds)
     mask/train, mask/valid         demo names, a 90 / 10 split in episode order
 
-There is no ``states`` (flattened MuJoCo state) per step: sfbench demos do not store the simulator
-state, so robomimic's playback scripts cannot re-render them.
+        states                     (T, S) float64, the MuJoCo physics state (mj_getState, mjSTATE_FULLPHYSICS)
+                                   each observation was rendered from; only for demos that recorded it
 """
 from __future__ import annotations
 
@@ -59,6 +59,8 @@ def export_robomimic(data: str | Path, out: str | Path) -> Path:
             obs.create_dataset("object", data=np.asarray(ep.object_poses, dtype=np.float32))
             obs.create_dataset("target_mask", data=ep.masks.astype(np.uint8), compression="gzip")
             d.create_dataset("actions", data=ep.actions)
+            if ep.sim_states is not None:
+                d.create_dataset("states", data=ep.sim_states)
             last = np.zeros(len(ep), np.float32)
             last[-1] = 1.0
             d.create_dataset("rewards", data=last)

@@ -47,6 +47,10 @@ class SfEnv:
             obs.set_enabled(False)
             obs.set_active(False)
         apply_fast_visuals(self.model)
+        self._render_state: np.ndarray | None = None
+        self.track_render_state = False
+        """While True, every physics substep notes the state it starts from (``render_state``)."""
+        self._wrap_step1()
         self.camera = Camera(self.model, self.data, self.config.camera, size, size)
         robot = self.scene.robots[0]
         self.robot = robot
@@ -63,7 +67,7 @@ class SfEnv:
         self.scene.reset()
         self.set_arm_qpos(HOME_QPOS if arm_qpos is None else arm_qpos)
         self.scene_params = self.task.reset_scene(self, rng)
-        mujoco.mj_forward(self.model, self.data)
+        self._forward()
         self.t = 0
         return self.observe()
 
@@ -90,6 +94,45 @@ class SfEnv:
 
     def is_success(self) -> bool:
         return bool(self.task.is_success(self))
+
+    def _forward(self) -> None:
+        """Recompute kinematics from the current state (they now match it: see ``render_state``)."""
+        mujoco.mj_forward(self.model, self.data)
+        self._render_state = None
+
+    def _wrap_step1(self) -> None:
+        """robosuite steps physics as mj_step1 (kinematics of the state it starts from) then
+        mj_step2 (integration), so after a control step the kinematics a render uses belong to the
+        state *before* the last substep's integration. Note that state when tracking."""
+        sim, step1 = self.scene.sim, self.scene.sim.step1
+
+        def tracked_step1():
+            if self.track_render_state:
+                self._render_state = self.sim_state()
+            step1()
+
+        sim.step1 = tracked_step1
+
+    def render_state(self) -> np.ndarray:
+        """(S,) the physics state whose kinematics the next ``observe`` renders: after a control
+        step (with ``track_render_state`` on) the state the last substep started from, otherwise
+        the current state. ``set_sim_state`` of it re-renders the same image bit for bit."""
+        return self.sim_state() if self._render_state is None else self._render_state.copy()
+
+    SIM_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    """What ``sim_state`` holds: simulation time, qpos, qvel, actuator and plugin state."""
+
+    def sim_state(self) -> np.ndarray:
+        """(S,) float64 MuJoCo physics state (``mj_getState``, mjSTATE_FULLPHYSICS): enough to
+        re-render the scene exactly as it was (``set_sim_state``)."""
+        out = np.empty(mujoco.mj_stateSize(self.model, self.SIM_STATE))
+        mujoco.mj_getState(self.model, self.data, out, self.SIM_STATE)
+        return out
+
+    def set_sim_state(self, state: np.ndarray) -> None:
+        """Restore a ``sim_state`` and recompute kinematics (no physics step)."""
+        mujoco.mj_setState(self.model, self.data, np.asarray(state, dtype=np.float64), self.SIM_STATE)
+        self._forward()
 
     def is_unstable(self) -> bool:
         """MuJoCo flagged a bad acceleration, or the state is no longer finite."""
@@ -123,7 +166,7 @@ class SfEnv:
         """Teleport the arm joints (rad), zero their velocities and re-aim the controller there."""
         self.data.qpos[self._arm_qpos] = qpos
         self.data.qvel[self._arm_qpos] = 0.0
-        mujoco.mj_forward(self.model, self.data)
+        self._forward()
         controller = self.robot.composite_controller
         for part in controller.part_controllers.values():
             part.update(force=True)
@@ -166,7 +209,7 @@ class SfEnv:
             quat = self.data.qpos[adr + 3: adr + 7].copy()
         self.data.qpos[adr: adr + 7] = np.concatenate([pos, quat])
         self.data.qvel[vadr: vadr + 6] = 0.0
-        mujoco.mj_forward(self.model, self.data)
+        self._forward()
 
     def rest_height(self, name: str) -> float:
         """World z (m) of object ``name``'s root body when it rests on the table top."""
