@@ -18,6 +18,13 @@ def success_ci(frame: pd.DataFrame, policy: str, condition: str) -> tuple[float,
     return float(g.mean()), lo, hi
 
 
+def _n_label(frame: pd.DataFrame) -> str:
+    """'n=60' (episodes per condition), or 'n=20-60' when the cells differ."""
+    counts = frame.groupby("condition").size()
+    lo, hi = int(counts.min()), int(counts.max())
+    return f"n={lo}" if lo == hi else f"n={lo}-{hi}"
+
+
 def plot_success(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
     import matplotlib
     matplotlib.use("Agg")
@@ -35,6 +42,7 @@ def plot_success(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
     fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(conditions) * max(1, len(policies)) / 3), 4))
     width = 0.8 / max(1, len(policies))
     x = np.arange(len(conditions))
+    from robustbench_sf.tables import row_label
     for i, pol in enumerate(policies):
         rates, los, his = [], [], []
         for c in conditions:
@@ -43,7 +51,8 @@ def plot_success(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
             los.append(rate - lo)
             his.append(hi - rate)
         ax.bar(x + i * width - 0.4 + width / 2, np.array(rates) * 100, width,
-               yerr=np.clip(np.array([los, his]), 0, None) * 100, capsize=2, label=pol)
+               yerr=np.clip(np.array([los, his]), 0, None) * 100, capsize=2,
+               label=f"{row_label(pol)} ({_n_label(frame[frame['policy'] == pol])})")
     ax.set_xticks(x)
     ax.set_xticklabels(conditions, rotation=20)
     ax.set_ylabel("success (%)")
@@ -74,7 +83,7 @@ def plot_recovery(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
         raise SfbenchError(f"no displace_*cm records for task '{task}'")
     dist["level0"] = 0.0
     fig, ax = plt.subplots(figsize=(6, 4))
-    from robustbench_sf.tables import is_ablation
+    from robustbench_sf.tables import is_ablation, row_label
     for pol in [p for p in sorted(frame["policy"].unique()) if not is_ablation(p)]:
         pts = []
         for c, d in sorted(dist.items(), key=lambda kv: kv[1]):
@@ -83,13 +92,14 @@ def plot_recovery(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
                 pts.append((d, 100 * rate, 100 * lo, 100 * hi))
         if pts:
             d, r, lo, hi = map(np.array, zip(*pts))
-            ax.plot(d, r, marker="o", label=pol)
+            sub = frame[(frame["policy"] == pol) & frame["condition"].isin(list(dist))]
+            ax.plot(d, r, marker="o", label=f"{row_label(pol)} ({_n_label(sub)})")
             ax.fill_between(d, lo, hi, alpha=0.12)
-    ax.set_xlabel("object displacement at step 40 (cm)")
+    ax.set_xlabel("object displacement before the first contact (cm; the task's displace_step)")
     ax.set_ylabel("success (%)")
     ax.set_ylim(0, 105)
     ax.set_title(f"{task}: recovery after mid-rollout displacement")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))  # outside: never over a line
     fig.tight_layout()
     fig.savefig(png, dpi=100)
     plt.close(fig)

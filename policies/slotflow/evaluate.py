@@ -7,8 +7,9 @@ Frames come from scripted-expert episodes under the condition (episode keys with
     coarse IoU        the same for the coarse stage
     centroid error    |predicted centroid - centroid of the true mask|, pixels of the camera image
     crop recall       fraction of the true mask inside the crop box
-An overlay picture shows, per condition, a few frames with the predicted mask (tinted), the crop
-box (yellow) and the predicted (red cross) and true (green dot) centroids.
+An overlay picture shows, per condition, a few frames with the predicted mask (magenta tint, white
+outline), the crop box (yellow) and the predicted (white cross) and true (green dot) centroids,
+each edged in black so it shows on any object colour.
 """
 from __future__ import annotations
 
@@ -64,22 +65,34 @@ def frame_metrics(out, masks: torch.Tensor) -> dict[str, np.ndarray]:
     return {"iou": iou(pred), "coarse_iou": iou(coarse), "centroid_px": err, "crop_recall": recall}
 
 
+MASK_RGB = np.array([255, 0, 255])
+"""Magenta: no task object, table or evaluation texture uses it, so the mask shows on any object."""
+
+
 def overlay(image: np.ndarray, out, i: int, true_mask: np.ndarray) -> Image.Image:
+    """One tile: the predicted mask tinted magenta with its outline in white, the crop box
+    (yellow), the true centroid (green dot) and the predicted one (white cross); every mark has a
+    black border so it shows on red, blue and yellow objects alike."""
     h, w = image.shape[:2]
     tint = image.astype(np.float32)
     pred = out.mask_prob[i].numpy() > 0.5
-    tint[pred] = 0.45 * tint[pred] + 0.55 * np.array([40, 120, 255])
+    tint[pred] = 0.5 * tint[pred] + 0.5 * MASK_RGB
+    inner = pred.copy()
+    inner[1:-1, 1:-1] = pred[1:-1, 1:-1] & pred[:-2, 1:-1] & pred[2:, 1:-1] & pred[1:-1, :-2] & pred[1:-1, 2:]
+    tint[pred & ~inner] = 255.0  # the mask's outline
     tile = Image.fromarray(tint.astype(np.uint8)).resize((TILE, TILE), Image.NEAREST)
     d, s = ImageDraw.Draw(tile), TILE / w
     x0, y0, bw, bh = (float(v) for v in out.box[i])
+    d.rectangle([x0 * s - 1, y0 * s - 1, (x0 + bw) * s + 1, (y0 + bh) * s + 1], outline=(0, 0, 0), width=4)
     d.rectangle([x0 * s, y0 * s, (x0 + bw) * s, (y0 + bh) * s], outline=(255, 230, 0), width=2)
     ty, tx = np.nonzero(true_mask)
     if len(tx):
         gx, gy = (tx.mean() + 0.5) * s, (ty.mean() + 0.5) * s
-        d.ellipse([gx - 4, gy - 4, gx + 4, gy + 4], fill=(0, 230, 0))
+        d.ellipse([gx - 5, gy - 5, gx + 5, gy + 5], fill=(0, 230, 0), outline=(0, 0, 0), width=2)
     px, py = float(out.centroid[i, 0]) * w * s, float(out.centroid[i, 1]) * h * s
-    d.line([px - 6, py, px + 6, py], fill=(255, 0, 0), width=2)
-    d.line([px, py - 6, px, py + 6], fill=(255, 0, 0), width=2)
+    for colour, width in (((0, 0, 0), 5), ((255, 255, 255), 2)):
+        d.line([px - 7, py, px + 7, py], fill=colour, width=width)
+        d.line([px, py - 7, px, py + 7], fill=colour, width=width)
     return tile
 
 
