@@ -1,5 +1,7 @@
-# Quick start:  make demo   (set up, then reproduce close_box end to end at the `test` profile:
-#                            demos -> train the five baselines -> all eight conditions -> tables)
+# Quick start:  make demo   (set up, then a ~15-minute question on 2 cores: does FM-DiT look, and what
+#                            does a visual shift cost it? close_box, quick profile: 50 expert demos ->
+#                            FM-DiT and its blind control trained side by side -> level0 / level2 /
+#                            pos, 30 paired episodes each -> tables with Wilson intervals)
 #               make test   (set up, then run the test suite)
 PY ?= python3
 VENV ?= .venv
@@ -19,7 +21,8 @@ $(BIN)/sfbench: pyproject.toml
 setup: $(BIN)/sfbench
 
 demo: setup
-	$(BIN)/sfbench reproduce --task close_box --profile test --train-jobs 2
+	$(BIN)/sfbench reproduce --task close_box --profile quick --policy fm_dit --policy fm_dit_blind \
+	    -c level0 -c level2 -c pos --episodes 10 --train-jobs 2 --workers 2
 
 test: setup
 	$(BIN)/ruff check .

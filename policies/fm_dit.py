@@ -57,3 +57,13 @@ class FlowDiTPolicy(TorchPolicy):
 
     def build_model(self):
         return FlowDiTModel(self.config)
+
+
+@POLICIES.register("fm_dit_blind")
+class FlowDiTBlindPolicy(FlowDiTPolicy):
+    """Vision-necessity control for FM-DiT: trained and evaluated on constant grey images, nothing
+    else changed (the `make demo` control: FM-DiT trains in minutes on one core)."""
+
+    name = "fm_dit_blind"
+    pinned_config = {"blind": True}
+    control = True
