@@ -55,11 +55,12 @@ def serve(
 @user_errors
 def export(
     data: Path = typer.Option(..., help="A demo dataset directory (sfbench demos)."),
-    out: Path = typer.Option(..., help="The file to write (a new one)."),
-    fmt: str = typer.Option("robomimic", "--format", help="robomimic (hdf5)."),
+    out: Path = typer.Option(..., help="The file (robomimic) or directory (lerobot) to write, a new one."),
+    fmt: str = typer.Option("robomimic", "--format", help="robomimic (hdf5) or lerobot (v3.0 directory)."),
 ) -> None:
-    """Write a demo dataset in another tool's format (robomimic hdf5: data/demo_i/{obs, actions,
-    rewards, dones}, env metadata, a train/valid mask)."""
+    """Write a demo dataset in another tool's format: robomimic hdf5 (data/demo_i/{obs, actions,
+    states, rewards, dones}, env metadata, a train/valid mask) or a LeRobot v3.0 dataset (parquet
+    frames, one mp4 per episode, meta/info.json, tasks, episodes, stats)."""
     from robustbench_sf.export import export as run_export
 
     console.print(f"wrote [bold]{run_export(data, out, fmt)}[/bold]")

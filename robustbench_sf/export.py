@@ -28,7 +28,7 @@ import numpy as np
 from robustbench_sf.data import DemoDataset
 from robustbench_sf.errors import SfbenchError
 
-FORMATS = ("robomimic",)
+FORMATS = ("robomimic", "lerobot")
 
 
 def export_robomimic(data: str | Path, out: str | Path) -> Path:
@@ -80,4 +80,7 @@ def export_robomimic(data: str | Path, out: str | Path) -> Path:
 def export(data: str | Path, out: str | Path, fmt: str) -> Path:
     if fmt not in FORMATS:
         raise SfbenchError(f"unknown --format '{fmt}'; valid: {', '.join(FORMATS)}")
+    if fmt == "lerobot":
+        from robustbench_sf.export_lerobot import export_lerobot
+        return export_lerobot(data, out)
     return export_robomimic(data, out)

@@ -31,3 +31,41 @@ def test_robomimic_export_round_trips_every_episode(demo_dir, tmp_path):  # noqa
     assert again.exit_code == 2 and "exists" in again.output  # never overwrites
     bad = CliRunner().invoke(app, ["export", "--data", str(demo_dir), "--out", str(tmp_path / "x"), "--format", "zip"])
     assert bad.exit_code == 2 and "unknown --format" in bad.output
+
+
+def test_lerobot_export_has_the_v3_layout_and_reads_back(tmp_path):
+    """The LeRobot v3.0 layout, read back with pandas and imageio: frames, states and actions equal,
+    the H.264 video within a few grey levels of the PNG frames, the index columns consistent.
+    (LeRobot's own LeRobotDataset loads it too: docs/reference.md says how that was checked.)"""
+    import json
+
+    import imageio.v2 as imageio
+    import pandas as pd
+
+    from robustbench_sf.demos import generate_demos
+    demos = generate_demos("pick_cube", 2, tmp_path / "demos", image_size=32, progress=False)["path"]
+    out = tmp_path / "lerobot"
+    res = CliRunner().invoke(app, ["export", "--data", demos, "--out", str(out), "--format", "lerobot"])
+    assert res.exit_code == 0, res.output
+    ds = DemoDataset(demos)
+    info = json.loads((out / "meta" / "info.json").read_text())
+    assert info["codebase_version"] == "v3.0" and info["total_frames"] == len(ds) and info["fps"] == 20
+    assert info["features"]["observation.images.front"]["dtype"] == "video"
+    frames = pd.read_parquet(out / "data" / "chunk-000" / "file-000.parquet")
+    np.testing.assert_array_equal(np.stack(frames["action"]), ds.actions)
+    np.testing.assert_array_equal(np.stack(frames["observation.state"]), ds.states)
+    assert (frames["index"] == np.arange(len(ds))).all()
+    episodes = pd.read_parquet(out / "meta" / "episodes" / "chunk-000" / "file-000.parquet")
+    tasks = pd.read_parquet(out / "meta" / "tasks.parquet")
+    assert list(tasks.index) == ["grasp a 4 cm cube and lift it"] and list(episodes["tasks"][0]) == list(tasks.index)
+    for i, ep in episodes.iterrows():
+        rows = frames[frames["episode_index"] == i]
+        assert (ep["dataset_from_index"], ep["dataset_to_index"]) == (rows["index"].min(), rows["index"].max() + 1)
+        mp4 = out / "videos" / "observation.images.front" / "chunk-000" / f"file-{i:03d}.mp4"
+        video = np.stack(imageio.mimread(mp4))
+        assert video.shape == ds.episode(i).images.shape
+        assert np.abs(video.astype(float) - ds.episode(i).images).mean() < 6  # lossy, but the same pictures
+    stats = json.loads((out / "meta" / "stats.json").read_text())
+    np.testing.assert_allclose(stats["action"]["max"], ds.actions.max(0), rtol=1e-6)
+    res = CliRunner().invoke(app, ["export", "--data", demos, "--out", str(out), "--format", "lerobot"])
+    assert res.exit_code == 2 and "exists" in res.output
