@@ -7,14 +7,15 @@
     meta/episodes/chunk-000/file-000.parquet
                                          per episode: length, tasks, where its frames and video are
     data/chunk-000/file-000.parquet      one row per step: observation.state (7,), action (7,),
-                                         observation.environment_state (object poses), timestamp,
-                                         frame_index, episode_index, index, task_index
+                                         timestamp, frame_index, episode_index, index, task_index
     videos/observation.images.front/chunk-000/file-NNN.mp4
                                          one H.264 video per episode (N = episode index), 20 fps
 
-Units as in sfbench: state = eef position (m), rotation vector (rad), gripper opening (m); action =
-absolute eef target position (m), rotation vector (rad), gripper (-1 open .. 1 closed). Images go
-through H.264 (yuv420p), so they read back close to, not equal to, the PNG frames of the demos.
+Object poses (privileged: no sfbench policy sees them) are left out, so a LeRobot policy trained on
+the export sees what sfbench's policies see: the camera and the proprioceptive state. Units as in
+sfbench: state = eef position (m), rotation vector (rad), gripper opening (m); action = absolute
+eef target position (m), rotation vector (rad), gripper (-1 open .. 1 closed). Images go through
+H.264 (yuv420p), so they read back close to, not equal to, the PNG frames of the demos.
 """
 from __future__ import annotations
 
@@ -47,8 +48,6 @@ def _features(ds: DemoDataset, fps: int) -> dict:
                              "video.channels": 3, "has_audio": False}},
         "observation.state": {"dtype": "float32", "shape": [7],
                               "names": ["x", "y", "z", "rx", "ry", "rz", "gripper_opening"]},
-        "observation.environment_state": {"dtype": "float32", "shape": [int(ds.object_poses.shape[1])],
-                                          "names": None},
         "action": {"dtype": "float32", "shape": [7], "names": ["x", "y", "z", "rx", "ry", "rz", "gripper"]},
         "timestamp": {"dtype": "float32", **scalar},
         "frame_index": {"dtype": "int64", **scalar},
@@ -119,7 +118,6 @@ def _write(ds: DemoDataset, root: Path, fps: int, write_video) -> None:
                                              file_index=i % CHUNK_SIZE), ep.images, fps=fps)
         for t in range(n):
             rows.append({"observation.state": ep.states[t].astype(np.float32),
-                         "observation.environment_state": np.asarray(ep.object_poses[t], np.float32),
                          "action": ep.actions[t].astype(np.float32), "timestamp": np.float32(t / fps),
                          "frame_index": t, "episode_index": i, "index": start + t, "task_index": 0})
         episodes.append({"episode_index": i, "tasks": [task], "length": n,
@@ -148,7 +146,7 @@ def _write(ds: DemoDataset, root: Path, fps: int, write_video) -> None:
     pd.DataFrame(episodes).to_parquet(meta / "episodes" / "chunk-000" / "file-000.parquet", index=False)
     pd.DataFrame({"task_index": [0]}, index=pd.Index([task], name="task")).to_parquet(meta / "tasks.parquet")
     stats = {"observation.state": _stats(ds.states), "action": _stats(ds.actions),
-             "observation.environment_state": _stats(ds.object_poses), IMAGE_KEY: _image_stats(ds.images)}
+             IMAGE_KEY: _image_stats(ds.images)}
     stats.update({k: _stats(np.asarray(columns[k], np.float64)[:, None])
                   for k in ("timestamp", "frame_index", "episode_index", "index", "task_index")})
     (meta / "stats.json").write_text(json.dumps(stats, indent=1))
