@@ -44,16 +44,37 @@ def train_all(policies: Sequence[str], task: str, profile: str, jobs: int = 2, p
             log(f"trained {name}: {default_checkpoint(task, name, profile)} ({timings[name]:.0f} s)")
         return timings
     import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import ProcessPoolExecutor
+
+    from concurrent.futures import FIRST_COMPLETED, wait
 
     log(f"training {len(policies)} policies on {task}, {jobs} jobs at a time (one thread each)")
+    t0 = time.perf_counter()
     with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
-        futures = [pool.submit(_train_one, name, task, profile) for name in policies]
-        for fut in as_completed(futures):
-            name, seconds = fut.result()
-            timings[name] = seconds
-            log(f"trained {name}: {default_checkpoint(task, name, profile)} ({seconds:.0f} s)")
+        pending = {pool.submit(_train_one, name, task, profile): name for name in policies}
+        while pending:
+            done, _ = wait(pending, timeout=30 if progress else None, return_when=FIRST_COMPLETED)
+            for fut in done:
+                name, seconds = fut.result()
+                del pending[fut]
+                timings[name] = seconds
+                log(f"trained {name}: {default_checkpoint(task, name, profile)} ({seconds:.0f} s)")
+            if not done and pending:  # a line every 30 s from the jobs' epoch logs
+                log(f"training ({time.perf_counter() - t0:.0f} s): " + ", ".join(
+                    f"{name} {_epochs_done(task, name, profile)}/{prof.epochs} epochs" for name in pending.values()))
     return timings
+
+
+def _epochs_done(task: str, name: str, profile: str) -> int:
+    """Finished epochs of a training job, from its checkpoint's epoch log (0 before the first)."""
+    import json
+
+    log_path = default_checkpoint(task, name, profile).with_name(f"{name}_{profile}.log.jsonl")
+    try:
+        lines = log_path.read_text().splitlines()
+        return max((json.loads(line)["epoch"] + 1 for line in lines if line.strip()), default=0)
+    except (OSError, ValueError, KeyError):
+        return 0
 
 
 def reproduce(task: str, profile: str = "quick", policies: Sequence[str] | None = None,
