@@ -111,32 +111,38 @@ def write_report(frame: pd.DataFrame, task: str, out: str | Path, command: str, 
 
 def summary_table(frame: pd.DataFrame, sighted: str = "a2a", blind: str = "a2a_blind") -> str:
     """One row per task: level-0 success of ``sighted`` and ``blind`` (Wilson 95 %, n), McNemar's
-    exact p on their paired episodes, and whether the instrument works on that task."""
+    exact p on their paired episodes, the best sighted policy at level 0 (any non-control,
+    non-privileged row), and whether the instrument works on that task (judged on the best)."""
     from robustbench_sf.stats import wilson
+    from robustbench_sf.tables import row_label
 
-    lines = [f"| task | {sighted} level0 | {blind} (control) level0 | paired McNemar p | image needed? |",
-             "|---|---|---|---|---|"]
+    def text(g) -> str:
+        lo, hi = wilson(int(g.sum()), len(g))
+        return f"{100 * g.mean():.0f} [{100 * lo:.0f}-{100 * hi:.0f}] n={len(g)}"
+
+    lines = [f"| task | {sighted} level0 | {blind} (control) level0 | paired McNemar p | best sighted level0 "
+             "| image needed? |", "|---|---|---|---|---|---|"]
     for task in sorted(frame["task"].unique()):
         lvl0 = frame[(frame["task"] == task) & (frame["condition"] == "level0")]
         cells, rates = [], {}
         for pol in (sighted, blind):
             g = lvl0[lvl0["policy"] == pol]["success"]
-            if not len(g):
-                cells.append("-")
-                continue
-            lo, hi = wilson(int(g.sum()), len(g))
-            rates[pol] = g.mean()
-            cells.append(f"{100 * g.mean():.0f} [{100 * lo:.0f}-{100 * hi:.0f}] n={len(g)}")
+            cells.append(text(g) if len(g) else "-")
+            if len(g):
+                rates[pol] = g.mean()
         cmp = [r for r in paired_comparison(frame, task, sighted, blind) if r["condition"] == "level0"] \
             if len(rates) == 2 else []
         p = f"{cmp[0]['p']:.2g} ({cmp[0]['only_a']}/{cmp[0]['only_b']} discordant)" if cmp else "-"
-        if len(rates) < 2:
+        means = {pol: g.mean() for pol, g in lvl0.groupby("policy")["success"] if row_label(pol) == pol}
+        best = max(means, key=means.get) if means else None
+        best_cell = f"`{best}` {text(lvl0[lvl0['policy'] == best]['success'])}" if best else "-"
+        if blind not in rates or best is None:
             verdict = "not measured"
         elif rates[blind] > BLIND_MAX:
             verdict = "no: solvable blind"
-        elif rates[sighted] >= SIGHTED_MIN:
+        elif means[best] >= SIGHTED_MIN:
             verdict = "yes"
         else:
-            verdict = f"yes, but the sighted policy is below {100 * SIGHTED_MIN:.0f} %"
-        lines.append(f"| {task} | {cells[0]} | {cells[1]} | {p} | {verdict} |")
+            verdict = f"yes, but no sighted policy reaches {100 * SIGHTED_MIN:.0f} %"
+        lines.append(f"| {task} | {cells[0]} | {cells[1]} | {p} | {best_cell} | {verdict} |")
     return "\n".join(lines)

@@ -234,3 +234,15 @@ def test_report_page_names_the_blind_verdict_saturation_and_paired_tests(tmp_pat
     assert "Level 1" not in text.split("Saturated")[1].split("\n")[0]  # slotflow 90 %: not saturated
     assert "`slotflow` vs `a2a`" in text and "`a2a` vs `a2a_blind`" in text
     assert (tmp_path / "close_box_success.png").stat().st_size > 1000
+
+
+def test_summary_table_judges_the_instrument_on_the_best_sighted_policy(tmp_path):
+    from robustbench_sf.report import summary_table
+    from robustbench_sf.store import EpisodeKey
+    store = ResultsStore(tmp_path / "runs")
+    for pol, rate in (("a2a", 0.6), ("a2a_blind", 0.1), ("slotflow", 1.0), ("expert", 1.0)):
+        for i in range(10):
+            store.write(EpisodeKey("push_cube", "level0", "d", pol, "h", 42, i), {"success": i < 10 * rate})
+    row = summary_table(store.read()).splitlines()[-1]
+    assert "| 60 [31-83] n=10 | 10 [2-40] n=10 |" in row
+    assert "`slotflow` 100 [72-100] n=10 | yes |" in row  # not the privileged expert, not a2a
