@@ -1,7 +1,7 @@
-# Quick start:  make demo   (set up, then a ~15-minute question on 2 cores: does FM-DiT look, and what
+# Quick start:  make demo   (set up, then a ~20-minute question on 2 cores: does FM-DiT look, and what
 #                            does a visual shift cost it? close_box, quick profile: 50 expert demos ->
-#                            FM-DiT and its blind control trained side by side -> level0 / level2 /
-#                            pos, 30 paired episodes each -> tables with Wilson intervals)
+#                            FM-DiT and its blind control trained side by side -> level0 / level2,
+#                            21 paired episodes each -> tables with Wilson intervals)
 #               make test   (set up, then run the test suite)
 PY ?= python3
 VENV ?= .venv
@@ -22,7 +22,7 @@ setup: $(BIN)/sfbench
 
 demo: setup
 	$(BIN)/sfbench reproduce --task close_box --profile quick --policy fm_dit --policy fm_dit_blind \
-	    -c level0 -c level2 -c pos --episodes 10 --train-jobs 2 --workers 2
+	    -c level0 -c level2 --episodes 7 --train-jobs 2 --workers 2
 
 test: setup
 	$(BIN)/ruff check .
