@@ -136,7 +136,7 @@ def _write_dataset(path: Path, tmp: Path, episodes: Iterable[Episode], meta: dic
         "image": pa.array(cols["image"], pa.binary()),
         "target_mask": pa.array(cols["target_mask"], pa.binary()),
     }
-    if len(cols.get("sim_state", [])) == offset:  # every episode has them
+    if offset and len(cols.get("sim_state", [])) == offset:  # every episode has them
         arrays["sim_state"] = pa.array(cols["sim_state"], pa.list_(pa.float64()))
     pq.write_table(pa.table(arrays), tmp / "steps.parquet", compression="zstd")
     meta = {**meta, "format_version": FORMAT_VERSION, "episodes": table, "n_steps": offset}
