@@ -113,3 +113,45 @@ class Claims:
         for path in list(self.held):
             path.unlink(missing_ok=True)
         self.held.clear()
+
+
+class ClaimGate:
+    """Admits a block of a run's ``work`` (a list of (jobs, write flags)) just before it runs:
+    claims the episodes it will write so a concurrent run on the same store skips them, and drops
+    the ones another run finished since this run planned (``to_run(status)`` says which statuses
+    of ``ResultsStore.status`` still need running). ``work`` is updated in place with the episodes
+    actually to write; ``finished(i)`` releases block i's claims."""
+
+    def __init__(self, store, task: str, work: list, to_run, stale_s: float | None):
+        self.store, self.task, self.work, self.to_run = store, task, work, to_run
+        self.claims = Claims(store, stale_s)
+        self.claimed_elsewhere = self.done_elsewhere = 0
+
+    def _keys(self, block, write) -> list:
+        return [job.key(self.task) for job, keep in zip(block, write) if keep]
+
+    def admit(self, index: int):
+        """(block, write) to run now, or (None, None) if there is nothing left of it to run here."""
+        block, write = self.work[index]
+        if not self.claims.acquire_all(self._keys(block, write)):
+            self.claimed_elsewhere += sum(write)
+            return None, None
+        fresh = [keep and self.to_run(self.store.status(job.key(self.task))) for job, keep in zip(block, write)]
+        for job, keep, now in zip(block, write, fresh):
+            if keep and not now:
+                self.done_elsewhere += 1
+                self.claims.release(job.key(self.task))
+        if not any(fresh):
+            return None, None
+        self.work[index] = (block, fresh)
+        return block, fresh
+
+    def admit_args(self, index: int, args: tuple):
+        """``SupervisedPool`` form of ``admit``: the worker's (spec, block, write), or None to skip."""
+        block, write = self.admit(index)
+        return None if block is None else (args[0], block, write)
+
+    def finished(self, index: int) -> None:
+        block, write = self.work[index]
+        for key in self._keys(block, write):
+            self.claims.release(key)

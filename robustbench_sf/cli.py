@@ -257,7 +257,7 @@ def run(
     if checkpoint and len(policies) != 1:
         raise SfbenchError("--checkpoint needs exactly one --policy")
     if train_missing:
-        from robustbench_sf.runner import checkpoint_path
+        from robustbench_sf.training import checkpoint_path
         from robustbench_sf.training import train_policy
         for name in policies:
             try:

@@ -27,7 +27,7 @@ def probe(
     from robustbench_sf.checkpoint import load_policy
     from robustbench_sf.probe import held_out_windows, to_markdown
     from robustbench_sf.probe import probe as run_probe
-    from robustbench_sf.runner import checkpoint_path
+    from robustbench_sf.training import checkpoint_path
 
     if frames <= 0 or episodes <= 0:
         raise SfbenchError(f"--frames and --episodes must be positive, got {frames} and {episodes}")

@@ -15,11 +15,10 @@ import json
 import re
 import tomllib
 from dataclasses import dataclass, field
-from importlib.metadata import entry_points
 from pathlib import Path
 
 from robustbench_sf.errors import SfbenchError
-from robustbench_sf.registry import PERTURBATIONS
+from robustbench_sf.registry import PERTURBATIONS, entry_point_tables
 
 
 @dataclass(frozen=True)
@@ -65,13 +64,7 @@ def _parameters(perturbation) -> dict:
 
 
 def builtin_conditions() -> dict[str, Condition]:
-    table: dict[str, Condition] = {}
-    for ep in entry_points(group="sfbench.conditions"):
-        try:
-            table.update(ep.load())
-        except Exception as exc:
-            raise SfbenchError(f"condition table '{ep.name}' ({ep.value}) failed to load: {exc}") from exc
-    return table
+    return entry_point_tables("sfbench.conditions", "condition table")
 
 
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")

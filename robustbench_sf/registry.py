@@ -111,6 +111,18 @@ class Registry:
         return out
 
 
+def entry_point_tables(group: str, what: str) -> dict:
+    """The merged dicts (name -> object) that entry points in ``group`` point to (conditions,
+    table layouts); a table that fails to load is a one-line error naming it (``what``)."""
+    out: dict = {}
+    for ep in entry_points(group=group):
+        try:
+            out.update(ep.load())
+        except Exception as exc:
+            raise SfbenchError(f"{what} '{ep.name}' ({ep.value}) failed to load: {exc}") from exc
+    return out
+
+
 def _qualname(obj: Any) -> str:
     return f"{getattr(obj, '__module__', '?')}.{getattr(obj, '__qualname__', repr(obj))}"
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from robustbench_sf.claims import ClaimGate
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.progress import CountBar
 from robustbench_sf.store import EpisodeKey, ResultsStore
@@ -81,6 +82,7 @@ def plan(spec: RunSpec) -> list[Job]:
     from robustbench_sf.checkpoint import file_hash
     from robustbench_sf.conditions import definition_id, get_condition
     from robustbench_sf.registry import POLICIES, TASKS
+    from robustbench_sf.training import checkpoint_path
 
     TASKS.get(spec.task)
     if spec.episodes <= 0:
@@ -153,41 +155,6 @@ def record_name_of(name: str, cls) -> str:
         raise SfbenchError(f"policy class '{name}' calls itself '{own}', the name of a registered policy; "
                            f"give it its own name")
     return own
-
-
-def checkpoint_path(name: str, task: str, profile: str, checkpoint: str | Path | None = None,
-                    allow_partial: bool = False) -> Path | None:
-    """The checkpoint a policy is evaluated from (None for policies that need none)."""
-    from robustbench_sf.registry import POLICIES
-    from robustbench_sf.training import default_checkpoint
-
-    cls = POLICIES.get(name, allow_import=True)  # spec policies are names the user typed
-    if not getattr(cls, "trainable", False):  # foreign adapters load their own checkpoint format, if any
-        if checkpoint and not Path(checkpoint).exists():
-            raise SfbenchError(f"no checkpoint for '{name}' at {checkpoint}")
-        if checkpoint and not hasattr(cls, "from_checkpoint"):
-            raise SfbenchError(f"policy '{name}' takes no checkpoint (it has no from_checkpoint)")
-        return Path(checkpoint) if checkpoint else None
-    path = Path(checkpoint) if checkpoint else default_checkpoint(task, name, profile)
-    if not path.exists():
-        raise SfbenchError(f"no checkpoint for '{name}' on {task} ({path}); train it with: "
-                           f"sfbench train --task {task} --policy {name} --profile {profile}")
-    check_trained_for(path, name, task, profile, allow_partial)
-    return path
-
-
-def check_trained_for(path: Path, name: str, task: str, profile: str, allow_partial: bool = False) -> None:
-    """One-line refusal for a checkpoint trained on another task, or left half-trained by a killed
-    ``sfbench train`` (unless ``allow_partial``)."""
-    from robustbench_sf.checkpoint import check_header
-
-    train = check_header(path, name)[4].get("train", {})
-    if train.get("task") not in (None, task):
-        raise SfbenchError(f"{path} was trained on {train['task']}, not {task}")
-    done, planned = train.get("epochs"), train.get("epochs_planned")
-    if not allow_partial and done is not None and planned is not None and done < planned:
-        raise SfbenchError(f"{path} is half-trained ({done}/{planned} epochs); finish it with: sfbench train "
-                           f"--task {task} --policy {name} --profile {profile} (or pass --allow-partial)")
 
 
 _CACHE: dict = {}
@@ -267,37 +234,19 @@ def run_block(spec: RunSpec, block: list[Job], write: list[bool] | None = None, 
         rec["batch"] = batch
         out = {"policy": job.policy, "condition": job.condition, "success": rec["success"], "failure": rec["failure"]}
         if video and frames:
-            rel = video_path(spec, job, rec["success"])
+            from robustbench_sf.video import episode_video_path, video_bytes, write_video
+            rel = episode_video_path(spec.task, job.condition, job.policy, job.seed, job.episode, rec["success"],
+                                     spec.video_format)
             if store_here:
-                from robustbench_sf.video import write_video
                 write_video(Path(spec.results).parent / rel, frames)
             else:
-                out["video"] = (str(rel), encoded_video(rel.suffix, frames))
+                out["video"] = (str(rel), video_bytes(rel.suffix, frames))
         if store_here:
             store.write(job.key(spec.task), rec)
         else:
             out.update(key=job.key(spec.task), record=rec)
         outs.append(out)
     return outs
-
-
-def video_path(spec: RunSpec, job: Job, success: bool) -> Path:
-    """Where a recorded episode's video goes, relative to the results store's parent directory:
-    ``videos/<task>/<condition>/<policy>_seed<s>_ep<i>_<success|failure>.<mp4|gif>``."""
-    outcome = "success" if success else "failure"
-    return (Path("videos") / spec.task / job.condition /
-            f"{job.policy.replace(':', '_')}_seed{job.seed}_ep{job.episode}_{outcome}.{spec.video_format}")
-
-
-def encoded_video(suffix: str, frames) -> bytes:
-    """The bytes of ``frames`` written as a ``suffix`` (.mp4/.gif) video (for a remote worker to
-    send to the driver)."""
-    import tempfile
-
-    from robustbench_sf.video import write_video
-
-    with tempfile.TemporaryDirectory() as tmp:
-        return write_video(Path(tmp) / f"v{suffix}", frames).read_bytes()
 
 
 def run_job(spec: RunSpec, job: Job, write: bool = True) -> dict:
@@ -372,7 +321,8 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
             recorded_faults += 1
     work = blocks(spec, jobs, todo)
     timeout = default_episode_timeout(spec.task) if spec.episode_timeout is None else spec.episode_timeout
-    gate = _ClaimGate(spec, store, work, stale_s=2 * timeout * spec.batch + 300 if timeout else None)
+    gate = ClaimGate(store, spec.task, work, lambda status: _to_run(status, spec),
+                     stale_s=2 * timeout * spec.batch + 300 if timeout else None)
     tally: dict = {}
     bar = CountBar("episodes", len(todo), progress)
     failures = 0
@@ -410,7 +360,7 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
         gate.claims.release_all()
         bar.close()
     faults = tally.pop("_faults", {})
-    ran = sum(n for n in (v[1] for v in tally.values()))
+    ran = sum(n for _, n in tally.values())
     return {"planned": len(jobs), "skipped": len(jobs) - len(todo), "ran": ran, "failures": failures,
             "faults_recorded": recorded_faults, "corrupt": corrupt,
             "claimed_elsewhere": gate.claimed_elsewhere, "done_elsewhere": gate.done_elsewhere,
@@ -421,50 +371,6 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
 def _to_run(status: str, spec: RunSpec) -> bool:
     """Whether an episode whose record has ``status`` (``ResultsStore.status``) is to be run."""
     return status in ("missing", "corrupt") or (status == "fault" and spec.retry_faults)
-
-
-class _ClaimGate:
-    """Admits a block of ``work`` just before it runs: claims the episodes it will write
-    (``robustbench_sf.claims``) so a concurrent run on the same store skips them, and drops the
-    ones another run finished since this run planned. ``work`` is updated in place with the
-    episodes actually to write; ``finished(i)`` releases block i's claims."""
-
-    def __init__(self, spec: RunSpec, store: ResultsStore, work: list, stale_s: float | None):
-        from robustbench_sf.claims import Claims
-
-        self.spec, self.store, self.work = spec, store, work
-        self.claims = Claims(store, stale_s)
-        self.claimed_elsewhere = self.done_elsewhere = 0
-
-    def _keys(self, block, write) -> list[EpisodeKey]:
-        return [job.key(self.spec.task) for job, keep in zip(block, write) if keep]
-
-    def admit(self, index: int):
-        """(block, write) to run now, or (None, None) if there is nothing left of it to run here."""
-        block, write = self.work[index]
-        if not self.claims.acquire_all(self._keys(block, write)):
-            self.claimed_elsewhere += sum(write)
-            return None, None
-        fresh = [keep and _to_run(self.store.status(job.key(self.spec.task)), self.spec)
-                 for job, keep in zip(block, write)]
-        for job, keep, now in zip(block, write, fresh):
-            if keep and not now:
-                self.done_elsewhere += 1
-                self.claims.release(job.key(self.spec.task))
-        if not any(fresh):
-            return None, None
-        self.work[index] = (block, fresh)
-        return block, fresh
-
-    def admit_args(self, index: int, args: tuple):
-        """``SupervisedPool`` form of ``admit``: the worker's arguments, or None to skip."""
-        block, write = self.admit(index)
-        return None if block is None else (args[0], block, write)
-
-    def finished(self, index: int) -> None:
-        block, write = self.work[index]
-        for key in self._keys(block, write):
-            self.claims.release(key)
 
 
 def _account(spec: RunSpec, out: dict, tally: dict, bar) -> int:

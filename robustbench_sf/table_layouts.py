@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import tomllib
 from dataclasses import dataclass
-from importlib.metadata import entry_points
 from pathlib import Path
 
 from robustbench_sf.errors import SfbenchError
@@ -44,13 +43,9 @@ class TableLayout:
 
 
 def builtin_layouts() -> dict[str, TableLayout]:
-    out: dict[str, TableLayout] = {}
-    for ep in entry_points(group="sfbench.tables"):
-        try:
-            out.update(ep.load())
-        except Exception as exc:
-            raise SfbenchError(f"table layouts '{ep.name}' ({ep.value}) failed to load: {exc}") from exc
-    return out
+    from robustbench_sf.registry import entry_point_tables
+
+    return entry_point_tables("sfbench.tables", "table layouts")
 
 
 def load_toml(path: str | Path) -> dict[str, TableLayout]:

@@ -33,6 +33,42 @@ def default_checkpoint(task: str, policy: str, profile: str) -> Path:
     return Path("checkpoints") / task / f"{policy}_{profile}.safetensors"
 
 
+def checkpoint_path(name: str, task: str, profile: str, checkpoint: str | Path | None = None,
+                    allow_partial: bool = False) -> Path | None:
+    """The checkpoint a policy is evaluated from (None for policies that need none)."""
+    from robustbench_sf.errors import SfbenchError
+    from robustbench_sf.registry import POLICIES
+
+    cls = POLICIES.get(name, allow_import=True)  # spec policies are names the user typed
+    if not getattr(cls, "trainable", False):  # foreign adapters load their own checkpoint format, if any
+        if checkpoint and not Path(checkpoint).exists():
+            raise SfbenchError(f"no checkpoint for '{name}' at {checkpoint}")
+        if checkpoint and not hasattr(cls, "from_checkpoint"):
+            raise SfbenchError(f"policy '{name}' takes no checkpoint (it has no from_checkpoint)")
+        return Path(checkpoint) if checkpoint else None
+    path = Path(checkpoint) if checkpoint else default_checkpoint(task, name, profile)
+    if not path.exists():
+        raise SfbenchError(f"no checkpoint for '{name}' on {task} ({path}); train it with: "
+                           f"sfbench train --task {task} --policy {name} --profile {profile}")
+    check_trained_for(path, name, task, profile, allow_partial)
+    return path
+
+
+def check_trained_for(path: Path, name: str, task: str, profile: str, allow_partial: bool = False) -> None:
+    """One-line refusal for a checkpoint trained on another task, or left half-trained by a killed
+    ``sfbench train`` (unless ``allow_partial``)."""
+    from robustbench_sf.checkpoint import check_header
+    from robustbench_sf.errors import SfbenchError
+
+    train = check_header(path, name)[4].get("train", {})
+    if train.get("task") not in (None, task):
+        raise SfbenchError(f"{path} was trained on {train['task']}, not {task}")
+    done, planned = train.get("epochs"), train.get("epochs_planned")
+    if not allow_partial and done is not None and planned is not None and done < planned:
+        raise SfbenchError(f"{path} is half-trained ({done}/{planned} epochs); finish it with: sfbench train "
+                           f"--task {task} --policy {name} --profile {profile} (or pass --allow-partial)")
+
+
 def trainable_policies(ablations: bool = True) -> list[str]:
     """Names of the registered policies the shared training loop can train (without the ablation
     variants, class attribute ``ablation = True``, when ``ablations`` is False)."""

@@ -28,6 +28,23 @@ def write_video(path: str | Path, frames: Sequence[np.ndarray], fps: int = 20) -
     return path
 
 
+def episode_video_path(task: str, condition: str, policy: str, seed: int, episode: int, success: bool,
+                       fmt: str = "mp4") -> Path:
+    """Where ``sfbench run --record`` puts an episode's video, relative to the results store's
+    parent directory: ``videos/<task>/<condition>/<policy>_seed<s>_ep<i>_<success|failure>.<fmt>``."""
+    outcome = "success" if success else "failure"
+    return Path("videos") / task / condition / f"{policy.replace(':', '_')}_seed{seed}_ep{episode}_{outcome}.{fmt}"
+
+
+def video_bytes(suffix: str, frames: Sequence[np.ndarray], fps: int = 20) -> bytes:
+    """``frames`` encoded as a ``suffix`` (.mp4 / .gif) file's bytes (a remote worker sends these
+    to the driver)."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        return write_video(Path(tmp) / f"v{suffix}", frames, fps).read_bytes()
+
+
 def expert_video(task_name: str, path: str | Path, condition: str = "level0", extra: Sequence[str] = (),
                  seed: int = 42, index: int = 0, conditions_file: str | None = None) -> Path:
     """Record the expert's episode ``index`` and write it to ``path``; returns (path, success)."""

@@ -73,7 +73,7 @@ def test_sigkilled_training_resumes_to_the_uninterrupted_result(demo_dir, tmp_pa
 
 def test_checkpoints_of_another_task_or_half_trained_are_refused_and_a_changed_config_retrains(demo_dir, tmp_path):
     from robustbench_sf.errors import SfbenchError
-    from robustbench_sf.runner import checkpoint_path
+    from robustbench_sf.training import checkpoint_path
     out = tmp_path / "a.safetensors"
     train_policy("a2a", "pick_cube", "test", epochs=1, out=out, data=demo_dir, progress=False)
     assert checkpoint_path("a2a", "pick_cube", "test", out) == out
