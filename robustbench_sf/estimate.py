@@ -3,11 +3,13 @@
 Training: each policy still to train is timed for a few optimiser steps on a random batch of the
 profile's shapes, times its planned steps (epochs x demo windows / batch) left, divided over the
 training jobs. SlotFlow's CFM distillation stage is not included (its own loop, ~as long again).
-Evaluation: an episode costs the task's horizon in env steps (timed on the task) plus horizon /
-n_action_steps act() calls (timed once), the act() time divided by the batch for policies that
-batch (one call answers the whole batch), all divided over the workers. Episodes that succeed stop
-early, so the evaluation figure is an upper bound; the batching gain is optimistic for the
-100-step diffusion policies (docs/results/performance.md).
+Evaluation: the runner's own lockstep loop is timed for a few rounds on this machine (a block of
+envs as large as the run's, the policy's batched call, the condition's perturbations and
+rendering), and every episode is charged its start (hooks, reset, first frame) and the task's full
+horizon (failures run to it; successes stop early, so the figure is an upper bound), plus each
+worker building its envs once; all divided over the workers. ``benchmarks/eta_accuracy.py``
+compares the figure with a timed run. Before this measured the real loop, it timed a lone env holding still and divided
+a single act() by the batch, and said "at most 2 min" for what took 290 s.
 """
 from __future__ import annotations
 
@@ -48,24 +50,60 @@ def _train_step_seconds(policy, prof, steps: int = 2) -> float:
     return float(np.median(times))
 
 
-def _act_seconds(policy, size: int) -> float:
-    from robustbench_sf.latency import random_window
+def _rollout_seconds(task: str, policy, condition: str, block: int, size: int,
+                     rounds: int = 2) -> tuple[float, float, float]:
+    """Time the runner's own lockstep loop (as ``episode.run_episodes``): ``block`` envs at
+    ``size`` px under ``condition``, the policy asked once per round for the whole block
+    (``act_batch``), ``rounds`` rounds after a warm-up. Returns seconds (per env step of one
+    episode, its share of the policy call included; per episode start: perturbation hooks, reset,
+    first frame; per env built). Untrained weights
+    compute exactly what trained ones do, and their wild actions make contact-heavy steps."""
+    from robustbench_sf.conditions import get_condition
+    from robustbench_sf.demos import make_task
+    from robustbench_sf.episode import Rollout
+    from robustbench_sf.seeding import EpisodeStreams
 
-    r = np.random.default_rng(0)
-    window = random_window(policy, size, r)
-    policy.act(window, r)
+    builds, envs = [], []
+    for _ in range(max(block, 2)):  # the first build also pays one-time set-up (GL): time the others
+        t0 = time.perf_counter()
+        envs.append(make_task(task, image_size=size).make_env())
+        builds.append(time.perf_counter() - t0)
+    perturbations = get_condition(condition).build()
+    rollouts = [Rollout(env, policy, EpisodeStreams(0, task, condition, i), perturbations, stop_on_success=False)
+                for i, env in enumerate(envs[:block])]
     t0 = time.perf_counter()
-    policy.act(window, r)
-    return time.perf_counter() - t0
+    for r in rollouts:
+        r.start()
+    start = (time.perf_counter() - t0) / block
+    steps, elapsed = 0, 0.0
+    for i in range(rounds + 1):
+        t0, before = time.perf_counter(), sum(r.steps for r in rollouts)
+        asking = [(r, w) for r in rollouts if not r.done and (w := r.advance()) is not None]
+        if not asking:
+            break
+        if policy.privileged:
+            chunks = [policy.act(w, r.rng) for r, w in asking]
+        else:
+            chunks = policy.act_batch([w for _, w in asking], [r.rng for r, _ in asking])
+        for (r, _), chunk in zip(asking, chunks):
+            r.give(chunk)
+        if i:  # round 0 is the warm-up (first call, one step)
+            steps += sum(r.steps for r in rollouts) - before
+            elapsed += time.perf_counter() - t0
+    for r in rollouts:
+        if not r.done:
+            r.episode.end()
+    for env in envs:
+        env.close()
+    return elapsed / max(steps, 1), start, float(np.median(builds[1:]))
 
 
 def estimate(task: str, profile: str, to_train: dict[str, int], policies: Sequence[str], episodes: int,
-             batch: int = 10, workers: int = 1, train_jobs: int = 1) -> dict:
-    """``to_train``: policy -> optimiser steps left. ``episodes``: episodes to run per policy.
-    Returns seconds {train, evaluate, total} and per-policy parts."""
-    from robustbench_sf.demos import make_task
-    from robustbench_sf.seeding import EpisodeStreams
-
+             batch: int = 10, workers: int = 1, train_jobs: int = 1, conditions: Sequence[str] = ("level0",),
+             block: int | None = None) -> dict:
+    """``to_train``: policy -> optimiser steps left. ``episodes``: episodes to run per policy, in
+    blocks of ``block`` (default ``batch``) under ``conditions`` (the step is timed on the last,
+    usually the most perturbed). Returns seconds {train, evaluate, total} and per-policy parts."""
     prof = get_profile(profile)
     torch.set_num_threads(1)
     train = {}
@@ -73,25 +111,17 @@ def estimate(task: str, profile: str, to_train: dict[str, int], policies: Sequen
         cls = POLICIES.get(name)
         torch.manual_seed(0)
         train[name] = _train_step_seconds(cls(**prof.policy_overrides(cls)), prof) * steps
-    env = make_task(task, image_size=prof.image_size).make_env()
-    env.reset(EpisodeStreams(0, task, "level0", 0).scene())
-    obs = env.observe(privileged=False)
-    hold = np.concatenate([obs["state"][:6], [1.0]]).astype(np.float32)
-    t0 = time.perf_counter()
-    for _ in range(20):
-        env.step(hold, privileged=False)
-    env_step = (time.perf_counter() - t0) / 20
-    horizon = env.config.horizon
-    env.close()
-    evaluate = {}
+    evaluate, horizon = {}, None
     for name in policies:
         cls = POLICIES.get(name)
-        if not getattr(cls, "trainable", False):
-            evaluate[name] = episodes * horizon * env_step
-            continue
-        policy = cls(**prof.policy_overrides(cls))
-        per_act = _act_seconds(policy, prof.image_size) / (batch if policy.batches else 1)
-        evaluate[name] = episodes * horizon * (env_step + per_act / policy.n_action_steps)
+        policy = cls(**prof.policy_overrides(cls)) if getattr(cls, "trainable", False) else cls()
+        b = max(1, min(block or batch, episodes)) if getattr(policy, "batches", False) else 1
+        step, start, build = _rollout_seconds(task, policy, list(conditions)[-1], b, prof.image_size)
+        if horizon is None:
+            from robustbench_sf.demos import make_task
+            horizon = make_task(task).config.horizon
+        # every episode to the horizon (failures do), plus each worker building its envs once
+        evaluate[name] = episodes * (start + horizon * step) + min(workers, episodes) * b * build
     t_train = sum(train.values()) / max(1, min(train_jobs, len(train) or 1))
     t_eval = sum(evaluate.values()) / workers
     return {"train": t_train, "evaluate": t_eval, "total": t_train + t_eval, "train_parts": train,

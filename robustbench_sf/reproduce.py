@@ -145,7 +145,7 @@ def eta_line(spec: RunSpec, policies: Sequence[str], workers: int, train_jobs: i
         missing = [j for j in plan(spec) if store.status(j.key(spec.task)) == "missing"]
         per_policy = max((sum(j.policy == p for j in missing) for p in policies), default=0)
     est = estimate(spec.task, spec.profile, to_train, policies if per_policy else [], per_policy, spec.batch,
-                   workers, train_jobs)
+                   workers, train_jobs, conditions=spec.conditions, block=min(spec.batch, spec.episodes))
     return (f"plan: train {len(to_train)} of {len(policies)} policies, run up to {per_policy} episodes each; "
             f"estimate: training {fmt_duration(est['train']) if to_train else 'nothing'}"
             + (" + SlotFlow's CFM stage" if any(n.startswith("slotflow") for n in to_train) else "")
