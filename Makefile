@@ -10,12 +10,12 @@ export MUJOCO_GL ?= egl
 
 .PHONY: setup demo test bench clean
 
-$(BIN)/sfbench: pyproject.toml
+$(BIN)/sfbench: pyproject.toml constraints.txt
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	# torch first, pinned: anything else pulls a multi-GB CUDA build
-	$(BIN)/pip install -q torch==2.13.0
-	$(BIN)/pip install -q -e ".[test,ray]"
+	# torch first, from constraints.txt (the reference set): anything else pulls a multi-GB CUDA build
+	$(BIN)/pip install -q -c constraints.txt torch
+	$(BIN)/pip install -q -c constraints.txt -e ".[test,ray]"
 	touch $@
 
 setup: $(BIN)/sfbench
