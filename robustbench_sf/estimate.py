@@ -7,7 +7,8 @@ Evaluation: the runner's own lockstep loop is timed for a few rounds on this mac
 envs as large as the run's, the policy's batched call, the condition's perturbations and
 rendering), and every episode is charged its start (hooks, reset, first frame) and the task's full
 horizon (failures run to it; successes stop early, so the figure is an upper bound), plus each
-worker building its envs once; all divided over the workers. ``benchmarks/eta_accuracy.py``
+worker building its envs once; all divided over the workers, plus the workers' start-up (timed in
+a fresh process) each time they start or are recycled. ``benchmarks/eta_accuracy.py``
 compares the figure with a timed run. Before this measured the real loop, it timed a lone env holding still and divided
 a single act() by the batch, and said "at most 2 min" for what took 290 s.
 """
@@ -98,6 +99,18 @@ def _rollout_seconds(task: str, policy, condition: str, block: int, size: int,
     return elapsed / max(steps, 1), start, float(np.median(builds[1:]))
 
 
+def worker_start_seconds() -> float:
+    """Seconds a fresh evaluation worker spends before its first episode (interpreter, torch,
+    MuJoCo and robosuite imports: ``runner.warm_worker``), timed in a new process."""
+    import subprocess
+    import sys
+
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "from robustbench_sf.runner import warm_worker; warm_worker()"],
+                   check=True, capture_output=True)
+    return time.perf_counter() - t0
+
+
 def estimate(task: str, profile: str, to_train: dict[str, int], policies: Sequence[str], episodes: int,
              batch: int = 10, workers: int = 1, train_jobs: int = 1, conditions: Sequence[str] = ("level0",),
              block: int | None = None) -> dict:
@@ -124,6 +137,10 @@ def estimate(task: str, profile: str, to_train: dict[str, int], policies: Sequen
         evaluate[name] = episodes * (start + horizon * step) + min(workers, episodes) * b * build
     t_train = sum(train.values()) / max(1, min(train_jobs, len(train) or 1))
     t_eval = sum(evaluate.values()) / workers
+    if evaluate:  # the workers start side by side, again after each RECYCLE_AFTER episodes
+        from robustbench_sf.runner import RunSpec
+        per_worker = episodes * len(evaluate) / workers
+        t_eval += worker_start_seconds() * (1 + int(per_worker // (RunSpec.recycle_after or per_worker + 1)))
     return {"train": t_train, "evaluate": t_eval, "total": t_train + t_eval, "train_parts": train,
             "evaluate_parts": evaluate}
 

@@ -90,11 +90,13 @@ def reproduce(task: str, profile: str = "quick", policies: Sequence[str] | None 
     t0 = time.perf_counter()
     spec = RunSpec(task, tuple(conditions), tuple(policies), tuple(prof.eval_seeds), episodes, profile,
                    results=str(results), batch=batch)
-    log(eta_line(spec, policies, workers, train_jobs, progress))
+    line, est = eta_line(spec, policies, workers, train_jobs, progress)
+    log(line)
     timings = {f"train {k}": v for k, v in train_all(policies, task, profile, train_jobs, progress, log).items()}
     t = time.perf_counter()
     summary = run(spec, workers=workers, progress=progress)
     timings["evaluate"] = time.perf_counter() - t
+    timings["evaluate (estimated upper bound)"] = est["evaluate"]
     log(f"{summary['ran']} episodes run, {summary['skipped']} already in {results}")
     frame, _ = read_current(results, task=task, policy=list(policies))
     out_dir = Path(out_dir)
@@ -115,9 +117,10 @@ def reproduce(task: str, profile: str = "quick", policies: Sequence[str] | None 
             "timings": timings}
 
 
-def eta_line(spec: RunSpec, policies: Sequence[str], workers: int, train_jobs: int, progress: bool = True) -> str:
+def eta_line(spec: RunSpec, policies: Sequence[str], workers: int, train_jobs: int,
+             progress: bool = True) -> tuple[str, dict]:
     """Demos made (if missing), then one line: what is left to train and to run, and the measured
-    estimate of how long it takes (``robustbench_sf.estimate``)."""
+    estimate of how long it takes (``robustbench_sf.estimate``). Returns (line, estimate)."""
     import json
 
     from robustbench_sf.demos import generate_demos
@@ -149,7 +152,7 @@ def eta_line(spec: RunSpec, policies: Sequence[str], workers: int, train_jobs: i
     return (f"plan: train {len(to_train)} of {len(policies)} policies, run up to {per_policy} episodes each; "
             f"estimate: training {fmt_duration(est['train']) if to_train else 'nothing'}"
             + (" + SlotFlow's CFM stage" if any(n.startswith("slotflow") for n in to_train) else "")
-            + f", evaluation at most {fmt_duration(est['evaluate'])} (measured on this machine just now)")
+            + f", evaluation at most {fmt_duration(est['evaluate'])} (measured on this machine just now)"), est
 
 
 def _kind_conditions(kind: str) -> list[str]:

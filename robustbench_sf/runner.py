@@ -193,7 +193,26 @@ def _env(spec: RunSpec, size: int, slot: int):
     return _CACHE[ekey]
 
 
+EVAL_TORCH_THREADS = 1
+"""Torch threads while a block runs, in every worker and backend (the caller's setting is restored
+in-process). One thread: records then do not depend on the worker count or the machine's cores, and
+N workers do not fight over the cores (two default-threaded workers beside other jobs ran test-profile
+episodes 2.5-5x slower than one-threaded ones, measured here)."""
+
+
 def run_block(spec: RunSpec, block: list[Job], write: list[bool] | None = None, store_here: bool = True) -> list[dict]:
+    """See ``_run_block``; runs it with ``EVAL_TORCH_THREADS`` torch threads."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(EVAL_TORCH_THREADS)
+    try:
+        return _run_block(spec, block, write, store_here)
+    finally:
+        torch.set_num_threads(before)
+
+
+def _run_block(spec: RunSpec, block: list[Job], write: list[bool] | None = None, store_here: bool = True) -> list[dict]:
     """Run one block of episodes (same policy, checkpoint, condition and seed; ``spec.batch``
     consecutive episode indices) in this process; env, policy and perturbations are cached per
     worker. A policy that ``batches`` steps the block's episodes in lockstep with one batched

@@ -1,4 +1,7 @@
 """CLI smoke tests through typer's CliRunner: good input works, bad input is one clear line."""
+
+import re
+
 import pytest
 from typer.testing import CliRunner
 
@@ -104,6 +107,9 @@ def test_reproduce_test_profile_end_to_end(tmp_path, monkeypatch):
     text = (tmp_path / "results" / "pick_cube_test_main.md").read_text()
     for name in ("a2a", "fm_dit"):
         assert f"| {name} |" in text
+    # the up-front estimate is reported beside what the evaluation took
+    found = re.search(r"evaluate (\d+), pick_cube: evaluate \(estimated upper bound\) (\d+)", res.output)
+    assert found, res.output
     again = runner.invoke(app, args)  # everything is done: nothing is trained or run again
     assert again.exit_code == 0, again.output
     assert "0 episodes run, 4 already" in again.output
