@@ -9,8 +9,7 @@ rendering), and every episode is charged its start (hooks, reset, first frame) a
 horizon (failures run to it; successes stop early, so the figure is an upper bound), plus each
 worker building its envs once; all divided over the workers, plus the workers' start-up (timed in
 a fresh process) each time they start or are recycled. ``benchmarks/eta_accuracy.py``
-compares the figure with a timed run. Before this measured the real loop, it timed a lone env holding still and divided
-a single act() by the batch, and said "at most 2 min" for what took 290 s.
+compares the figure with a timed run.
 """
 from __future__ import annotations
 
@@ -82,10 +81,7 @@ def _rollout_seconds(task: str, policy, condition: str, block: int, size: int,
         asking = [(r, w) for r in rollouts if not r.done and (w := r.advance()) is not None]
         if not asking:
             break
-        if policy.privileged:
-            chunks = [policy.act(w, r.rng) for r, w in asking]
-        else:
-            chunks = policy.act_batch([w for _, w in asking], [r.rng for r, _ in asking])
+        chunks = policy.act_batch([w for _, w in asking], [r.rng for r, _ in asking])
         for (r, _), chunk in zip(asking, chunks):
             r.give(chunk)
         if i:  # round 0 is the warm-up (first call, one step)
@@ -101,12 +97,12 @@ def _rollout_seconds(task: str, policy, condition: str, block: int, size: int,
 
 def worker_start_seconds() -> float:
     """Seconds a fresh evaluation worker spends before its first episode (interpreter, torch,
-    MuJoCo and robosuite imports: ``runner.warm_worker``), timed in a new process."""
+    MuJoCo and robosuite imports: ``block.warm_worker``), timed in a new process."""
     import subprocess
     import sys
 
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", "from robustbench_sf.runner import warm_worker; warm_worker()"],
+    subprocess.run([sys.executable, "-c", "from robustbench_sf.block import warm_worker; warm_worker()"],
                    check=True, capture_output=True)
     return time.perf_counter() - t0
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from robustbench_sf.errors import SfbenchError
-from robustbench_sf.runner import Job, RunSpec, _account, run_block
+from robustbench_sf.block import run_block
+from robustbench_sf.runner import Job, RunSpec, _account
 from robustbench_sf.store import ResultsStore
 
 
