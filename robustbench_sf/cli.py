@@ -313,13 +313,15 @@ def run(
 def reproduce(
     task: str = typer.Option("close_box", help="Task name."),
     profile: str = typer.Option("quick", help="Budget profile: test, quick or paper."),
-    policy: List[str] = typer.Option([], "--policy", help="Policies [default: every trainable one]."),
+    policy: List[str] = typer.Option([], "--policy", help="Policies [default: the six methods and a2a_blind, "
+                                     "plus any installed trainable plugin]."),
     condition: List[str] = typer.Option([], "--condition", "-c", help="Conditions [default: all eight]."),
     episodes: Optional[int] = typer.Option(None, help="Episodes per seed [default: the profile's]."),
     workers: int = typer.Option(1, help="Parallel evaluation workers."),
     results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
     out_dir: Path = typer.Option(Path("results"), help="Where the tables and the plot go."),
-    all_tasks: bool = typer.Option(False, help="Every registered task, one after the other (ignores --task)."),
+    all_tasks: bool = typer.Option(False, help="The paper's three tasks, one after the other (ignores --task; "
+                                   "a plugin's tasks run with --task)."),
     batch: int = typer.Option(10, help="Episodes each evaluation worker steps in lockstep (see `run --batch`)."),
     train_jobs: int = typer.Option(1, help="Training jobs at a time (spawned processes, one thread each)."),
 ) -> None:
@@ -330,7 +332,7 @@ def reproduce(
     if batch <= 0 or train_jobs <= 0:
         raise SfbenchError("--batch and --train-jobs must be positive")
     stages = {}
-    for name in (TASKS.names() if all_tasks else [task]):
+    for name in (TASKS.builtin_names() if all_tasks else [task]):
         out = run_all(name, profile, policies=policy or None, conditions=condition or None, episodes=episodes,
                       workers=workers, results=results, out_dir=out_dir,
                       log=lambda m: console.print(m, soft_wrap=True), batch=batch,

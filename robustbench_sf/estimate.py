@@ -14,7 +14,7 @@ compares the figure with a timed run.
 from __future__ import annotations
 
 import time
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 import torch
@@ -107,13 +107,16 @@ def worker_start_seconds() -> float:
     return time.perf_counter() - t0
 
 
-def estimate(task: str, profile: str, to_train: dict[str, int], policies: Sequence[str], episodes: int,
-             batch: int = 10, workers: int = 1, train_jobs: int = 1, conditions: Sequence[str] = ("level0",),
-             block: int | None = None) -> dict:
-    """``to_train``: policy -> optimiser steps left. ``episodes``: episodes to run per policy, in
-    blocks of ``block`` (default ``batch``) under ``conditions`` (the step is timed on the last,
-    usually the most perturbed). Returns seconds {train, evaluate, total} and per-policy parts."""
+def estimate(task: str, profile: str, to_train: dict[str, int], policies: Sequence[str],
+             episodes: int | Mapping[str, int], batch: int = 10, workers: int = 1, train_jobs: int = 1,
+             conditions: Sequence[str] = ("level0",), block: int | None = None) -> dict:
+    """``to_train``: policy -> optimiser steps left. ``episodes``: episodes to run per policy (one
+    count for all, or policy -> count: a resumed run's missing ones), in blocks of ``block`` (default
+    ``batch``) under ``conditions`` (the step is timed on the last, usually the most perturbed).
+    Returns seconds {train, evaluate, total} and per-policy parts."""
     prof = get_profile(profile)
+    counts = {name: episodes.get(name, 0) if isinstance(episodes, Mapping) else episodes for name in policies}
+    policies = [name for name in policies if counts[name] > 0]
     torch.set_num_threads(1)
     train = {}
     for name, steps in to_train.items():
@@ -124,18 +127,19 @@ def estimate(task: str, profile: str, to_train: dict[str, int], policies: Sequen
     for name in policies:
         cls = POLICIES.get(name)
         policy = cls(**prof.policy_overrides(cls)) if getattr(cls, "trainable", False) else cls()
-        b = max(1, min(block or batch, episodes)) if getattr(policy, "batches", False) else 1
+        n = counts[name]
+        b = max(1, min(block or batch, n)) if getattr(policy, "batches", False) else 1
         step, start, build = _rollout_seconds(task, policy, list(conditions)[-1], b, prof.image_size)
         if horizon is None:
             from robustbench_sf.demos import make_task
             horizon = make_task(task).config.horizon
         # every episode to the horizon (failures do), plus each worker building its envs once
-        evaluate[name] = episodes * (start + horizon * step) + min(workers, episodes) * b * build
+        evaluate[name] = n * (start + horizon * step) + min(workers, n) * b * build
     t_train = sum(train.values()) / max(1, min(train_jobs, len(train) or 1))
     t_eval = sum(evaluate.values()) / workers
     if evaluate:  # the workers start side by side, again after each RECYCLE_AFTER episodes
         from robustbench_sf.runner import RunSpec
-        per_worker = episodes * len(evaluate) / workers
+        per_worker = sum(counts[name] for name in evaluate) / workers
         t_eval += worker_start_seconds() * (1 + int(per_worker // (RunSpec.recycle_after or per_worker + 1)))
     return {"train": t_train, "evaluate": t_eval, "total": t_train + t_eval, "train_parts": train,
             "evaluate_parts": evaluate}

@@ -62,6 +62,15 @@ class Registry:
         """Every registered or discoverable name, sorted."""
         return sorted(set(self._items) | set(self._discover()))
 
+    def builtin_names(self) -> list[str]:
+        """The names sfbench itself ships (its own entry points and decorators), sorted; an installed
+        plugin package's names are left out (``reproduce --all-tasks`` runs the paper's tasks)."""
+        own = {name for name, ep in self._discover().items()
+               if any(e.dist is not None and e.dist.name == "sfbench" for e in (ep if isinstance(ep, list) else [ep]))}
+        own |= {name for name, obj in self._items.items()
+                if getattr(obj, "__module__", "").startswith("robustbench_sf.")}
+        return sorted(own)
+
     def get(self, name: str, allow_import: bool = False) -> Any:
         """The plugin registered as ``name``; a one-line SfbenchError listing valid names if unknown.
 

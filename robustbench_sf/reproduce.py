@@ -11,7 +11,7 @@ from robustbench_sf.profiles import get_profile
 from robustbench_sf.registry import POLICIES
 from robustbench_sf.runner import RunSpec, run
 from robustbench_sf.tables import build_table, to_latex, to_markdown
-from robustbench_sf.training import default_checkpoint, default_demo_dir, train_policy, trainable_policies
+from robustbench_sf.training import default_checkpoint, default_demo_dir, protocol_policies, train_policy
 
 
 def _train_one(name: str, task: str, profile: str) -> tuple[str, float]:
@@ -84,7 +84,7 @@ def reproduce(task: str, profile: str = "quick", policies: Sequence[str] | None 
     """demos -> train (``train_jobs`` at a time) -> evaluate (``workers`` processes, ``batch``
     episodes in lockstep each) -> tables and a plot. Returns files written and stage times (s)."""
     prof = get_profile(profile)
-    policies = list(policies or trainable_policies(ablations=False))
+    policies = list(policies or protocol_policies())
     conditions = list(conditions or builtin_conditions())
     episodes = episodes or prof.eval_episodes
     t0 = time.perf_counter()
@@ -141,18 +141,26 @@ def eta_line(spec: RunSpec, policies: Sequence[str], workers: int, train_jobs: i
         left = prof.epochs - finished_epochs(ckpt.with_name(ckpt.stem + ".train.safetensors"))
         if left > 0:
             to_train[name] = left * max(1, windows // prof.batch_size)
-    per_policy = len(spec.conditions) * len(spec.seeds) * spec.episodes
-    if not to_train:  # every checkpoint exists: count only the episodes not stored yet
+    # a policy still to train runs every episode (a new checkpoint); a trained one only those not stored yet
+    per_policy = {name: len(spec.conditions) * len(spec.seeds) * spec.episodes for name in policies}
+    trained = tuple(name for name in policies if name not in to_train)
+    if trained:
+        from dataclasses import replace
+
         from robustbench_sf.runner import plan
         store = ResultsStore(spec.results)
-        missing = [j for j in plan(spec) if store.status(j.key(spec.task)) == "missing"]
-        per_policy = max((sum(j.policy == p for j in missing) for p in policies), default=0)
-    est = estimate(spec.task, spec.profile, to_train, policies if per_policy else [], per_policy, spec.batch,
+        missing = [j.policy for j in plan(replace(spec, policies=trained))
+                   if store.status(j.key(spec.task)) in ("missing", "corrupt")]
+        per_policy.update({name: missing.count(name) for name in trained})
+    to_run = sum(per_policy.values())
+    est = estimate(spec.task, spec.profile, to_train, policies, per_policy, spec.batch,
                    workers, train_jobs, conditions=spec.conditions, block=min(spec.batch, spec.episodes))
-    return (f"plan: train {len(to_train)} of {len(policies)} policies, run up to {per_policy} episodes each; "
+    return (f"plan: train {len(to_train)} of {len(policies)} policies, run {to_run} episodes "
+            f"({sum(n > 0 for n in per_policy.values())} policies; the rest are stored); "
             f"estimate: training {fmt_duration(est['train']) if to_train else 'nothing'}"
             + (" + SlotFlow's CFM stage" if any(n.startswith("slotflow") for n in to_train) else "")
-            + f", evaluation at most {fmt_duration(est['evaluate'])} (measured on this machine just now)"), est
+            + (f", evaluation at most {fmt_duration(est['evaluate'])}" if to_run else ", evaluation nothing")
+            + " (measured on this machine just now)"), est
 
 
 def _kind_conditions(kind: str) -> list[str]:

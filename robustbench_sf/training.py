@@ -76,6 +76,13 @@ def trainable_policies(ablations: bool = True) -> list[str]:
             if getattr(cls, "trainable", False) and (ablations or not getattr(cls, "ablation", False))]
 
 
+def protocol_policies() -> list[str]:
+    """What ``reproduce`` trains and runs by default: every trainable, non-ablation policy with one
+    blind control (a policy class sets ``protocol = False`` to stay out, as the second control
+    ``fm_dit_blind`` does; it is still one ``--policy`` away)."""
+    return [name for name in trainable_policies(ablations=False) if getattr(POLICIES.get(name), "protocol", True)]
+
+
 def _config_json(cls, overrides: dict) -> dict:
     """The config a policy class would be built with, as the JSON a checkpoint header stores."""
     base = dataclasses.replace(cls.config_cls(), **cls.pinned_config)

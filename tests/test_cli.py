@@ -112,7 +112,20 @@ def test_reproduce_test_profile_end_to_end(tmp_path, monkeypatch):
     assert found, res.output
     again = runner.invoke(app, args)  # everything is done: nothing is trained or run again
     assert again.exit_code == 0, again.output
-    assert "0 episodes run, 4 already" in again.output
+    assert "0 episodes run, 4 already" in again.output and "run 0 episodes" in again.output
+    more = runner.invoke(app, args + ["-c", "level2"])  # the estimate counts only what is not stored
+    assert more.exit_code == 0, more.output
+    assert "train 0 of 2 policies, run 2 episodes (2 policies" in more.output, more.output
+    assert "2 episodes run, 4 already" in more.output
+
+
+def test_reproduce_defaults_are_the_protocol():
+    """The six methods and one blind control; --all-tasks means the three tasks sfbench ships."""
+    from robustbench_sf.registry import TASKS
+    from robustbench_sf.training import protocol_policies
+    assert protocol_policies()[:7] == ["a2a", "a2a_blind", "ddpm_dit", "fm_dit", "score_unet", "slotflow", "vita"]
+    assert "fm_dit_blind" not in protocol_policies()
+    assert TASKS.builtin_names() == ["close_box", "pick_cube", "push_cube"]
 
 
 def test_run_json_summary_has_every_cell_and_episode(tmp_path):
