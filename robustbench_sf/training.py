@@ -89,6 +89,13 @@ def _config_json(cls, overrides: dict) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(dataclasses.replace(base, **overrides))))
 
 
+def config_matches(path: Path, cls, overrides: dict) -> bool:
+    """Whether the checkpoint at ``path`` holds the config ``cls`` with ``overrides`` would be built
+    with (fields added to the config since, at their defaults, are no change); no config: True."""
+    stored = _stored_config(path)
+    return stored is None or {**_config_json(cls, {}), **stored} == _config_json(cls, overrides)
+
+
 def _stored_config(path: Path) -> dict | None:
     from robustbench_sf.checkpoint import read_meta
     try:
@@ -123,10 +130,7 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
     state_path = out.with_name(out.stem + ".train.safetensors")
     log_path = out.with_name(out.stem + ".log.jsonl")
     overrides = {**prof.policy_overrides(cls), **config_overrides}
-    stored = _stored_config(out) if out.exists() else None
-    if stored is not None:  # fields added to the config since (their defaults change nothing) are not a change
-        stored = {**_config_json(cls, {}), **stored}
-    if stored is not None and stored != _config_json(cls, overrides):
+    if out.exists() and not config_matches(out, cls, overrides):
         if log_path.exists():  # a changed config (--set, profile, variant) trains a new checkpoint
             log_path.unlink()
         state_path.unlink(missing_ok=True)

@@ -117,6 +117,17 @@ def test_reproduce_test_profile_end_to_end(tmp_path, monkeypatch):
     assert more.exit_code == 0, more.output
     assert "train 0 of 2 policies, run 2 episodes (2 policies" in more.output, more.output
     assert "2 episodes run, 4 already" in more.output
+    # a checkpoint trained with another config is retrained by train(); the estimate says so too
+    from dataclasses import replace
+
+    import robustbench_sf.reproduce as reproduce_mod
+    from robustbench_sf.profiles import PROFILES
+    from robustbench_sf.runner import RunSpec
+    changed = replace(PROFILES["test"], model={**PROFILES["test"].model, "latent_dim": 48})
+    monkeypatch.setattr(reproduce_mod, "get_profile", lambda name: changed)
+    spec = RunSpec("pick_cube", ("level0",), ("a2a", "fm_dit"), (42,), 1, "test", results="results/runs")
+    line, _ = reproduce_mod.eta_line(spec, ["a2a", "fm_dit"], 1, 1, progress=False)
+    assert "train 1 of 2 policies" in line, line  # latent_dim is a2a's, not fm_dit's
 
 
 def test_reproduce_defaults_are_the_protocol():
