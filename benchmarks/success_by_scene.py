@@ -4,9 +4,10 @@
         --param scene.box_yaw --edges -0.8,0.8 [--labels "hinge right,hinge robot side,hinge left"]
 
 ``--param`` is a dotted path into a record's ``params`` (what the episode drew; e.g. ``scene.box_yaw``,
-radians, or ``scene.box_xy.0``, metres); ``--edges`` cut its values into bins. Prints one Markdown
-table: success % [Wilson 95 %] and n per bin, one row per policy (the newest checkpoint of each,
-as in ``sfbench table``). It answers "where does the policy fail?" when a cell sits below the expert.
+radians, ``scene.box_xy.0``, metres, or ``scene.cube_xy.absmax``); ``--edges`` cut its values into
+bins. Prints one Markdown table: success % [Wilson 95 %] and n per bin, one row per policy (the
+newest checkpoint of each, as in ``sfbench table``). It answers "where does the policy fail?" when
+a cell sits below the expert.
 """
 from __future__ import annotations
 
@@ -20,8 +21,12 @@ from robustbench_sf.store import ResultsStore, select_current
 
 
 def value_at(params: str, path: str) -> float:
+    """The value at dotted ``path``; a last part ``absmax`` reduces a vector to its largest
+    absolute entry (``scene.cube_xy.absmax``: how far the cube sits from the centre per axis, m)."""
     node = json.loads(params)
     for part in path.split("."):
+        if part == "absmax":
+            return float(np.max(np.abs(node)))
         node = node[int(part)] if isinstance(node, list) else node[part]
     return float(node)
 
