@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import time
 from contextlib import nullcontext
 from dataclasses import dataclass
@@ -59,12 +60,28 @@ def state_tensors(model, ema: EMA, opt) -> tuple[dict, dict]:
     return tensors, {"param_groups": opt_sd["param_groups"]}
 
 
-def finished_epochs(path: Path) -> int:
-    """Epochs a training-state file says are done (0 if there is none)."""
+def _state_meta(path: Path) -> dict | None:
     if not path.exists():
-        return 0
+        return None
     with safe_open(str(path), framework="pt") as f:
-        return int(json.loads(f.metadata()["train_state"])["epoch"])
+        return json.loads(f.metadata()["train_state"])
+
+
+def planned_for(meta: dict | None, epochs: int) -> bool:
+    """Whether a training state was made for a run of ``epochs`` epochs. The cosine schedule spans
+    the whole run, so a state planned for another length cannot be continued into the weights a
+    straight run of ``epochs`` gives (a 4-epoch run extended to 10 is not a 10-epoch run). States
+    written before the plan was recorded count as matching."""
+    return meta is None or meta.get("epochs_planned", epochs) == epochs
+
+
+def finished_epochs(path: Path, epochs: int | None = None) -> int:
+    """Epochs a training-state file says are done (0 if there is none, or, with ``epochs``, if it
+    was planned for a run of another length: that run starts over)."""
+    meta = _state_meta(path)
+    if meta is None or (epochs is not None and not planned_for(meta, epochs)):
+        return 0
+    return int(meta["epoch"])
 
 
 def load_state(path: Path, model, ema: EMA, opt) -> dict:
@@ -104,6 +121,10 @@ def fit(model: torch.nn.Module, params: Iterable[torch.nn.Parameter], *, epochs:
     sched = torch.optim.lr_scheduler.LambdaLR(opt, schedule)
     ema = EMA(model, power=recipe.ema_power)
     start = 0
+    if resume and not planned_for(_state_meta(state_path), epochs):
+        print(f"{state_path}: planned for {_state_meta(state_path)['epochs_planned']} epochs, not {epochs}; "
+              "training from the start", file=sys.stderr)
+        resume = False
     if resume and state_path.exists():
         meta = load_state(state_path, model, ema, opt)
         start = meta["epoch"]
@@ -141,6 +162,6 @@ def fit(model: torch.nn.Module, params: Iterable[torch.nn.Parameter], *, epochs:
                                     "lr": sched.get_last_lr()[0], "samples_per_s": rate}) + "\n")
             save(epoch, last, ema)
             tensors, meta = state_tensors(model, ema, opt)
-            meta.update(epoch=epoch + 1, sched_step=sched.last_epoch, ema_step=ema.step)
+            meta.update(epoch=epoch + 1, epochs_planned=epochs, sched_step=sched.last_epoch, ema_step=ema.step)
             atomic_save(tensors, {"train_state": json.dumps(meta)}, state_path)
     return ema

@@ -142,7 +142,7 @@ def eta_line(spec: RunSpec, policies: Sequence[str], workers: int, train_jobs: i
         if ckpt.exists() and not config_matches(ckpt, cls, prof.policy_overrides(cls)):
             left = prof.epochs  # trained with another config: train() starts a new checkpoint
         else:
-            left = prof.epochs - finished_epochs(ckpt.with_name(ckpt.stem + ".train.safetensors"))
+            left = prof.epochs - finished_epochs(ckpt.with_name(ckpt.stem + ".train.safetensors"), prof.epochs)
         if left > 0:
             to_train[name] = left * max(1, windows // prof.batch_size)
     # a policy still to train runs every episode (a new checkpoint); a trained one only those not stored yet

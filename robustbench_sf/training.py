@@ -136,7 +136,7 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
         state_path.unlink(missing_ok=True)
         resume = True
         print(f"{out}: its config differs from the one asked for; training a new checkpoint", file=sys.stderr)
-    elif resume and out.exists() and finished_epochs(state_path) >= epochs:
+    elif resume and out.exists() and finished_epochs(state_path, epochs) >= epochs:
         return out  # nothing left to train: do not even load the dataset
     torch.manual_seed(recipe.seed)
     policy = cls(device=device, **overrides)

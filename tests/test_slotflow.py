@@ -176,15 +176,41 @@ def test_backbones_pretrained_ones_are_frozen(tmp_path):
     assert out.slot.shape == (1, 32) and out.mask_prob.shape == (1, 64, 64)
 
 
-def test_cfm_distillation_resumes_to_the_same_weights(tmp_path):
-    images, masks = synthetic(32, size=16)
-    recipe = Recipe(warmup_steps=2, batch_size=16)
+def test_cfm_distillation_resumes_to_the_same_weights(tmp_path, monkeypatch):
+    """Killed after its first epoch of two and run again: the weights of a straight two-epoch run."""
+    images, masks = synthetic(64, size=16)  # 4 steps per epoch, past the warm-up: the cosine matters
+    recipe = Recipe(warmup_steps=1, batch_size=16)
     c = CFMConfig(**TINY_CFM)
     straight = distill_cfm(c, images, masks, tmp_path / "a" / "cfm.safetensors", 2, recipe, progress=False)
-    distill_cfm(c, images, masks, tmp_path / "b" / "cfm.safetensors", 1, recipe, progress=False)
+    calls, real_loss = [0], CFM.loss
+
+    def dies_in_epoch_two(self, *args, **kwargs):
+        calls[0] += 1
+        if calls[0] > 4:
+            raise KeyboardInterrupt
+        return real_loss(self, *args, **kwargs)
+    monkeypatch.setattr(CFM, "loss", dies_in_epoch_two)
+    with pytest.raises(KeyboardInterrupt):
+        distill_cfm(c, images, masks, tmp_path / "b" / "cfm.safetensors", 2, recipe, progress=False)
+    monkeypatch.setattr(CFM, "loss", real_loss)
     resumed = distill_cfm(c, images, masks, tmp_path / "b" / "cfm.safetensors", 2, recipe, progress=False)
     a, b = load_cfm(straight).state_dict(), load_cfm(resumed).state_dict()
     assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_a_finished_run_asked_for_more_epochs_starts_over(tmp_path, capfd):
+    """A one-epoch CFM is not continued into a two-epoch one (its cosine schedule ended at epoch 1):
+    asked for two, it is trained from the start and equals a straight two-epoch run."""
+    images, masks = synthetic(64, size=16)
+    recipe = Recipe(warmup_steps=1, batch_size=16)
+    c = CFMConfig(**TINY_CFM)
+    straight = distill_cfm(c, images, masks, tmp_path / "a" / "cfm.safetensors", 2, recipe, progress=False)
+    distill_cfm(c, images, masks, tmp_path / "b" / "cfm.safetensors", 1, recipe, progress=False)
+    longer = distill_cfm(c, images, masks, tmp_path / "b" / "cfm.safetensors", 2, recipe, progress=False)
+    assert "planned for 1 epochs, not 2; training from the start" in capfd.readouterr().err
+    a, b = load_cfm(straight).state_dict(), load_cfm(longer).state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert sum(1 for _ in (tmp_path / "b" / "cfm.log.jsonl").open()) == 2  # the log is the new run's
 
 
 def test_two_stage_training_reuses_the_cfm_and_round_trips(tmp_path):
@@ -286,3 +312,12 @@ def test_cfm_background_augmentation_never_uses_an_evaluation_texture_family():
     others = images.roll(1, 0).flip(-1, -2)
     from_other = (out[:, :, 0, 0] == others[:, :, 0, 0]).all(1)
     assert 0 < int(from_other.sum()) < 64
+
+
+def test_a_cfm_of_another_length_has_its_own_file(tmp_path):
+    """``--set cfm_epochs=4`` distils beside the profile's CFM, never into (or out of) its file."""
+    from robustbench_sf.policies.slotflow.distill import cfm_path
+    c = CFMConfig(**TINY_CFM)
+    default, short = cfm_path(tmp_path, c, "quick", "abcdef0"), cfm_path(tmp_path, c, "quick", "abcdef0", epochs=4)
+    assert default != short and short.name.endswith("_abcdef_e4_quick.safetensors")
+    assert default.name.endswith("_abcdef_quick.safetensors")

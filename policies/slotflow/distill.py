@@ -26,10 +26,14 @@ from robustbench_sf.seeding import key_entropy
 FORMAT = "sfbench-cfm-1"
 
 
-def cfm_path(directory: str | Path, config: CFMConfig, profile: str, dataset_hash: str = "") -> Path:
-    """Where the CFM for (config, demo dataset, profile) lives: one file name per combination."""
+def cfm_path(directory: str | Path, config: CFMConfig, profile: str, dataset_hash: str = "",
+             epochs: int | None = None) -> Path:
+    """Where the CFM for (config, demo dataset, profile) lives: one file name per combination, and
+    per run length when ``epochs`` is not the profile's (``--set cfm_epochs=N``: its own file, so it
+    neither reuses nor replaces the default one)."""
     data = f"_{dataset_hash[:6]}" if dataset_hash else ""
-    return Path(directory) / f"cfm_{config.backbone}_{config.key()}{data}_{profile}.safetensors"
+    length = f"_e{epochs}" if epochs else ""
+    return Path(directory) / f"cfm_{config.backbone}_{config.key()}{data}{length}_{profile}.safetensors"
 
 
 def read_cfm_meta(path: str | Path) -> dict:
@@ -56,7 +60,7 @@ def distill_cfm(config: CFMConfig, images: np.ndarray, masks: np.ndarray, path: 
     path = Path(path)
     state_path = path.with_name(path.stem + ".train.safetensors")
     log_path = path.with_name(path.stem + ".log.jsonl")
-    if path.exists() and finished_epochs(state_path) >= epochs:
+    if path.exists() and finished_epochs(state_path, epochs) >= epochs:
         return path
     path.parent.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(recipe.seed)

@@ -209,8 +209,9 @@ class SlotFlowPolicy(A2APolicy):
         from robustbench_sf.policies.slotflow.distill import cfm_path, distill_cfm, load_cfm
 
         c = self.config
-        path = cfm_path(Path(out).parent, c.cfm_config(), profile.name, dataset_hash)
         epochs = c.cfm_epochs or profile.epochs
+        path = cfm_path(Path(out).parent, c.cfm_config(), profile.name, dataset_hash,
+                        epochs=None if epochs == profile.epochs else epochs)
         distill_cfm(c.cfm_config(), ds.images, ds.masks, path, epochs, recipe, dataset_hash,
                     device=str(self.device), progress=progress)
         self.model.cfm.load_state_dict(load_cfm(path, str(self.device)).state_dict())
