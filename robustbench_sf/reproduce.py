@@ -160,11 +160,15 @@ def eta_line(spec: RunSpec, policies: Sequence[str], workers: int, train_jobs: i
     est = estimate(spec.task, spec.profile, to_train, policies, per_policy, spec.batch,
                    workers, train_jobs, conditions=spec.conditions, block=min(spec.batch, spec.episodes))
     return (f"plan: train {len(to_train)} of {len(policies)} policies, run {to_run} episodes "
-            f"({sum(n > 0 for n in per_policy.values())} policies; the rest are stored); "
+            f"({_plural(sum(n > 0 for n in per_policy.values()), 'policy', 'policies')}; the rest are stored); "
             f"estimate: training {fmt_duration(est['train']) if to_train else 'nothing'}"
             + (" + SlotFlow's CFM stage" if any(n.startswith("slotflow") for n in to_train) else "")
             + (f", evaluation at most {fmt_duration(est['evaluate'])}" if to_run else ", evaluation nothing")
             + " (measured on this machine just now)"), est
+
+
+def _plural(n: int, one: str, many: str) -> str:
+    return f"{n} {one if n == 1 else many}"
 
 
 def _kind_conditions(kind: str) -> list[str]:
