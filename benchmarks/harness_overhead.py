@@ -12,7 +12,8 @@ import time
 
 import robustbench_sf  # noqa: F401
 from robustbench_sf.demos import make_task
-from robustbench_sf.runner import Job, RunSpec, run_job
+from robustbench_sf.block import run_job
+from robustbench_sf.runner import Job, RunSpec
 from robustbench_sf.seeding import EpisodeStreams
 
 

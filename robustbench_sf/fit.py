@@ -121,11 +121,12 @@ def fit(model: torch.nn.Module, params: Iterable[torch.nn.Parameter], *, epochs:
     sched = torch.optim.lr_scheduler.LambdaLR(opt, schedule)
     ema = EMA(model, power=recipe.ema_power)
     start = 0
-    if resume and not planned_for(_state_meta(state_path), epochs):
-        print(f"{state_path}: planned for {_state_meta(state_path)['epochs_planned']} epochs, not {epochs}; "
+    stored = _state_meta(state_path) if resume else None
+    if not planned_for(stored, epochs):
+        print(f"{state_path}: planned for {stored['epochs_planned']} epochs, not {epochs}; "
               "training from the start", file=sys.stderr)
         resume = False
-    if resume and state_path.exists():
+    if resume and stored is not None:
         meta = load_state(state_path, model, ema, opt)
         start = meta["epoch"]
         sched = torch.optim.lr_scheduler.LambdaLR(opt, schedule, last_epoch=meta["sched_step"] - 1)

@@ -11,8 +11,7 @@ from robustbench_sf.profiles import get_profile
 from robustbench_sf.registry import POLICIES
 from robustbench_sf.runner import RunSpec, run
 from robustbench_sf.tables import build_table, to_latex, to_markdown
-from robustbench_sf.training import (config_matches, default_checkpoint, default_demo_dir, protocol_policies,
-                                     train_policy)
+from robustbench_sf.training import default_checkpoint, default_demo_dir, epochs_left, protocol_policies, train_policy
 
 
 def _train_one(name: str, task: str, profile: str) -> tuple[str, float]:
@@ -126,7 +125,6 @@ def eta_line(spec: RunSpec, policies: Sequence[str], workers: int, train_jobs: i
 
     from robustbench_sf.demos import generate_demos
     from robustbench_sf.estimate import estimate, fmt_duration
-    from robustbench_sf.fit import finished_epochs
     from robustbench_sf.store import ResultsStore
 
     prof = get_profile(spec.profile)
@@ -136,13 +134,11 @@ def eta_line(spec: RunSpec, policies: Sequence[str], workers: int, train_jobs: i
     windows = sum(e["length"] for e in json.loads((data / "meta.json").read_text())["episodes"])
     to_train = {}
     for name in policies:
-        if not getattr(POLICIES.get(name), "trainable", False):
+        cls = POLICIES.get(name)
+        if not getattr(cls, "trainable", False):
             continue
-        ckpt, cls = default_checkpoint(spec.task, name, spec.profile), POLICIES.get(name)
-        if ckpt.exists() and not config_matches(ckpt, cls, prof.policy_overrides(cls)):
-            left = prof.epochs  # trained with another config: train() starts a new checkpoint
-        else:
-            left = prof.epochs - finished_epochs(ckpt.with_name(ckpt.stem + ".train.safetensors"), prof.epochs)
+        ckpt = default_checkpoint(spec.task, name, spec.profile)
+        left = epochs_left(ckpt, cls, prof.policy_overrides(cls), prof.epochs)
         if left > 0:
             to_train[name] = left * max(1, windows // prof.batch_size)
     # a policy still to train runs every episode (a new checkpoint); a trained one only those not stored yet

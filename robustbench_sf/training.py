@@ -96,6 +96,15 @@ def config_matches(path: Path, cls, overrides: dict) -> bool:
     return stored is None or {**_config_json(cls, {}), **stored} == _config_json(cls, overrides)
 
 
+def epochs_left(out: Path, cls, overrides: dict, epochs: int) -> int:
+    """Epochs ``train_policy`` would still run for checkpoint ``out``: all of them when there is
+    none, when it holds another config, or when its training state was planned for another length;
+    otherwise those its state has not finished."""
+    if not out.exists() or not config_matches(out, cls, overrides):
+        return epochs
+    return max(0, epochs - finished_epochs(out.with_name(out.stem + ".train.safetensors"), epochs))
+
+
 def _stored_config(path: Path) -> dict | None:
     from robustbench_sf.checkpoint import read_meta
     try:
@@ -136,7 +145,7 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
         state_path.unlink(missing_ok=True)
         resume = True
         print(f"{out}: its config differs from the one asked for; training a new checkpoint", file=sys.stderr)
-    elif resume and out.exists() and finished_epochs(state_path, epochs) >= epochs:
+    elif resume and epochs_left(out, cls, overrides, epochs) == 0:
         return out  # nothing left to train: do not even load the dataset
     torch.manual_seed(recipe.seed)
     policy = cls(device=device, **overrides)

@@ -64,9 +64,10 @@ def test_example_task_plugin_runs_its_expert_and_tables(installed, tmp_path):
     assert rows["expert (privileged)"][2] == rows["expert (privileged)"][7] == "1.0000"  # level0, pos
     assert rows["random"][2] == "0.0000"
     assert "reach_ball" in sfbench("list").stdout
-    listed = subprocess.run([sys.executable, "-c", "from robustbench_sf.registry import TASKS; "
-                             "print(TASKS.names(), TASKS.builtin_names())"], capture_output=True, text=True)
-    every, builtin = listed.stdout.strip().split("] [")
+    listed = subprocess.run([sys.executable, "-c", "import json; from robustbench_sf.registry import TASKS; "
+                             "print(json.dumps([TASKS.names(), TASKS.builtin_names()]))"],
+                            capture_output=True, text=True)
+    every, builtin = json.loads(listed.stdout)
     assert "reach_ball" in every and "reach_ball" not in builtin  # reproduce --all-tasks: the paper's three
 
 
