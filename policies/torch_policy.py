@@ -125,25 +125,44 @@ class TorchPolicy(Policy):
     def _generator(self, rng: np.random.Generator) -> torch.Generator:
         return torch.Generator(device=self.device).manual_seed(int(rng.integers(2**63)))
 
+    inference_rows: int = 10
+    """Rows of every evaluation forward pass of a policy that ``batches``: windows go through the
+    network in groups of exactly this many, the last group padded with copies of its first window
+    (their outputs dropped). BLAS picks its kernel and summation order by the matrix shapes, so a
+    row's result depends on how many rows share the call (measured here: batch 1, 2-15 and 16 give
+    three different answers, ~4e-7 apart, which a closed-loop episode amplifies into another
+    trajectory), never on the other rows' values or its position. A fixed row count therefore makes
+    every chunk, and so every record, a function of its episode key alone: the same at ``--batch 1``
+    and ``--batch 10``, beside any other episodes, and after some of them ended. 10 is the default
+    ``--batch``, so full rounds there cost nothing extra; ``sfbench latency`` sets 1."""
+
     @torch.no_grad()
     def act(self, window, rng):
-        batch = self.to_batch({k: np.asarray(v)[None] for k, v in window.items() if k in
-                               ("images", "states", "history")})
-        chunk = self.model.sample(batch, self._generator(rng))
-        return self.action_norm.unnormalize(chunk[0].float().cpu().numpy()).astype(np.float32)
+        return self.act_batch([window], [rng])[0]
 
     @torch.no_grad()
     def act_batch(self, windows, rngs):
-        """One forward pass for B windows; window i's noise is drawn from its own generator, so a
-        chunk equals ``act``'s for the same window and rng up to float rounding of the batched
-        arithmetic (about 1e-6)."""
-        if not self.batches or len(windows) == 1:
-            return super().act_batch(windows, rngs)
+        """One (T_p, 7) chunk per window; window i's noise comes from its own generator ``rngs[i]``
+        and the network always sees ``inference_rows`` rows, so a chunk depends on its window and
+        rng only. A model that couples the samples of a batch (``batches`` False) is called on
+        each window alone."""
         keys = ("images", "states", "history")
-        batch = self.to_batch({k: np.stack([np.asarray(w[k]) for w in windows]) for k in keys})
-        chunks = self.model.sample(batch, [self._generator(r) for r in rngs])
-        out = self.action_norm.unnormalize(chunks.float().cpu().numpy()).astype(np.float32)
-        return list(out)
+        if not self.batches:
+            return [self._sample([window], [self._generator(rng)])[0] for window, rng in zip(windows, rngs)]
+        rows, out = max(1, int(self.inference_rows)), []
+        for start in range(0, len(windows), rows):
+            group = [{k: np.asarray(w[k]) for k in keys} for w in windows[start:start + rows]]
+            gens = [self._generator(r) for r in rngs[start:start + rows]]
+            real = len(group)
+            group += [group[0]] * (rows - real)
+            gens += [torch.Generator(device=self.device).manual_seed(0) for _ in range(rows - real)]
+            out.extend(self._sample(group, gens)[:real])
+        return out
+
+    def _sample(self, windows: list[dict], generators: list) -> list[np.ndarray]:
+        batch = self.to_batch({k: np.stack([w[k] for w in windows]) for k in ("images", "states", "history")})
+        chunks = self.model.sample(batch, generators if len(generators) > 1 else generators[0])
+        return list(self.action_norm.unnormalize(chunks.float().cpu().numpy()).astype(np.float32))
 
 
 def randn(shape, generator, like: torch.Tensor) -> torch.Tensor:

@@ -79,18 +79,21 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
         from robustbench_sf.tables import improvement_markdown
         body, sep, footnote = text.partition("\n\n")  # the row goes above an "incomplete" footnote
         text = body + "\n" + improvement_markdown(tab, *pair) + sep + footnote
-    if fmt != "json":  # JSON is printed whole by the caller; the footer then goes to stderr
+    if fmt != "json":  # JSON is printed whole by the caller; the footer of JSON and CSV goes to stderr
         emit(text)
     ckpts = ", ".join(f"{p}={c}" for (t, p), c in sorted(chosen["checkpoints"].items()) if t == task)
     dropped = (f"; {chosen['dropped']} records of other checkpoints or older condition definitions left out"
                if chosen["dropped"] else "")
+    if chosen.get("old_format"):
+        dropped += (f"; {chosen['old_format']} records of an older record format left out (never pooled or "
+                    "paired with this format's)")
     rows = frame[frame["task"] == task]
     batches = sorted({int(b) for b in rows["batch"]}) if "batch" in rows and len(rows) else []
     batch = f"; evaluated at --batch {', '.join(map(str, batches))}" if batches and batches != [1] else ""
     hidden = (f"; also in the store, not in this table: {', '.join(tab['not_shown'])} (--kind all shows every "
               "condition)" if tab["not_shown"] else "")
-    (err_console if fmt == "json" else console).print(f"checkpoints: {ckpts}{dropped}{batch}{hidden}", markup=False,
-                                                      style="dim", soft_wrap=True)
+    footer = err_console if fmt in ("json", "csv") else console
+    footer.print(f"checkpoints: {ckpts}{dropped}{batch}{hidden}", markup=False, style="dim", soft_wrap=True)
     if per_seed:
         for pol, _, cells in tab["rows"]:
             console.print(f"{pol}: " + "  ".join(

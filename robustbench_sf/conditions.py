@@ -30,6 +30,11 @@ class Condition:
     def build(self) -> list:
         """Instantiate the perturbations (a one-line error for unknown names or parameters)."""
         out = []
+        names = [n for n, _ in self.perturbations]
+        if len(set(names)) < len(names):
+            twice = sorted({n for n in names if names.count(n) > 1})
+            raise SfbenchError(f"condition '{self.name}' names the perturbation '{twice[0]}' twice "
+                               f"(each perturbation has one random stream per episode)")
         for pname, params in self.perturbations:
             cls = PERTURBATIONS.get(pname)
             try:
@@ -45,14 +50,16 @@ class Condition:
 
 def definition_id(condition: Condition, task: str) -> str:
     """12-hex id of what an episode under ``condition`` on ``task`` does: the perturbations with all
-    their parameters, defaults included, and the task's scene config (image size aside: that belongs
-    to the checkpoint).
+    their parameters, defaults included, the task's scene config (image size aside: that belongs
+    to the checkpoint) and the task's ``version``.
     Records are keyed by it, so editing a condition or a task never reuses old episodes."""
     from robustbench_sf.registry import TASKS
 
-    scene = {k: v for k, v in dataclasses.asdict(TASKS.get(task)().config).items() if k != "image_size"}
+    task_cls = TASKS.get(task)
+    scene = {k: v for k, v in dataclasses.asdict(task_cls().config).items() if k != "image_size"}
     perts = [[p.name, _parameters(p)] for p in condition.build()]  # defaults included: a changed
-    doc = {"perturbations": perts, "task": task, "scene": scene}  # default is a changed definition
+    doc = {"perturbations": perts, "task": task, "scene": scene,  # default is a changed definition
+           "task_version": int(getattr(task_cls, "version", 1))}
     return hashlib.blake2b(json.dumps(doc, sort_keys=True, default=str).encode(), digest_size=6).hexdigest()
 
 
@@ -67,8 +74,9 @@ def builtin_conditions() -> dict[str, Condition]:
     return entry_point_tables("sfbench.conditions", "condition table")
 
 
-NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
-"""Condition names become directory names in the results store: letters, digits, ``_ . -``."""
+NAME_PATTERN = re.compile(r"\A[A-Za-z0-9][A-Za-z0-9_.-]{0,63}\Z")
+"""Condition names become directory names in the results store: letters, digits, ``_ . -``
+(``\\Z``, not ``$``: ``$`` also matches before a trailing newline)."""
 
 
 def load_toml(path: str | Path) -> dict[str, Condition]:

@@ -13,6 +13,7 @@ from typing import Sequence
 
 import numpy as np
 
+from robustbench_sf.fingerprint import ActionDigest, scene_fingerprint
 from robustbench_sf.seeding import EpisodeStreams
 
 from robustbench_sf.api import ACTION_DIM  # noqa: E402
@@ -70,6 +71,7 @@ class Rollout:
         self.t_start = time.perf_counter()
         self.done, self.success, self.failure, self.steps, self.infer = False, False, None, 0, []
         self.chunk, self.k, self.t, self.frames = None, 0, 0, None
+        self.actions, self.scene_fp = ActionDigest(), None
 
     def start(self) -> None:
         policy, env = self.policy, self.env
@@ -83,6 +85,7 @@ class Rollout:
                                                         self.episode.params, time.perf_counter() - self.t_start)
             return
         self._fault = None
+        self.scene_fp = scene_fingerprint(env.sim_state(), self.episode.params)
         policy.reset()
         self.images = deque([obs["image"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
         self.states = deque([obs["state"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
@@ -133,6 +136,7 @@ class Rollout:
         env = self.env
         action = self.chunk[self.k]
         self.k += 1
+        self.actions.update(action)
         obs = env.step(action, privileged=False)
         self.steps = self.t + 1
         self.t += 1
@@ -164,7 +168,8 @@ class Rollout:
                "steps": self.steps, "wall_s": self.wall_s,
                "infer_ms_mean": float(np.mean(infer)) if infer else float("nan"),
                "infer_ms_p90": float(np.percentile(infer, 90)) if infer else float("nan"),
-               "failure": self.failure, "params": self.episode.params}
+               "failure": self.failure, "params": self.episode.params,
+               "scene_fingerprint": self.scene_fp, "actions_digest": self.actions.hexdigest()}
         if self.frames is not None:
             rec["frames"] = self.frames
         return rec

@@ -1,5 +1,5 @@
-"""Policy inference latency: act() on one observation window, median and p90 over warm repeats,
-all policies in one process with the same torch thread count."""
+"""Policy inference latency: act() on one observation window (unpadded: ``inference_rows`` 1),
+median and p90 over warm repeats, all policies in one process with the same torch thread count."""
 from __future__ import annotations
 
 import time
@@ -32,6 +32,8 @@ def measure_latency(policies: Sequence[str], profile: str = "quick", repeats: in
     for name in policies:
         cls = POLICIES.get(name, allow_import=True)
         policy = cls(**prof.policy_overrides(cls))
+        if hasattr(policy, "inference_rows"):
+            policy.inference_rows = 1  # one window's latency, not a padded evaluation group's
         window = random_window(policy, size, rng)
         for _ in range(warmup):
             policy.act(window, rng)

@@ -1,11 +1,17 @@
 """Seed derivation. An episode's draws depend only on its key, never on run order or worker count.
 
 Streams of one episode (rollout seed s, task, condition c, episode index i):
-    scene            (s, task, purpose, i)        task placement + jitter; shared by all conditions,
-                                                  so level1 episode i differs from level0 episode i
-                                                  only by what level1's perturbations change
-    perturbation p   (s, task, c, i, p)           each perturbation's own draws
-    policy           (s, task, c, i, "policy")    a policy's sampling noise
+    scene            (s, task, purpose, i)         task placement + jitter
+    perturbation p   (s, task, i, p)               each perturbation's own draws (a condition names
+                                                   a perturbation at most once)
+    policy           (s, task, i, "policy")        a policy's sampling noise
+
+None of them depends on the condition: common random numbers. The same policy on the same scene
+draws the same noise under every condition, and two conditions that share a perturbation draw the
+same numbers for it (a translation of 3 cm and one of 6 cm push the same way), so what differs
+between a policy's level0 and level2 episode of one key is only what level2 perturbs. A policy that
+never sees the image then scores the same under a visual-only condition as at level 0, episode by
+episode (``sfbench report`` checks it).
 """
 from __future__ import annotations
 
@@ -40,7 +46,7 @@ class EpisodeStreams:
         return keyed_rng(self.seed, self.task, self.purpose, int(self.index), "scene")
 
     def perturbation(self, name: str) -> np.random.Generator:
-        return keyed_rng(self.seed, self.task, self.condition, int(self.index), "perturbation", name)
+        return keyed_rng(self.seed, self.task, self.purpose, int(self.index), "perturbation", name)
 
     def policy(self) -> np.random.Generator:
-        return keyed_rng(self.seed, self.task, self.condition, int(self.index), "policy")
+        return keyed_rng(self.seed, self.task, self.purpose, int(self.index), "policy")

@@ -21,12 +21,18 @@ import pyarrow.parquet as pq
 
 from robustbench_sf.errors import SfbenchError
 
-RECORD_FORMAT = "sfbench-episode-2"
+RECORD_FORMAT = "sfbench-episode-3"
+"""3: common random numbers (a policy's and a perturbation's streams no longer depend on the
+condition, ``seeding``), fixed-row batched inference (a record is a function of its key), and the
+``scene_fingerprint`` / ``actions_digest`` columns. Records of an older format are never pooled or
+paired with these: reading leaves them out and counts them (``ResultsStore.read``)."""
+OLD_FORMATS = ("sfbench-episode-1", "sfbench-episode-2")
 KEY = ("task", "condition", "definition", "policy", "checkpoint", "seed", "episode")
 COLUMNS = KEY + ("success", "success_end", "steps", "wall_s", "infer_ms_mean", "infer_ms_p90", "failure",
-                 "params", "versions", "batch", "format")
-"""``batch``: episodes stepped in lockstep with this one (``sfbench run --batch``); records written
-before it existed read as 1."""
+                 "params", "versions", "batch", "scene_fingerprint", "actions_digest", "format")
+"""``batch``: episodes stepped in lockstep with this one (``sfbench run --batch``).
+``scene_fingerprint``: the initial scene's digest (``fingerprint.scene_fingerprint``; None for an
+episode whose scene could not be set up). ``actions_digest``: every executed action's digest."""
 
 
 @dataclass(frozen=True)
@@ -106,25 +112,35 @@ class ResultsStore:
                       if not any(part.startswith(".") for part in p.relative_to(self.root).parts))
 
     def read(self, **filters) -> pd.DataFrame:
-        """Every record (optionally filtered by key fields) as a DataFrame, one row per episode.
-        A corrupt or foreign file is a one-line error naming it; other files are not touched."""
-        rows, written = [], []
+        """Every record (optionally filtered by key fields) as a DataFrame, one row per episode:
+        the per-episode files and any compacted file (many rows, ``compact``) alike. Records of an
+        older format are left out; ``frame.attrs["old_format"]`` counts them. A corrupt or foreign
+        file is a one-line error naming it; other files are not touched."""
+        rows, written, old = [], [], 0
         for path in self.files():
             try:
                 table = pq.read_table(path)
             except (pa.ArrowInvalid, OSError) as exc:
                 raise SfbenchError(f"corrupt results file {path}: {exc}") from exc
-            if "format" not in table.column_names or table.column("format")[0].as_py() != RECORD_FORMAT:
+            if "format" not in table.column_names or table.num_rows == 0:
                 raise SfbenchError(f"{path} is not an sfbench episode record (foreign file in the results store)")
-            rows.extend(table.to_pylist())
-            written.append(path.stat().st_mtime)
+            formats = set(table.column("format").to_pylist())
+            if formats <= set(OLD_FORMATS):
+                old += table.num_rows
+                continue
+            if formats != {RECORD_FORMAT}:
+                raise SfbenchError(f"{path} is not an sfbench episode record (foreign file in the results store)")
+            rows.extend(table.select([c for c in COLUMNS if c in table.column_names]).to_pylist())
+            written.extend([path.stat().st_mtime] * table.num_rows)
         frame = pd.DataFrame(rows, columns=list(COLUMNS))
         frame["batch"] = pd.to_numeric(frame["batch"]).fillna(1).astype(int)
-        frame["written"] = written  # file mtime (s): which checkpoint / definition is the newest
+        frame["written"] = written  # file mtime (s): only where no manifest names the checkpoint
         for k, v in filters.items():
             if v is not None:
                 frame = frame[frame[k].isin(v if isinstance(v, (list, tuple, set)) else [v])]
-        return frame.reset_index(drop=True)
+        frame = frame.reset_index(drop=True)
+        frame.attrs["old_format"] = old
+        return frame
 
 
 def select_current(frame: pd.DataFrame, definitions: dict[tuple[str, str], str] | None = None,
@@ -135,9 +151,11 @@ def select_current(frame: pd.DataFrame, definitions: dict[tuple[str, str], str] 
     ``definitions``: (task, condition) -> the definition id to keep (the current one); a condition
     not in it keeps its newest definition. ``checkpoints``: policy -> checkpoint id to keep; other
     policies keep the checkpoint with the newest record. Returns the kept rows and what was chosen:
-    {"definitions": {(task, condition): id}, "checkpoints": {(task, policy): id}, "dropped": n}."""
+    {"definitions": {(task, condition): id}, "checkpoints": {(task, policy): id}, "dropped": n,
+    "old_format": records of an older format that the read left out}."""
+    old = int(frame.attrs.get("old_format", 0))
     if frame.empty:
-        return frame, {"definitions": {}, "checkpoints": {}, "dropped": 0}
+        return frame, {"definitions": {}, "checkpoints": {}, "dropped": 0, "old_format": old}
     definitions, checkpoints = definitions or {}, checkpoints or {}
     chosen_defs, chosen_ckpts = {}, {}
     for (task, cond), g in frame.groupby(["task", "condition"]):
@@ -148,4 +166,6 @@ def select_current(frame: pd.DataFrame, definitions: dict[tuple[str, str], str] 
     keep = frame.apply(lambda r: r["definition"] == chosen_defs[r["task"], r["condition"]]
                        and r["checkpoint"] == chosen_ckpts[r["task"], r["policy"]], axis=1)
     out = frame[keep].reset_index(drop=True)
-    return out, {"definitions": chosen_defs, "checkpoints": chosen_ckpts, "dropped": int(len(frame) - len(out))}
+    out.attrs["old_format"] = old
+    return out, {"definitions": chosen_defs, "checkpoints": chosen_ckpts, "dropped": int(len(frame) - len(out)),
+                 "old_format": old}

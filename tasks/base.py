@@ -57,6 +57,10 @@ class Task(ABC):
     config_cls: ClassVar[type[TaskConfig]] = TaskConfig
     target_object: ClassVar[str]
     """Name of the MuJoCo object the task is about (masks, translation, displacement act on it)."""
+    version: ClassVar[int] = 1
+    """Bump it whenever what the task does changes outside its config (objects, success test,
+    expert, placement code): it is part of every record's condition definition id, so records of
+    another task version are never pooled or paired with this one's."""
 
     def __init__(self, config: TaskConfig | None = None, **overrides: Any):
         base = config or self.config_cls()

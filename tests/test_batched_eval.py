@@ -1,7 +1,7 @@
 """Batched evaluation: lockstep episodes with one policy call per round.
 
-A batched chunk equals the unbatched one (same per-episode noise); a block's records are the same
-for any worker count and after a resume that lost part of the block."""
+A batched chunk equals the unbatched one bit for bit (same per-episode noise, fixed row count); a
+block's records are the same for any worker count and after a resume that lost part of the block."""
 import numpy as np
 import pandas as pd
 import pytest
@@ -27,7 +27,7 @@ def test_act_batch_equals_act_window_by_window(name):
     many = policy.act_batch(per, [np.random.default_rng(i) for i in range(3)])
     assert policy.batches and len(many) == 3
     for a, b in zip(one, many):
-        np.testing.assert_allclose(a, b, atol=1e-4)  # same noise; only float rounding differs
+        np.testing.assert_array_equal(a, b)  # same noise, same row count (inference_rows): bit-identical
     assert not np.allclose(many[0], many[1])  # different windows and streams, different chunks
 
 
