@@ -370,7 +370,7 @@ def main() -> None:  # pragma: no cover
     sys.exit(app())
 
 
-from robustbench_sf import cli_analysis, cli_serve, cli_tables  # noqa: E402,F401  (probe, report, serve, table)
+from robustbench_sf import cli_analysis, cli_serve, cli_store, cli_tables  # noqa: E402,F401  (probe, report, serve, store, table)
 
 
 def _plugin_commands() -> None:

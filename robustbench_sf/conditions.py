@@ -153,8 +153,15 @@ def current_definitions(frame, extra_file: str | Path | None = None) -> dict[tup
 def read_current(results: str | Path, extra_file: str | Path | None = None, checkpoints: dict | None = None,
                  **filters):
     """The results store's records with one condition definition and one checkpoint per cell
-    (``store.select_current``), and what was chosen."""
+    (``store.select_current``), and what was chosen. Definitions: today's, else the manifest's;
+    checkpoints: ``checkpoints`` (the user's), else the last run's (``ResultsStore.name_current``),
+    else the manifest's (``reference``), else the newest records'."""
+    from robustbench_sf.reference import manifest_choices, read_manifest
     from robustbench_sf.store import ResultsStore, select_current
 
-    frame = ResultsStore(results).read(**filters)
-    return select_current(frame, current_definitions(frame, extra_file), checkpoints)
+    store = ResultsStore(results)
+    frame = store.read(**filters)
+    manifest = read_manifest(results)
+    defs, named = manifest_choices(manifest) if manifest else ({}, {})
+    named = {**named, **store.named_current(), **(checkpoints or {})}  # the user's choice first
+    return select_current(frame, {**defs, **current_definitions(frame, extra_file)}, named)

@@ -157,10 +157,11 @@ def fit(model: torch.nn.Module, params: Iterable[torch.nn.Parameter], *, epochs:
                 if bar:
                     bar.update(job, advance=1, info=f"epoch {epoch + 1}/{epochs} loss {value:.4f}")
             last = {k: v / steps_per_epoch for k, v in sums.items()}
-            rate = steps_per_epoch * batch_size / (time.perf_counter() - t0)
+            epoch_s = time.perf_counter() - t0
+            rate = steps_per_epoch * batch_size / epoch_s
             with log_path.open("a") as f:
                 f.write(json.dumps({"epoch": epoch, "step": (epoch + 1) * steps_per_epoch, **last,
-                                    "lr": sched.get_last_lr()[0], "samples_per_s": rate}) + "\n")
+                                    "lr": sched.get_last_lr()[0], "samples_per_s": rate, "epoch_s": epoch_s}) + "\n")
             save(epoch, last, ema)
             tensors, meta = state_tensors(model, ema, opt)
             meta.update(epoch=epoch + 1, epochs_planned=epochs, sched_step=sched.last_epoch, ema_step=ema.step)

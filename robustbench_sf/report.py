@@ -61,32 +61,126 @@ def necessity_lines(frame: pd.DataFrame, task: str) -> list[str]:
     return lines
 
 
+def _pct_interval(d: dict) -> str:
+    return f"{100 * d['diff']:+.0f} [{100 * d['lo']:+.0f}, {100 * d['hi']:+.0f}]"
+
+
+def _condition_order(conditions) -> list[str]:
+    order = list(condition_labels())
+    return sorted(conditions, key=lambda c: (order.index(c) if c in order else len(order), c))
+
+
 def comparison_lines(frame: pd.DataFrame, task: str, a: str, b: str) -> list[str]:
+    """``a`` against ``b`` per condition on the same episodes: both rates, the discordant pairs,
+    the paired difference with Newcombe's interval, McNemar's exact p and Holm's p across the
+    conditions of the comparison."""
+    from robustbench_sf.stats import holm
+
     present = set(frame[frame["task"] == task]["policy"])
     if not {a, b} <= present:
         return []
-    lines = [f"McNemar's exact test, `{a}` vs `{b}` on the same episodes (discordant pairs a-only/b-only):", "",
-             "| condition | pairs | " + f"{a} | {b} | a-only | b-only | p |", "|---|---|---|---|---|---|---|"]
-    order = list(condition_labels())
-    rows = sorted(paired_comparison(frame, task, a, b), key=lambda r: order.index(r["condition"])
-                  if r["condition"] in order else len(order))
-    for r in rows:
+    lines = [f"`{a}` vs `{b}` on the same episodes: discordant pairs a-only/b-only, the paired difference "
+             "a - b in points with Newcombe's 95 % interval, McNemar's exact p and Holm's p over the conditions:", "",
+             "| condition | pairs | " + f"{a} | {b} | a-only | b-only | a - b [95 %] | p | Holm p |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    order = _condition_order({r["condition"] for r in paired_comparison(frame, task, a, b)})
+    rows = sorted(paired_comparison(frame, task, a, b), key=lambda r: order.index(r["condition"]))
+    for r, adj in zip(rows, holm([r["p"] for r in rows])):
         lines.append(f"| {r['condition']} | {r['pairs']} | {100 * r['a']:.0f} % | {100 * r['b']:.0f} % | "
-                     f"{r['only_a']} | {r['only_b']} | {r['p']:.3g} |")
+                     f"{r['only_a']} | {r['only_b']} | {_pct_interval(r['diff'])} | {r['p']:.3g} | {adj:.3g} |")
     return lines + [""]
 
 
-def write_report(frame: pd.DataFrame, task: str, out: str | Path, command: str, chosen: dict | None = None) -> Path:
+def effect_lines(frame: pd.DataFrame, task: str, control: str = "level0") -> list[str]:
+    """What each condition costs each policy: its change from ``control`` on the same scene keys
+    (paired difference with Newcombe's interval, McNemar's exact p, Holm's p across that policy's
+    conditions)."""
+    from robustbench_sf.stats import holm
+
+    frame = frame[frame["task"] == task]
+    if control not in set(frame["condition"]):
+        return []
+    lines = [f"## What each condition costs (paired, against {control})", "",
+             f"Change in success from {control} on the same scene keys, in points, with Newcombe's 95 % interval for "
+             "paired proportions; McNemar's exact p, and Holm's p across one policy's conditions. Under common random "
+             "numbers the policy's noise is the same in both episodes of a pair, so the change is what the condition "
+             "does.", "", "| policy | condition | pairs | change [95 %] | p | Holm p |", "|---|---|---|---|---|---|"]
+    for pol in sorted(frame["policy"].unique()):
+        rows = paired_effects(frame, task, pol, control)
+        order = _condition_order([r["condition"] for r in rows])
+        rows.sort(key=lambda r: order.index(r["condition"]))
+        for r, adj in zip(rows, holm([r["p"] for r in rows])):
+            lines.append(f"| {row_label(pol)} | {r['condition']} | {r['pairs']} | {_pct_interval(r['diff'])} | "
+                         f"{r['p']:.3g} | {adj:.3g} |")
+    return lines + [""]
+
+
+def paired_effects(frame: pd.DataFrame, task: str, policy: str, control: str = "level0") -> list[dict]:
+    """Per condition other than ``control``: ``policy``'s paired change from ``control``."""
+    from robustbench_sf.stats import mcnemar_exact, paired_difference
+
+    rows = frame[(frame["task"] == task) & (frame["policy"] == policy)]
+    base = rows[rows["condition"] == control].set_index(["seed", "episode"])["success"].astype(bool)
+    out = []
+    for cond, g in rows[rows["condition"] != control].groupby("condition"):
+        joined = pd.concat([g.set_index(["seed", "episode"])["success"].astype(bool).rename("c"), base.rename("b")],
+                           axis=1, join="inner")
+        if joined.empty:
+            continue
+        c, b = joined["c"], joined["b"]
+        counts = dict(both=int((c & b).sum()), only_a=int((c & ~b).sum()), only_b=int((~c & b).sum()),
+                      neither=int((~c & ~b).sum()))
+        out.append({"condition": cond, "pairs": len(joined), "diff": paired_difference(**counts),
+                    "p": mcnemar_exact(counts["only_a"], counts["only_b"]), **counts})
+    return out
+
+
+def crn_selftest_lines(frame: pd.DataFrame, task: str, control: str = "level0",
+                       conditions_file: str | None = None) -> list[str]:
+    """Self-test of common random numbers: a blind control's episodes under every visual-only
+    condition (no perturbation ``changes_physics``) must equal its ``control`` episodes key by key,
+    trajectory digest included. Says which held and which did not."""
+    from robustbench_sf.conditions import all_conditions
+    from robustbench_sf.registry import PERTURBATIONS
+
+    frame = frame[frame["task"] == task]
+    table = all_conditions(conditions_file)
+    visual = [c for c in _condition_order(set(frame["condition"])) if c in table and table[c].perturbations
+              and not any(getattr(PERTURBATIONS.get(n), "changes_physics", True) for n, _ in table[c].perturbations)]
+    lines = []
+    for pol in sorted(p for p in frame["policy"].unique() if is_control(p)):
+        rows = frame[frame["policy"] == pol].set_index(["seed", "episode"])
+        base = rows[rows["condition"] == control][["success", "steps", "actions_digest"]]
+        for cond in visual:
+            other = rows[rows["condition"] == cond][["success", "steps", "actions_digest"]]
+            keys = base.index.intersection(other.index)
+            if not len(keys):
+                continue
+            same = (base.loc[keys] == other.loc[keys]).all(axis=1)
+            verdict = (f"identical to {control} on all {len(keys)} paired episodes (success, steps and trajectory "
+                       "digest): common random numbers hold" if same.all() else
+                       f"differs from {control} on {int((~same).sum())} of {len(keys)} paired episodes: something "
+                       "other than the image changes this policy's episodes")
+            lines.append(f"- `{pol}` under {cond} (visual only): {verdict}.")
+    if not lines:
+        return []
+    return ["## Self-test: the blind control under visual-only conditions", "", *lines, ""]
+
+
+def write_report(frame: pd.DataFrame, task: str, out: str | Path, command: str, chosen: dict | None = None,
+                 manifest: dict | None = None) -> Path:
     """Write the page for ``task`` from records ``frame`` (already one checkpoint/definition per
-    cell); plots go beside it. Returns the page's path."""
+    cell); plots go beside it. ``manifest``: the store's (``reference``), for what made each row.
+    Returns the page's path."""
     from robustbench_sf.plots import plot_success
 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     frame = frame[frame["task"] == task]
+    seeds = "/".join(str(s) for s in sorted(frame["seed"].unique()))
     parts = [f"# {task}: reference results", "", f"Generated from the episode records by `{command}`.",
              "Success %, Wilson 95 % interval and episode count per cell; every policy meets the same "
-             "seeded scenes (rollout seeds 42/43/44), so comparisons are paired.", "",
+             f"seeded scenes (rollout seeds {seeds}), so comparisons are paired.", "",
              "## Does the task need the image?", "", *necessity_lines(frame, task), ""]
     conditions = set(frame["condition"])
     for kind, title in (("main", "Main table"), ("displacement", "Mid-rollout displacement")):
@@ -100,6 +194,10 @@ def write_report(frame: pd.DataFrame, task: str, out: str | Path, command: str, 
                       f"the methods): {', '.join(sat)}.", ""]
     for a, b in (("slotflow", "a2a"), ("a2a", "a2a_blind")):
         parts += comparison_lines(frame, task, a, b)
+    parts += effect_lines(frame, task)
+    parts += crn_selftest_lines(frame, task)
+    from robustbench_sf.reference import provenance_lines
+    parts += provenance_lines(manifest, task)
     if chosen:
         ck = ", ".join(f"`{p}` {c}" for (t, p), c in sorted(chosen.get("checkpoints", {}).items()) if t == task)
         parts += [f"Checkpoints (content hash): {ck}.", ""]

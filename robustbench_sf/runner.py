@@ -212,6 +212,8 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
     store = ResultsStore(spec.results)
     jobs = plan(spec)
     store.check_writable()
+    for policy, ckpt in sorted({(j.policy, j.checkpoint_id) for j in jobs}):
+        store.name_current(spec.task, policy, ckpt)  # this run's checkpoint is the table's, explicitly
     todo, recorded_faults, corrupt = set(), 0, 0
     for i, job in enumerate(jobs):
         status = store.status(job.key(spec.task))

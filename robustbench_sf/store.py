@@ -54,6 +54,25 @@ class ResultsStore:
         return (self.root / key.task / key.condition / key.definition / key.policy.replace(":", "_") / key.checkpoint
                 / f"seed{key.seed}" / f"ep{key.episode:05d}.parquet")
 
+    def name_current(self, task: str, policy: str, checkpoint: str) -> None:
+        """Say explicitly that ``checkpoint`` is ``policy``'s current one on ``task`` (the newest run
+        names it; ``select_current`` keeps it): ``<root>/.current/<task>/<policy>`` holds the id."""
+        path = self.root / ".current" / task / policy.replace(":", "_")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(checkpoint + "\n")
+        os.replace(tmp, path)
+
+    def named_current(self) -> dict[tuple[str, str], str]:
+        """(task, policy) -> the checkpoint the last run of it named (``name_current``)."""
+        out = {}
+        base = self.root / ".current"
+        if base.is_dir():
+            for path in base.glob("*/*"):
+                if path.is_file() and not path.name.startswith("."):
+                    out[path.parent.name, path.name] = path.read_text().strip()
+        return out
+
     def has(self, key: EpisodeKey) -> bool:
         return self.path(key).exists()
 
@@ -149,8 +168,10 @@ def select_current(frame: pd.DataFrame, definitions: dict[tuple[str, str], str] 
     cell never pools episodes of an edited condition or of a retrained policy.
 
     ``definitions``: (task, condition) -> the definition id to keep (the current one); a condition
-    not in it keeps its newest definition. ``checkpoints``: policy -> checkpoint id to keep; other
-    policies keep the checkpoint with the newest record. Returns the kept rows and what was chosen:
+    not in it keeps its newest definition. ``checkpoints``: policy or (task, policy) -> checkpoint
+    id to keep (what the user, the store's manifest or its last run named); other policies keep the
+    checkpoint with the newest record (file time: only for stores that name nothing). Returns the
+    kept rows and what was chosen:
     {"definitions": {(task, condition): id}, "checkpoints": {(task, policy): id}, "dropped": n,
     "old_format": records of an older format that the read left out}."""
     old = int(frame.attrs.get("old_format", 0))
@@ -162,7 +183,8 @@ def select_current(frame: pd.DataFrame, definitions: dict[tuple[str, str], str] 
         want = definitions.get((task, cond))
         chosen_defs[task, cond] = want if want is not None else g.groupby("definition")["written"].max().idxmax()
     for (task, pol), g in frame.groupby(["task", "policy"]):
-        chosen_ckpts[task, pol] = checkpoints.get(pol) or g.groupby("checkpoint")["written"].max().idxmax()
+        chosen_ckpts[task, pol] = (checkpoints.get(pol) or checkpoints.get((task, pol))
+                                   or g.groupby("checkpoint")["written"].max().idxmax())
     keep = frame.apply(lambda r: r["definition"] == chosen_defs[r["task"], r["condition"]]
                        and r["checkpoint"] == chosen_ckpts[r["task"], r["policy"]], axis=1)
     out = frame[keep].reset_index(drop=True)

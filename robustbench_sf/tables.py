@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 from robustbench_sf.errors import SfbenchError
-from robustbench_sf.stats import mcnemar_exact, wilson
+from robustbench_sf.stats import mcnemar_exact, paired_difference, wilson
 from robustbench_sf.table_layouts import TableLayout, condition_labels, get_layout
 
 @dataclass
@@ -280,8 +280,10 @@ def paired_comparison(frame: pd.DataFrame, task: str, a: str, b: str) -> list[di
     joined = pd.concat([fa.rename("a"), fb.rename("b")], axis=1, join="inner")
     out = []
     for cond, g in joined.groupby(level="condition"):
-        only_a = int((g["a"] & ~g["b"]).sum())
-        only_b = int((~g["a"] & g["b"]).sum())
-        out.append({"condition": cond, "pairs": len(g), "a": float(g["a"].mean()), "b": float(g["b"].mean()),
-                    "only_a": only_a, "only_b": only_b, "p": mcnemar_exact(only_a, only_b)})
+        ga, gb = g["a"].astype(bool), g["b"].astype(bool)
+        only_a, only_b = int((ga & ~gb).sum()), int((~ga & gb).sum())
+        both, neither = int((ga & gb).sum()), int((~ga & ~gb).sum())
+        out.append({"condition": cond, "pairs": len(g), "a": float(ga.mean()), "b": float(gb.mean()),
+                    "only_a": only_a, "only_b": only_b, "p": mcnemar_exact(only_a, only_b),
+                    "diff": paired_difference(both, only_a, only_b, neither)})
     return out

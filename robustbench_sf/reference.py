@@ -1,0 +1,189 @@
+"""The shipped reference store: compacted records and the manifest that says what made each row.
+
+Layout of a compacted store (``sfbench store compact``; ``results/reference/`` in the repository):
+
+    <store>/<task>.parquet     every column of every current episode record of the task, one row
+                               per episode, sorted by key (pandas, pyarrow or DuckDB read it as is)
+    <store>/manifest.json      per task: the current definition id of each condition and, per
+                               policy, the checkpoint content hash, its training config and profile,
+                               demo set (count, image size, hash), training wall time, and the
+                               package versions and CPU that made the records
+
+The manifest, not file modification times, says which checkpoint and which condition definition
+are current: copying or restoring a store cannot change a table. ``ResultsStore.read`` reads the
+compacted files like per-episode ones, so every command that takes ``--results`` takes either.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import tempfile
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from robustbench_sf.errors import SfbenchError
+
+MANIFEST = "manifest.json"
+MANIFEST_FORMAT = "sfbench-reference-1"
+
+
+def cpu_model() -> str:
+    """This machine's CPU model name (Linux /proc/cpuinfo), else ``platform.processor()``."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def read_manifest(store: str | Path) -> dict | None:
+    """The store's manifest, or None when it has none (a per-episode store of runs in progress)."""
+    path = Path(store) / MANIFEST
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise SfbenchError(f"{path}: not a JSON manifest ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != MANIFEST_FORMAT or not isinstance(doc.get("tasks"), dict):
+        raise SfbenchError(f"{path}: not an sfbench reference manifest (format {MANIFEST_FORMAT})")
+    return doc
+
+
+def manifest_choices(manifest: dict) -> tuple[dict, dict]:
+    """(task, condition) -> definition id, and (task, policy) -> checkpoint id, as the manifest names them."""
+    defs, ckpts = {}, {}
+    for task, entry in manifest["tasks"].items():
+        for cond, definition in (entry.get("conditions") or {}).items():
+            defs[task, cond] = str(definition)
+        for pol, info in (entry.get("policies") or {}).items():
+            ckpts[task, pol] = str(info["checkpoint"])
+    return defs, ckpts
+
+
+def _checkpoint_index(dirs: list[Path]) -> dict[str, Path]:
+    from robustbench_sf.checkpoint import file_hash
+
+    out = {}
+    for d in dirs:
+        for path in sorted(Path(d).rglob("*.safetensors")):
+            if not path.name.endswith(".train.safetensors"):
+                out.setdefault(file_hash(path), path)
+    return out
+
+
+def _training_info(path: Path | None) -> dict:
+    """What the checkpoint header (and its epoch log) says about how it was made."""
+    if path is None:
+        return {"checkpoint_file": None, "note": "checkpoint file not found at compaction"}
+    from robustbench_sf.checkpoint import read_meta
+
+    meta = read_meta(path)
+    train = meta.get("train") or {}
+    info = {"checkpoint_bytes": path.stat().st_size, "config": meta.get("config"), "profile": train.get("profile"),
+            "epochs": train.get("epochs"), "recipe": train.get("recipe"),
+            "demos": {"hash": train.get("dataset_hash"), "image_size": train.get("image_size"),
+                      "count": None}, "training_versions": train.get("versions")}
+    data_meta = Path(str(train.get("dataset", ""))) / "meta.json"
+    if train.get("dataset") and data_meta.is_file():
+        episodes = json.loads(data_meta.read_text()).get("episodes")
+        info["demos"]["count"] = len(episodes) if isinstance(episodes, list) else None
+    log = path.with_name(path.stem + ".log.jsonl")
+    if log.is_file():  # the policy stage's epochs (a policy's own stage before it, e.g. CFM, not counted)
+        seconds, step = 0.0, 0
+        batch = float((train.get("recipe") or {}).get("batch_size") or 0)
+        for line in log.read_text().splitlines():
+            try:
+                row = json.loads(line)
+                # logs before epoch_s was written: steps x batch / samples per second
+                seconds += float(row.get("epoch_s") or (row["step"] - step) * batch / row["samples_per_s"])
+                step = row["step"]
+            except (ValueError, KeyError, TypeError, ZeroDivisionError, AttributeError):
+                continue
+        info["training_wall_s"] = round(seconds, 1) if seconds else None
+    return info
+
+
+def compact(results: str | Path, out: str | Path, tasks: list[str] | None = None,
+            checkpoint_dirs: list[Path] | None = None, conditions_file: str | Path | None = None) -> dict:
+    """Write the current records of ``results`` (one checkpoint per policy, one definition per
+    condition: ``read_current``) as ``<out>/<task>.parquet`` plus ``<out>/manifest.json``; tasks
+    already in ``out`` and not named keep their file and manifest entry. Returns the manifest."""
+    from robustbench_sf.conditions import read_current
+    from robustbench_sf.store import COLUMNS, KEY, RECORD_FORMAT
+
+    frame, chosen = read_current(results, conditions_file, task=tasks)
+    if frame.empty:
+        raise SfbenchError(f"no current records{f' for {tasks}' if tasks else ''} in {results}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    manifest = read_manifest(out) or {"format": MANIFEST_FORMAT, "record_format": RECORD_FORMAT, "tasks": {}}
+    if manifest.get("record_format") != RECORD_FORMAT:
+        raise SfbenchError(f"{out} holds records of format {manifest.get('record_format')}, not {RECORD_FORMAT}: "
+                           f"compact into a new directory")
+    index = _checkpoint_index(checkpoint_dirs or [])
+    for task, rows in frame.groupby("task"):
+        rows = rows.sort_values(list(KEY))[list(COLUMNS)].reset_index(drop=True)
+        _atomic_parquet(pa.Table.from_pandas(rows, preserve_index=False), out / f"{task}.parquet")
+        versions = sorted({v for v in rows["versions"]})
+        entry = {"episodes": int(len(rows)),
+                 "conditions": {c: d for (t, c), d in sorted(chosen["definitions"].items()) if t == task},
+                 "policies": {}, "record_versions": [json.loads(v) for v in versions if v]}
+        for pol, g in rows.groupby("policy"):
+            ckpt = chosen["checkpoints"][task, pol]
+            entry["policies"][pol] = {"checkpoint": ckpt, "episodes": int(len(g)),
+                                      **(_training_info(index.get(ckpt)) if ckpt != "none" else {})}
+        entry["machine"] = {"cpu": cpu_model(), "platform": platform.platform(), "python": platform.python_version(),
+                            "note": "the machine that compacted the store"}
+        manifest["tasks"][task] = entry
+    text = json.dumps(manifest, indent=1, sort_keys=True, default=str) + "\n"
+    _atomic_text(text, out / MANIFEST)
+    return manifest
+
+
+def _atomic_parquet(table: pa.Table, path: Path) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        pq.write_table(table, tmp, compression="zstd")
+        os.replace(tmp, path)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+
+
+def _atomic_text(text: str, path: Path) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+
+
+def provenance_lines(manifest: dict | None, task: str) -> list[str]:
+    """A results page's 'what made each row' section, from the manifest (empty without one)."""
+    entry = (manifest or {}).get("tasks", {}).get(task)
+    if not entry:
+        return []
+    lines = ["## What made each row", "", "| policy | checkpoint | profile | demos (n, px, hash) | epochs "
+             "| training wall | checkpoint size |", "|---|---|---|---|---|---|---|"]
+    for pol, info in sorted(entry["policies"].items()):
+        demos = info.get("demos") or {}
+        wall = info.get("training_wall_s")
+        size = info.get("checkpoint_bytes")
+        lines.append(f"| {pol} | {info['checkpoint']} | {info.get('profile') or '-'} | "
+                     f"{demos.get('count') or '-'}, {demos.get('image_size') or '-'}, {demos.get('hash') or '-'} | "
+                     f"{info.get('epochs') or '-'} | {f'{wall / 60:.0f} min' if wall else '-'} | "
+                     f"{f'{size / 1e6:.1f} MB' if size else '-'} |")
+    versions = entry.get("record_versions") or []
+    if versions:
+        v = versions[0]
+        lines += ["", "Records made with " + ", ".join(f"{k} {v[k]}" for k in sorted(v)) + "."]
+    return lines + [""]
+

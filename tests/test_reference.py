@@ -1,0 +1,115 @@
+"""The reference store: compaction keeps every record and every table, the manifest (not file
+times) says what is current, old-format records are left out with a count, and the shipped store
+regenerates the shipped pages byte for byte."""
+import filecmp
+import json
+import os
+import shutil
+import time
+from pathlib import Path
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+from typer.testing import CliRunner
+
+from robustbench_sf.cli import app
+from robustbench_sf.conditions import read_current
+from robustbench_sf.reference import compact, read_manifest
+from robustbench_sf.runner import RunSpec, run
+from robustbench_sf.store import ResultsStore
+from robustbench_sf.tables import build_table, to_markdown
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = ROOT / "results" / "reference"
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    """Expert and random policy on pick_cube at level0 and level2, 2 seeds x 2 episodes."""
+    root = tmp_path_factory.mktemp("ref") / "runs"
+    spec = RunSpec("pick_cube", ("level0", "level2"), ("expert", "random"), seeds=(42, 43), episodes=2,
+                   profile="test", results=str(root))
+    run(spec, workers=1, progress=False, isolate=False)
+    return root
+
+
+def _tables(results):
+    frame, _ = read_current(results)
+    return to_markdown(build_table(frame, "pick_cube", "main"), ci=True)
+
+
+def test_compacted_and_per_episode_stores_give_identical_records_and_tables(store, tmp_path):
+    manifest = compact(store, tmp_path / "ref")
+    assert sorted(p.name for p in (tmp_path / "ref").iterdir()) == ["manifest.json", "pick_cube.parquet"]
+    assert manifest["tasks"]["pick_cube"]["episodes"] == 16
+    assert set(manifest["tasks"]["pick_cube"]["policies"]) == {"expert", "random"}
+    a = ResultsStore(store).read().drop(columns="written").sort_values(["condition", "policy", "seed", "episode"])
+    b = ResultsStore(tmp_path / "ref").read().drop(columns="written").sort_values(
+        ["condition", "policy", "seed", "episode"])
+    pd.testing.assert_frame_equal(a.reset_index(drop=True), b.reset_index(drop=True))
+    assert _tables(store) == _tables(tmp_path / "ref")
+    assert len(pd.read_parquet(tmp_path / "ref" / "pick_cube.parquet")) == 16  # plain parquet for any reader
+
+
+def test_the_manifest_not_file_times_says_which_checkpoint_is_current(store, tmp_path):
+    ref = tmp_path / "ref"
+    compact(store, ref)
+    frame = pq.read_table(ref / "pick_cube.parquet").to_pandas()
+    other = frame[frame["policy"] == "random"].copy()
+    other["checkpoint"] = "feedfacefeedface"
+    other["success"] = True  # a newer, different checkpoint's records
+    pq.write_table(pa.Table.from_pandas(other, preserve_index=False), ref / "zz_newer.parquet")
+    os.utime(ref / "zz_newer.parquet", (time.time() + 3600, time.time() + 3600))
+    before = _tables(store)
+    assert _tables(ref) == before  # the manifest names the old checkpoint: the newer file is left out
+    copied = tmp_path / "copied"
+    shutil.copytree(ref, copied)  # copying (new file times) changes nothing
+    assert _tables(copied) == before
+
+
+def test_old_format_records_are_left_out_and_counted(store, tmp_path):
+    mixed = tmp_path / "mixed"
+    shutil.copytree(store, mixed)
+    one = ResultsStore(mixed).files()[0]
+    table = pq.read_table(one).to_pandas()
+    table["format"] = "sfbench-episode-2"
+    pq.write_table(pa.Table.from_pandas(table, preserve_index=False), one)
+    frame, chosen = read_current(mixed)
+    assert len(frame) == 15 and chosen["old_format"] == 1
+    result = CliRunner().invoke(app, ["table", "--task", "pick_cube", "--results", str(mixed)])
+    assert result.exit_code == 0
+    assert "1 records of an older record format left out" in result.output
+
+
+def test_store_compact_command_and_report_pages_regenerate_identically(store, tmp_path):
+    ref = tmp_path / "ref"
+    res = CliRunner().invoke(app, ["store", "compact", "--results", str(store), "--out", str(ref)])
+    assert res.exit_code == 0, res.output
+    assert read_manifest(ref)["tasks"]["pick_cube"]["episodes"] == 16
+    pages = []
+    for name in ("a", "b"):
+        res = CliRunner().invoke(app, ["report", "--results", str(ref), "--out", str(tmp_path / name)])
+        assert res.exit_code == 0, res.output
+        pages.append(tmp_path / name)
+    names = sorted(p.name for p in pages[0].iterdir())
+    assert "pick_cube.md" in names and "summary.md" in names
+    match, mismatch, errors = filecmp.cmpfiles(pages[0], pages[1], names, shallow=False)
+    assert not mismatch and not errors
+    text = (pages[0] / "pick_cube.md").read_text()
+    assert "rollout seeds 42/43" in text and str(tmp_path) not in text.replace(str(ref), "")
+    assert "What each condition costs" in text
+
+
+@pytest.mark.skipif(not (SHIPPED / "manifest.json").exists(), reason="no shipped reference store yet")
+def test_the_shipped_reference_store_regenerates_every_shipped_page_byte_for_byte(tmp_path, monkeypatch):
+    monkeypatch.chdir(ROOT)  # the pages name the store as `results/reference`
+    t0 = time.perf_counter()
+    res = CliRunner().invoke(app, ["report", "--results", "results/reference", "--out", str(tmp_path)])
+    elapsed = time.perf_counter() - t0
+    assert res.exit_code == 0, res.output
+    tasks = sorted(json.loads((SHIPPED / "manifest.json").read_text())["tasks"])
+    for name in [f"{t}.md" for t in tasks] + [f"{t}_success.png" for t in tasks] + ["summary.md"]:
+        assert (tmp_path / name).read_bytes() == (ROOT / "docs" / "results" / name).read_bytes(), name
+    print(f"regenerated {len(tasks)} task pages in {elapsed:.1f} s")
