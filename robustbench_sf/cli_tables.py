@@ -29,6 +29,9 @@ def table(
     conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),
     checkpoint: List[str] = typer.Option([], "--checkpoint", help="POLICY=ID: table this checkpoint id of a "
                                          "policy (repeatable) [default: the one with the newest records]."),
+    reference: Optional[Path] = typer.Option(None, help="A reference store (e.g. results/reference, shipped): "
+                                             "your policies become rows of its table, each paired with every "
+                                             "reference row on the scene keys whose fingerprints match."),
 ) -> None:
     """The paper's tables from the stored episode records (one checkpoint per policy and the current
     definition of each condition: older records are left out, and the footer says so)."""
@@ -38,6 +41,8 @@ def table(
         raise SfbenchError(f"unknown --format '{fmt}'; valid: md, latex, csv, json")
     named = dict(parse_pairs(checkpoint, "--checkpoint"))
     frame, chosen = read_current(results, conditions_file, named)
+    if reference is not None:
+        return _with_reference(frame, chosen, reference, task, kind, ci, fmt, conditions_file)
     tasks = [task] if task else sorted(frame["task"].unique())
     if not tasks:
         raise SfbenchError(f"no records in {results}; run some with `sfbench run`")
@@ -108,3 +113,44 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
                           f"{r['pairs']} paired episodes; discordant {r['only_a']}/{r['only_b']}, "
                           f"McNemar exact p = {r['p']:.3g}", markup=False)
     return text
+
+
+def _with_reference(frame, chosen: dict, reference: Path, task: Optional[str], kind: str, ci: bool, fmt: str,
+                    conditions_file: Optional[Path]) -> None:
+    """`table --reference`: the reference table with the user's policies as new rows, and the
+    paired tests of each against every reference row on fingerprint-matched scene keys."""
+    import pandas as pd
+
+    from robustbench_sf.conditions import read_current
+    from robustbench_sf.pairing import against_reference_markdown, match, summary_line
+    from robustbench_sf.tables import build_table, to_markdown
+
+    if fmt != "md":
+        raise SfbenchError("--reference prints Markdown; drop --format")
+    ref, ref_chosen = read_current(reference, conditions_file)
+    if ref.empty:
+        raise SfbenchError(f"no reference records in {reference}")
+    tasks = [task] if task else sorted(set(frame["task"]) & set(ref["task"]))
+    if not tasks:
+        raise SfbenchError(f"no task of {sorted(set(frame['task']))} is in the reference store {reference}")
+    for name in tasks:
+        mine, theirs = frame[frame["task"] == name], ref[ref["task"] == name]
+        if theirs.empty:
+            raise SfbenchError(f"the reference store {reference} has no records of task '{name}'")
+        new = sorted(set(mine["policy"]) - set(theirs["policy"]))
+        if not new:
+            raise SfbenchError(f"every policy of yours on {name} is already a reference row "
+                               f"({', '.join(sorted(set(mine['policy'])))}); nothing new to compare")
+        mine = mine[mine["policy"].isin(new) & mine["condition"].isin(set(theirs["condition"]))]
+        matched, summary = match(mine, theirs)
+        console.print(f"### {name}: reference rows and yours ({', '.join(new)})", markup=False, highlight=False)
+        emit(to_markdown(build_table(pd.concat([theirs, mine], ignore_index=True), name, kind,
+                                     conditions_file=str(conditions_file) if conditions_file else None), ci=True))
+        console.print(summary_line(summary), markup=False, highlight=False, soft_wrap=True)
+        if summary["matched"]:
+            console.print("", markup=False)
+            emit(against_reference_markdown(theirs, matched, name, new))
+        ckpts = {**{k: v for k, v in ref_chosen["checkpoints"].items() if k[0] == name},
+                 **{k: v for k, v in chosen["checkpoints"].items() if k[0] == name and k[1] in new}}
+        console.print("checkpoints: " + ", ".join(f"{p}={c}" for (_, p), c in sorted(ckpts.items())),
+                      markup=False, style="dim", soft_wrap=True)

@@ -1,0 +1,95 @@
+"""A new policy goes into the reference table, paired only on the scene keys whose fingerprints
+match; a changed placement is told in one line and paired nowhere; the shipped reference scenes are
+reproduced on this machine (the expert on a few shipped keys gives every fingerprint equal)."""
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from robustbench_sf.cli import app
+from robustbench_sf.demos import make_perturbations  # noqa: F401  (perturbation registry loaded)
+from robustbench_sf.reference import compact
+from robustbench_sf.runner import RunSpec, run
+from robustbench_sf.tasks.env import SfEnv
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = ROOT / "results" / "reference"
+
+
+def _run(results, policies, conditions=("level0", "level2")):
+    spec = RunSpec("pick_cube", conditions, policies, seeds=(42,), episodes=3, profile="test", results=str(results))
+    run(spec, workers=1, progress=False, isolate=False)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    base = tmp_path_factory.mktemp("pair")
+    _run(base / "runs", ("expert",))
+    compact(base / "runs", base / "reference")
+    return base / "reference"
+
+
+def test_a_new_policy_is_paired_with_every_reference_row(reference, tmp_path):
+    _run(tmp_path / "mine", ("random",))
+    res = CliRunner().invoke(app, ["table", "--task", "pick_cube", "--results", str(tmp_path / "mine"),
+                                   "--reference", str(reference)])
+    assert res.exit_code == 0, res.output
+    assert "| random |" in res.output and "| expert (privileged) |" in res.output
+    assert "scene fingerprints: 6 of 6 keys match the reference" in res.output
+    assert "| random | expert (privileged) | level0 | 3 | 0 % | 100 % | 0 | 3 | -100" in res.output
+
+
+def test_a_changed_placement_is_refused_pairing_in_one_line(reference, tmp_path, monkeypatch):
+    original = SfEnv.reset
+
+    def shifted(self, rng, arm_qpos=None):  # placement code changed by 1 cm, same task config
+        original(self, rng, arm_qpos)
+        pose = self.body_pose(self.task.target_object)
+        self.set_object_pose(self.task.target_object, pose[:3] + [0.01, 0.0, 0.0], pose[3:])
+        return self.observe()
+
+    monkeypatch.setattr(SfEnv, "reset", shifted)
+    _run(tmp_path / "mine", ("random",))
+    monkeypatch.undo()
+    res = CliRunner().invoke(app, ["table", "--task", "pick_cube", "--results", str(tmp_path / "mine"),
+                                   "--reference", str(reference)])
+    assert res.exit_code == 0, res.output
+    line = next(ln for ln in res.output.splitlines() if ln.startswith("scene fingerprints"))
+    assert line.startswith("scene fingerprints: 0 of 6 keys match the reference")
+    assert "the scenes themselves differ" in line and "only matched keys are paired" in line
+    assert "| random | expert" not in res.output  # nothing paired
+
+
+def test_a_policy_already_in_the_reference_is_not_a_new_row(reference):
+    res = CliRunner().invoke(app, ["table", "--task", "pick_cube", "--results", str(reference),
+                                   "--reference", str(reference)])
+    assert res.exit_code == 2 and "already a reference row" in res.output
+
+
+@pytest.mark.skipif(not (SHIPPED / "manifest.json").exists(), reason="no shipped reference store yet")
+def test_the_expert_reproduces_the_shipped_scene_fingerprints_on_this_machine():
+    """What CI's machine is: a second machine. A few shipped keys of every task and condition."""
+    from robustbench_sf.conditions import get_condition
+    from robustbench_sf.demos import make_task
+    from robustbench_sf.episode import Rollout
+    from robustbench_sf.policies.base import ExpertPolicy
+    from robustbench_sf.seeding import EpisodeStreams
+
+    tasks = json.loads((SHIPPED / "manifest.json").read_text())["tasks"]
+    checked = 0
+    for task in sorted(tasks):
+        frame = pd.read_parquet(SHIPPED / f"{task}.parquet").dropna(subset=["scene_fingerprint"])
+        env = make_task(task, image_size=32).make_env()
+        for condition, g in frame.groupby("condition"):
+            perturbations = get_condition(condition).build()
+            for _, row in g.drop_duplicates(["seed", "episode"]).head(2).iterrows():
+                rollout = Rollout(env, ExpertPolicy(), EpisodeStreams(int(row["seed"]), task, condition,
+                                                                      int(row["episode"])), perturbations)
+                rollout.start()
+                assert rollout.scene_fp == row["scene_fingerprint"], (task, condition, row["seed"], row["episode"])
+                rollout.episode.end()
+                checked += 1
+        env.close()
+    assert checked >= 2
