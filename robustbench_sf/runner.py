@@ -227,7 +227,7 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
     work = blocks(spec, jobs, todo)
     timeout = default_episode_timeout(spec.task) if spec.episode_timeout is None else spec.episode_timeout
     gate = ClaimGate(store, spec.task, work, lambda status: _to_run(status, spec),
-                     stale_s=2 * timeout * spec.batch + 300 if timeout else None)
+                     stale_s=2 * timeout + 300 if timeout else None)
     tally: dict = {}
     bar = CountBar("episodes", len(todo), progress)
     failures = 0
@@ -245,22 +245,15 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
                     gate.finished(i)
         elif work:
             memory = default_worker_memory_mb(workers) if spec.worker_memory_mb is None else spec.worker_memory_mb
-            pool = SupervisedPool(run_block, workers, timeout_s=(timeout * spec.batch) or None,
-                                  memory_mb=memory or None, recycle_after=spec.recycle_after, warm=warm_worker)
-            for index, outs in pool.imap_unordered([(spec, block, write) for block, write in work],
-                                                   admit=gate.admit_args):
-                if isinstance(outs, Fault):  # the worker died: every episode of its block is a fault
-                    block, write = work[index]
-                    reason = outs.reason
-                    outs = []
-                    for job, keep in zip(block, write):
-                        if keep:
-                            store.write(job.key(spec.task), worker_fault_record(reason))
-                            outs.append({"policy": job.policy, "condition": job.condition, "success": False,
-                                         "failure": reason})
-                gate.finished(index)
-                for out in outs:
-                    failures += _account(spec, out, tally, bar)
+            alone = _supervised(spec, work, gate, workers, timeout, memory, store, tally, bar, split=True)
+            failures += alone.pop()
+            if alone:  # blocks whose worker died or hung: each episode again on its own (same records)
+                retry = ClaimGate(store, spec.task, alone, lambda status: _to_run(status, spec), gate.claims.stale_s)
+                try:
+                    failures += _supervised(spec, alone, retry, workers, timeout, memory, store, tally, bar,
+                                            split=False)[-1]
+                finally:
+                    retry.claims.release_all()
     finally:
         gate.claims.release_all()
         bar.close()
@@ -271,6 +264,37 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
             "claimed_elsewhere": gate.claimed_elsewhere, "done_elsewhere": gate.done_elsewhere,
             "success": {k: v[0] / v[1] for k, v in tally.items()},
             "faults": {f"{p}/{c}: {reason}": n for ((p, c), reason), n in faults.items()}}
+
+
+def _supervised(spec: RunSpec, work: list, gate, workers: int, timeout: float, memory: float, store, tally: dict,
+                bar, split: bool) -> list:
+    """Run ``work`` on supervised workers. Each episode of a block may take ``timeout`` s from the
+    block's start (all of a block's episodes start together and run in lockstep), whatever the
+    batch; workers are recycled after ``spec.recycle_after`` episodes. A block whose worker crashed,
+    hung or outgrew its memory: with ``split`` and more than one episode to write, its episodes come
+    back as blocks of one, to be run alone (a record is a function of its key, so an episode alone
+    gives the record it would have had in the block), and only the episode that faults alone is
+    recorded as a fault; otherwise each of its episodes is recorded as that fault. Returns the
+    blocks to run alone, then the failure count."""
+    recycle = -(-spec.recycle_after // max(len(b) for b, _ in work)) if spec.recycle_after else None
+    pool = SupervisedPool(run_block, workers, timeout_s=timeout or None, memory_mb=memory or None,
+                          recycle_after=recycle, warm=warm_worker)
+    alone, failures = [], 0
+    for index, outs in pool.imap_unordered([(spec, block, write) for block, write in work], admit=gate.admit_args):
+        if isinstance(outs, Fault):
+            (block, write), reason, outs = work[index], outs.reason, []
+            if split and sum(write) > 1:
+                alone += [([job], [True]) for job, keep in zip(block, write) if keep]
+            else:
+                for job, keep in zip(block, write):
+                    if keep:
+                        store.write(job.key(spec.task), worker_fault_record(reason))
+                        outs.append({"policy": job.policy, "condition": job.condition, "success": False,
+                                     "failure": reason})
+        gate.finished(index)
+        for out in outs:
+            failures += _account(spec, out, tally, bar)
+    return [*alone, failures]
 
 
 def _to_run(status: str, spec: RunSpec) -> bool:

@@ -47,3 +47,37 @@ class SlowPolicy(RandomPolicy):
     def act(self, window, rng):
         time.sleep(0.05)
         return super().act(window, rng)
+
+
+def poisoned(rng) -> bool:
+    """A fixed property of an episode key (its policy stream's seed), true for about a third."""
+    return sum(int(x) for x in rng.bit_generator.seed_seq.entropy) % 3 == 0
+
+
+class _BatchingRandom(RandomPolicy):
+    batches = True
+
+    def act_batch(self, windows, rngs):
+        if any(poisoned(r) for r in rngs):
+            self.fail()
+        return [RandomPolicy.act(self, w, r) for w, r in zip(windows, rngs)]
+
+    def act(self, window, rng):
+        return self.act_batch([window], [rng])[0]
+
+
+class PoisonedAbortingPolicy(_BatchingRandom):
+    """Batches like a network policy; aborts the process on any call that includes a poisoned
+    episode (so a whole lockstep block dies with it)."""
+    name = "poisoned_aborting"
+
+    def fail(self):
+        os.abort()
+
+
+class PoisonedHangingPolicy(_BatchingRandom):
+    """Batches; hangs for ever on any call that includes a poisoned episode."""
+    name = "poisoned_hanging"
+
+    def fail(self):
+        time.sleep(3600)

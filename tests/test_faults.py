@@ -113,3 +113,37 @@ def test_cli_exits_3_on_faults_and_tables_count_them(tmp_path):
     for fmt, mark in (("md", "0 f=2"), ("latex", "$^{f2}$"), ("csv", ",2,2"), ("json", '"faults": 2')):
         res = cli.invoke(app, ["table", "--task", "pick_cube", "--results", str(tmp_path), "--format", fmt])
         assert res.exit_code == 0 and mark in res.output, res.output
+
+
+@pytest.mark.parametrize("bad, reason, limits", [
+    ("faulty_policies:PoisonedAbortingPolicy", "worker killed by SIGABRT", {}),
+    ("faulty_policies:PoisonedHangingPolicy", "timed out after 20 s", {"episode_timeout": 20}),
+])
+def test_at_the_default_batch_only_the_bad_episodes_fault_and_within_the_limit(tmp_path, bad, reason, limits):
+    """A crash or hang in a batched call takes its whole lockstep block down; the block's episodes
+    are then run alone, so only the episodes that fault alone are recorded as faults, and the others
+    are the records they would have been (the same as the random policy's: same noise stream)."""
+    import time
+
+    import numpy as np
+
+    from faulty_policies import poisoned
+    from robustbench_sf.seeding import EpisodeStreams
+
+    eps = 6
+    bad_eps = {i for i in range(eps) if poisoned(EpisodeStreams(42, "pick_cube", "level0", i).policy())}
+    assert 0 < len(bad_eps) < eps
+    t0 = time.perf_counter()
+    out = run(spec(tmp_path, (bad,), episodes=eps, batch=10, **limits), workers=1, progress=False)
+    elapsed = time.perf_counter() - t0
+    assert out["ran"] == eps and out["failures"] == len(bad_eps)
+    rows = ResultsStore(tmp_path).read().sort_values("episode").reset_index(drop=True)
+    faulted = set(rows[rows["failure"] != ""]["episode"])
+    assert faulted == bad_eps and rows[rows["failure"] != ""]["failure"].str.contains(reason).all()
+    healthy = tmp_path / "healthy"
+    run(spec(healthy, ("random",), episodes=eps, batch=10), progress=False, isolate=False)
+    ref = ResultsStore(healthy).read().sort_values("episode").reset_index(drop=True)
+    ok = ~rows["episode"].isin(bad_eps)
+    assert np.array_equal(rows[ok]["actions_digest"], ref[ok]["actions_digest"])
+    if "episode_timeout" in limits:  # the block, then each bad episode alone: one limit each
+        assert elapsed < limits["episode_timeout"] * (1 + len(bad_eps)) + 120
