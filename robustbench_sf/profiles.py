@@ -20,12 +20,20 @@ class Profile:
     warmup_steps: int = 500
     eval_episodes: int = 50
     eval_seeds: tuple[int, ...] = (42, 43, 44)
+    task_demos: dict = field(default_factory=dict)
+    """Task -> demo count where a task needs another than ``n_demos`` (data, not code: the core
+    knows no task). quick: pick_cube 100, where 50 starve every method (A2A 83 -> 98 %, VITA
+    23 -> 98 %, FM-DiT 8 -> 37 % with 100, docs/results/pick_cube_sighted_ceiling.md)."""
     model: dict = field(default_factory=dict)
     """Policy config overrides (applied to the fields a policy's config has): network widths;
     quick sets SlotFlow's ``anchor_gain`` to 100: the zero-initialised anchor scale moves about
     lr per Adam step, so in quick's ~1.5k steps at gain 1 it stays near 0 (measured: |scale| 0.01-0.02,
     a semantic-only policy in effect); at gain 100 it reached an effective 0.24 and SlotFlow then
     beat A2A under ``pos`` by 20 points on the +-8 cm demos (previous close_box study)."""
+
+    def demos_for(self, task: str) -> int:
+        """Expert demonstrations this profile trains ``task``'s policies on."""
+        return int(self.task_demos.get(task, self.n_demos))
 
     def policy_overrides(self, policy_cls) -> dict:
         """The config fields this profile sets for ``policy_cls`` (only those its config has)."""
@@ -41,7 +49,8 @@ PROFILES = {p.name: p for p in [
                    "unet_dims": (32, 64), "slot_dim": 32, "cfm_width": 32,
                    "decoder_hidden": 16}),
     Profile("quick", image_size=84, n_demos=50, epochs=10, n_obs_steps=2, encoder="cnn", warmup_steps=200,
-            eval_episodes=20, eval_seeds=(42, 43, 44), model={"cfm_input": 64, "anchor_gain": 100.0}),
+            eval_episodes=20, eval_seeds=(42, 43, 44), task_demos={"pick_cube": 100},
+            model={"cfm_input": 64, "anchor_gain": 100.0}),
     Profile("paper", image_size=448, n_demos=99, epochs=100, n_obs_steps=8, encoder="resnet18",
             eval_episodes=50, model={"cfm_input": 224, "backbone": "resnet18"}),
 ]}

@@ -34,7 +34,7 @@ def train_all(policies: Sequence[str], task: str, profile: str, jobs: int = 2, p
     policies = [p for p in policies if getattr(POLICIES.get(p), "trainable", False)]  # scripted ones need none
     data = default_demo_dir(task, profile)
     if not (data / "meta.json").exists():  # once, before any job: parallel jobs must not race for it
-        generate_demos(task, prof.n_demos, data, image_size=prof.image_size, progress=progress)
+        generate_demos(task, prof.demos_for(task), data, image_size=prof.image_size, progress=progress)
     timings = {}
     if jobs <= 1 or len(policies) <= 1:
         for name in policies:
@@ -130,7 +130,7 @@ def eta_line(spec: RunSpec, policies: Sequence[str], workers: int, train_jobs: i
     prof = get_profile(spec.profile)
     data = default_demo_dir(spec.task, spec.profile)
     if not (data / "meta.json").exists():
-        generate_demos(spec.task, prof.n_demos, data, image_size=prof.image_size, progress=progress)
+        generate_demos(spec.task, prof.demos_for(spec.task), data, image_size=prof.image_size, progress=progress)
     windows = sum(e["length"] for e in json.loads((data / "meta.json").read_text())["episodes"])
     to_train = {}
     for name in policies:

@@ -26,7 +26,11 @@ from robustbench_sf.versions import software_versions
 
 
 def default_demo_dir(task: str, profile: str) -> Path:
-    return Path("data/demos") / f"{task}_{profile}"
+    """``data/demos/<task>_<profile>``, with ``_n<count>`` where the profile gives the task its own
+    demo count (so a dataset of the profile's general count is never taken for it)."""
+    prof = get_profile(profile)
+    n = prof.demos_for(task)
+    return Path("data/demos") / (f"{task}_{profile}" if n == prof.n_demos else f"{task}_{profile}_n{n}")
 
 
 def default_checkpoint(task: str, policy: str, profile: str) -> Path:
@@ -105,6 +109,15 @@ def epochs_left(out: Path, cls, overrides: dict, epochs: int) -> int:
     return max(0, epochs - finished_epochs(out.with_name(out.stem + ".train.safetensors"), epochs))
 
 
+def trained_on(path: Path) -> str | None:
+    """The demo set's content hash a checkpoint's header names (None: not recorded)."""
+    from robustbench_sf.checkpoint import read_meta
+    try:
+        return (read_meta(path).get("train") or {}).get("dataset_hash")
+    except SfbenchError:
+        return None
+
+
 def _stored_config(path: Path) -> dict | None:
     from robustbench_sf.checkpoint import read_meta
     try:
@@ -134,17 +147,19 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
     data = Path(data) if data else default_demo_dir(task, profile)
     if not (data / "meta.json").exists():
         from robustbench_sf.demos import generate_demos
-        generate_demos(task, prof.n_demos, data, image_size=prof.image_size, progress=progress)
+        generate_demos(task, prof.demos_for(task), data, image_size=prof.image_size, progress=progress)
     out = Path(out) if out else default_checkpoint(task, policy_name, profile)
     state_path = out.with_name(out.stem + ".train.safetensors")
     log_path = out.with_name(out.stem + ".log.jsonl")
     overrides = {**prof.policy_overrides(cls), **config_overrides}
-    if out.exists() and not config_matches(out, cls, overrides):
+    dhash = dataset_hash(data)
+    if out.exists() and (not config_matches(out, cls, overrides) or trained_on(out) not in (None, dhash)):
         if log_path.exists():  # a changed config (--set, profile, variant) trains a new checkpoint
             log_path.unlink()
         state_path.unlink(missing_ok=True)
         resume = True
-        print(f"{out}: its config differs from the one asked for; training a new checkpoint", file=sys.stderr)
+        print(f"{out}: its config or its demo set differs from the one asked for; training a new checkpoint",
+              file=sys.stderr)
     elif resume and epochs_left(out, cls, overrides, epochs) == 0:
         return out  # nothing left to train: do not even load the dataset
     torch.manual_seed(recipe.seed)
@@ -156,7 +171,6 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
     policy.action_norm = MinMaxNormalizer.fit(ds.actions)
     policy.state_norm = MinMaxNormalizer.fit(ds.states)
     out.parent.mkdir(parents=True, exist_ok=True)
-    dhash = dataset_hash(data)
     prepare = getattr(policy, "prepare_training", None)
     if prepare is not None:  # a policy's own stage before the shared loop (SlotFlow: CFM distillation)
         prepare(ds, out=out, profile=prof, recipe=recipe, progress=progress, dataset_hash=dhash)

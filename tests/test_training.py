@@ -92,3 +92,27 @@ def test_checkpoints_of_another_task_or_half_trained_are_refused_and_a_changed_c
     train_policy("a2a", "pick_cube", "test", epochs=1, out=out, data=demo_dir, progress=False, flow_steps=3)
     after = read_meta(out)["config"]
     assert before["flow_steps"] == 6 and after["flow_steps"] == 3  # not the old checkpoint unchanged
+
+
+def test_training_is_rebuildable_to_the_same_checkpoint_hash_and_another_demo_set_retrains(demo_dir, tmp_path):
+    """Two fresh processes with one thread train the same bytes (what the reference manifest's
+    checkpoint hash relies on); the same --out asked for other demos trains anew instead of
+    returning the checkpoint of the old ones."""
+    from robustbench_sf.checkpoint import file_hash
+
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.getcwd()}
+
+    def train(out, data):
+        subprocess.run([sys.executable, "-m", "robustbench_sf.cli", "train", "--task", "pick_cube", "--policy",
+                        "fm_dit", "--profile", "test", "--epochs", "1", "--data", str(data), "--out", str(out)],
+                       check=True, env=env, capture_output=True)
+        return file_hash(out)
+
+    first, second = train(tmp_path / "a.safetensors", demo_dir), train(tmp_path / "b.safetensors", demo_dir)
+    assert first == second
+    other = tmp_path / "other"
+    write_dataset(other, [synthetic_episode(60, size=32, seed=s) for s in range(5, 9)],
+                  {"task": "pick_cube", "image_size": 32})
+    assert train(tmp_path / "a.safetensors", other) != first
+    assert read_meta(tmp_path / "a.safetensors")["train"]["dataset_hash"] != read_meta(
+        tmp_path / "b.safetensors")["train"]["dataset_hash"]
