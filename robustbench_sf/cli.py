@@ -243,6 +243,12 @@ def run(
     device: str = typer.Option("cpu", help="cpu or cuda: where trained policies run."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the run's summary here (per cell: "
                                             "success, Wilson 95 % interval, n, every episode; config, versions)."),
+    until_decided: Optional[str] = typer.Option(None, help="A:B: per condition, stop as soon as an anytime-valid "
+                                                "paired test (e-process) decides which is better; --episodes is "
+                                                "the cap per seed."),
+    until_halfwidth: Optional[float] = typer.Option(None, help="W: per condition, stop once every policy's "
+                                                    "anytime-valid 95 % interval is at most W wide on each side."),
+    alpha: float = typer.Option(0.05, help="Error rate of --until-decided / --until-halfwidth."),
 ) -> None:
     """Evaluate policies on a task under conditions; resumes, skipping episodes already stored.
     Exit code 0: every planned episode has a record without a fault; 3: some episodes are
@@ -252,8 +258,8 @@ def run(
     from robustbench_sf.runner import run as run_spec
 
     get_profile(profile)
-    conds = [f"level{n}" for n in level] + list(condition) or ["level0"]
-    policies = list(policy) or trained_policies(task, profile)
+    conds = list(dict.fromkeys([f"level{n}" for n in level] + list(condition))) or ["level0"]  # -c level0 --level 0
+    policies = list(dict.fromkeys(policy)) or trained_policies(task, profile)
     if checkpoint and len(policies) != 1:
         raise SfbenchError("--checkpoint needs exactly one --policy")
     if train_missing:
@@ -284,6 +290,8 @@ def run(
                    episode_timeout=episode_timeout, worker_memory_mb=worker_memory, retry_faults=retry_faults,
                    video_format=video_format, batch=batch, device=device)
     from robustbench_sf.runner import plan
+    if until_decided or until_halfwidth is not None:
+        return _run_adaptive(spec, workers, backend, address, until_decided, until_halfwidth, alpha)
     jobs = plan(spec) if json_out is not None else None  # bad input fails here, before any summary
     try:
         out = run_spec(spec, workers=workers, backend=backend, address=address)
@@ -306,6 +314,20 @@ def run(
         err_console.print(f"[yellow]fault[/yellow] x{n} {what}", highlight=False, soft_wrap=True)
     if out["failures"] or out["faults_recorded"]:
         raise typer.Exit(EXIT_FAULTS)
+
+
+def _run_adaptive(spec, workers: int, backend: str, address: Optional[str], until_decided: Optional[str],
+                  until_halfwidth: Optional[float], alpha: float) -> None:
+    from robustbench_sf.adaptive import describe, parse_pair, run_adaptive
+    from robustbench_sf.runner import plan
+    from robustbench_sf.runner import run as run_spec
+
+    plan(spec)  # bad input: one line before anything runs
+    pair = parse_pair(until_decided) if until_decided else None
+    outcomes = run_adaptive(spec, run_spec, pair, until_halfwidth, alpha, workers=workers, backend=backend,
+                            address=address)
+    for out in outcomes:
+        console.print(describe(out), markup=False, highlight=False, soft_wrap=True)
 
 
 @app.command()

@@ -52,7 +52,7 @@ def table(
         if not task and fmt != "json":
             console.print(heading, markup=False, highlight=False)
         text = _one_table(frame, chosen, name, kind, fmt, ci, per_seed, compare, improvement, episodes,
-                          str(conditions_file) if conditions_file else None)
+                          str(conditions_file) if conditions_file else None, results)
         texts.append(text if task or fmt == "json" else f"{heading}\n\n{text}")
     if fmt == "json":  # one JSON document on stdout: the table, or a list of them without --task
         doc = texts[0] if task else "[\n" + ",\n".join(texts) + "\n]"
@@ -64,7 +64,7 @@ def table(
 
 def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, per_seed: bool,
                compare: Optional[str], improvement: Optional[str], episodes: Optional[int],
-               conditions_file: Optional[str] = None) -> str:
+               conditions_file: Optional[str] = None, results: Optional[Path] = None) -> str:
     """Print one task's table (+ footer, per-seed rates, McNemar) and return its text."""
     from robustbench_sf.table_layouts import get_layout
     from robustbench_sf.tables import (build_table, latency_markdown, latency_table, paired_comparison, to_csv,
@@ -99,6 +99,9 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
               "condition)" if tab["not_shown"] else "")
     footer = err_console if fmt in ("json", "csv") else console
     footer.print(f"checkpoints: {ckpts}{dropped}{batch}{hidden}", markup=False, style="dim", soft_wrap=True)
+    from robustbench_sf.adaptive import describe, markers
+    for marker in markers(results, task) if results else []:
+        footer.print("adaptive: " + describe(marker), markup=False, style="dim", soft_wrap=True)
     if per_seed:
         for pol, _, cells in tab["rows"]:
             console.print(f"{pol}: " + "  ".join(
