@@ -17,6 +17,7 @@ class Background(Perturbation):
     object and the arm keep their look; no physics is touched and the model is not rebuilt."""
 
     name = "background"
+    changes = ("image",)
 
     def on_model(self, env, rng):
         drawn = {}

@@ -29,6 +29,8 @@ class Displacement(Perturbation):
     max_redraws: int = 1000
 
     name = "displacement"
+    changes = ("target", "image")
+    dose, dose_max = "distance", 0.15
     limits = {"distance": (0.0, 0.5), "trigger_step": (0, 100_000), "direction": (-7.0, 7.0),
               "max_redraws": (0, 100_000)}
     changes_physics = True
@@ -36,7 +38,7 @@ class Displacement(Perturbation):
 
     def on_step(self, env, t, rng):
         trigger = env.task.config.displace_step if self.trigger_step is None else self.trigger_step
-        if t != trigger:
+        if t != trigger or self.distance == 0:  # a jump of 0 m is no jump (not a teleport to rest)
             return {}
         start = env.body_pose(env.task.target_object)[:2]
         angles = []

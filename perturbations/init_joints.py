@@ -23,6 +23,8 @@ class InitJoints(Perturbation):
     max_redraws: int = 100
 
     name = "init_joints"
+    changes = ("arm", "image")
+    dose, dose_max = "std", 0.1
     limits = {"std": (0.0, 1.0), "limit_margin": (0.0, 0.5), "max_redraws": (0, 100_000)}
     changes_physics = True
 

@@ -33,6 +33,7 @@ class Lighting(Perturbation):
     ambient_max: float = 0.1
 
     name = "lighting"
+    changes = ("image",)
     limits = {"max_tilt": (0.0, 1.6), "intensity_min": (0.0, 5.0), "intensity_max": (0.0, 5.0), "tint": (0.0, 1.0),
               "ambient_max": (0.0, 1.0)}
 

@@ -19,6 +19,8 @@ class Translation(Perturbation):
     max_redraws: int = 1000
 
     name = "translation"
+    changes = ("target", "image")
+    dose, dose_max = "max_offset", 0.15
     limits = {"max_offset": (0.0, 0.5), "max_redraws": (0, 100_000)}
     changes_physics = True
 

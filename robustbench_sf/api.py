@@ -97,6 +97,17 @@ class Perturbation:
     limits: ClassVar[dict[str, tuple[float, float]]] = {}
     """Parameter -> (low, high), inclusive: checked when the perturbation is built, so a bad
     condition fails in one line before any episode runs."""
+    changes: ClassVar[tuple[str, ...] | None] = None
+    """What it may change, of ``image``, ``arm`` (joint positions), ``target`` (the task's object
+    pose), ``others`` (every other object's pose); None: ``image`` alone, or all four when
+    ``changes_physics``. ``sfbench selftest`` checks it changes these and nothing else."""
+    dose: ClassVar[str | None] = None
+    """The numeric parameter that sets how strong it is (``sfbench sweep`` varies it); 0 must be
+    the identity unless ``identity`` says otherwise."""
+    dose_max: ClassVar[float | None] = None
+    """The largest dose the benchmark uses (the expert must still succeed there)."""
+    identity: ClassVar[dict | None] = None
+    """Parameters under which it changes nothing (default: ``{dose: 0}``)."""
 
     def __post_init__(self) -> None:
         if type(self) is not Perturbation and self.name in ("", "none"):

@@ -2,11 +2,11 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import List, Optional
 
 import typer
 
-from robustbench_sf.cli import app, console, emit, user_errors
+from robustbench_sf.cli import app, console, emit, err_console, user_errors
 from robustbench_sf.errors import SfbenchError
 
 
@@ -109,3 +109,31 @@ def plan_cmd(
     console.print(f"{out['n']} paired episodes ({per_seed} per seed with {seeds} seeds: --episodes {per_seed}) give "
                   f"power {out['power']:.2f} to detect {100 * effect:+.0f} points at {100 * discordance:.0f} % "
                   f"discordance (McNemar exact, alpha {alpha})", markup=False, highlight=False, soft_wrap=True)
+
+
+@app.command("selftest")
+@user_errors
+def selftest_cmd(
+    perturbation: List[str] = typer.Option([], "--perturbation", help="Registered perturbation (repeatable) "
+                                           "[default: every one]."),
+    task: str = typer.Option("push_cube", help="Task whose scenes it is tested on."),
+    episodes: int = typer.Option(5, help="Scene keys per check."),
+) -> None:
+    """Check a perturbation: its identity setting equals level 0, it changes only what it declares,
+    the expert still succeeds at its largest dose, and repeated runs are bit-identical."""
+    from robustbench_sf.registry import PERTURBATIONS
+    from robustbench_sf.selftest import selftest
+
+    failed = []
+    for name in perturbation or list(PERTURBATIONS.names()):
+        for row in selftest(name, task, episodes):
+            mark = "ok  " if row["ok"] else "FAIL"
+            console.print(f"{mark} {name}: {row['check']}: {row['detail']}", markup=False, highlight=False,
+                          soft_wrap=True)
+            if not row["ok"]:
+                failed.append(f"{name}: {row['check']} ({row['detail']})")
+    if failed:
+        err_console.print(f"error: selftest failed: {failed[0]}" + (f" (+{len(failed) - 1} more)"
+                                                                    if len(failed) > 1 else ""),
+                          markup=False, highlight=False, soft_wrap=True)
+        raise typer.Exit(1)

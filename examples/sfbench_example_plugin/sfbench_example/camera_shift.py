@@ -15,6 +15,8 @@ class CameraShift(Perturbation):
     """Half-width (m) of the offset per axis."""
 
     name = "camera_shift"
+    changes = ("image",)
+    dose, dose_max = "max_offset", 0.05
     limits = {"max_offset": (0.0, 0.3)}
 
     def on_model(self, env, rng):
