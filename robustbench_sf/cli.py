@@ -392,7 +392,7 @@ def main() -> None:  # pragma: no cover
     sys.exit(app())
 
 
-from robustbench_sf import cli_analysis, cli_serve, cli_store, cli_tables  # noqa: E402,F401  (probe, report, serve, store, table)
+from robustbench_sf import cli_analysis, cli_serve, cli_store, cli_sweep, cli_tables  # noqa: E402,F401  (commands)
 
 
 def _plugin_commands() -> None:
