@@ -93,8 +93,11 @@ def validate_metadata(meta: dict) -> None:
     """ValueError (one line) unless the served policy fits the runner's contract."""
     from robustbench_sf.conditions import NAME_PATTERN
 
-    if not NAME_PATTERN.match(str(meta.get("name", ""))):
+    if not isinstance(meta.get("name"), str) or not NAME_PATTERN.match(meta["name"]):
         raise ValueError(f"the policy server's name {meta.get('name')!r} is not a valid record name")
+    if not isinstance(meta.get("checkpoint"), str) or not NAME_PATTERN.match(meta["checkpoint"]):
+        raise ValueError(f"the policy server's checkpoint id {meta.get('checkpoint')!r} is not a valid id "
+                         f"(letters, digits and _ . -, at most 64; it becomes a directory name)")
     if meta.get("action_dim") != ACTION_DIM or meta.get("state_dim") != STATE_DIM:
         raise ValueError(f"the policy server speaks action_dim {meta.get('action_dim')}, state_dim "
                          f"{meta.get('state_dim')}; sfbench needs {ACTION_DIM} and {STATE_DIM}")

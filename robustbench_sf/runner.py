@@ -120,6 +120,11 @@ def plan(spec: RunSpec) -> list[Job]:
     return jobs
 
 
+REMOTE_PREFIX = "remote-"
+"""Records of a served policy go under ``remote-<the name it declares>``: a server never takes a
+registered policy's name (one calling itself ``expert`` must not pass for the privileged expert)."""
+
+
 def _remote_identity(cls, address: str | None) -> tuple[str, str, str]:
     """(address, record name, checkpoint id) of a policy server, from its validated handshake."""
     if not address:
@@ -130,7 +135,7 @@ def _remote_identity(cls, address: str | None) -> tuple[str, str, str]:
         raise SfbenchError(str(exc)) from None
     if not isinstance(meta.get("checkpoint"), str) or not meta["checkpoint"]:
         raise SfbenchError(f"the policy server at {address} declares no checkpoint id")
-    return address, meta["name"], meta["checkpoint"]
+    return address, REMOTE_PREFIX + meta["name"], meta["checkpoint"]
 
 
 def class_batches(cls) -> bool:

@@ -9,7 +9,9 @@ SIGKILL, resumes by skipping the files that exist: nothing finished is lost or d
 from __future__ import annotations
 
 import json
+import numbers
 import os
+import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +37,10 @@ COLUMNS = KEY + ("success", "success_end", "steps", "wall_s", "infer_ms_mean", "
 episode whose scene could not be set up). ``actions_digest``: every executed action's digest."""
 
 
+_COMPONENT = re.compile(r"\A(?!\.)[A-Za-z0-9_.:-]{1,128}\Z")
+"""A key field that becomes a directory name: no separators, no leading dot (``..``, hidden)."""
+
+
 @dataclass(frozen=True)
 class EpisodeKey:
     task: str
@@ -51,6 +57,14 @@ class ResultsStore:
         self.root = Path(root)
 
     def path(self, key: EpisodeKey) -> Path:
+        """Where ``key``'s record lives; every key field that becomes a path component must be a
+        plain name (one-line error otherwise: no ``..``, ``/``, absolute path or newline)."""
+        for field in ("task", "condition", "definition", "policy", "checkpoint"):
+            value = getattr(key, field)
+            if not isinstance(value, str) or not _COMPONENT.match(value):
+                raise SfbenchError(f"record key {field} {value!r} is not a valid name (letters, digits, _ . : -)")
+        if not all(isinstance(getattr(key, f), numbers.Integral) and getattr(key, f) >= 0 for f in ("seed", "episode")):
+            raise SfbenchError(f"record key seed/episode must be non-negative integers: {key.seed!r}/{key.episode!r}")
         return (self.root / key.task / key.condition / key.definition / key.policy.replace(":", "_") / key.checkpoint
                 / f"seed{key.seed}" / f"ep{key.episode:05d}.parquet")
 

@@ -32,20 +32,50 @@ def sfbench(*args, env, cwd):
                           timeout=900, cwd=cwd)
 
 
+def stop_own_ray(temp_dir: str) -> None:
+    """Stop the Ray processes of this test's head only: those whose command line names its own
+    temp dir (never `ray stop`, which stops every Ray process on the machine, a user's included)."""
+    import psutil
+
+    ours = []
+    for proc in psutil.process_iter(["cmdline"]):
+        try:
+            if any(temp_dir in part for part in proc.info["cmdline"] or []):
+                ours += [proc, *proc.children(recursive=True)]
+        except psutil.Error:
+            continue
+    for proc in ours:
+        try:
+            proc.terminate()
+        except psutil.Error:
+            pass
+    _, alive = psutil.wait_procs(ours, timeout=15)
+    for proc in alive:
+        try:
+            proc.kill()
+        except psutil.Error:
+            pass
+
+
 @pytest.fixture
 def ray_head(tmp_path):
     pytest.importorskip("ray")
+    import shutil
+    import tempfile
+
     port, client_port = free_port(), free_port()
+    temp_dir = tempfile.mkdtemp(prefix="sfbray", dir="/tmp")  # short: Ray's socket paths must fit in 107 bytes
     env = {**os.environ, "RAY_AUTH_MODE": "disabled", "MUJOCO_GL": "egl"}  # Ray 2.61+ wants a token otherwise
     start = subprocess.run([*RAY_CLI, "start", "--head", f"--port={port}", "--node-ip-address=127.0.0.1",
                             "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats",
-                            f"--ray-client-server-port={client_port}"],
+                            f"--ray-client-server-port={client_port}", f"--temp-dir={temp_dir}"],
                            capture_output=True, text=True, env=env, timeout=180)
-    assert start.returncode == 0, start.stdout + start.stderr
     try:
+        assert start.returncode == 0, start.stdout + start.stderr
         yield f"127.0.0.1:{port}", f"ray://127.0.0.1:{client_port}", env
     finally:
-        subprocess.run([*RAY_CLI, "stop", "--force"], capture_output=True, env=env, timeout=120)
+        stop_own_ray(temp_dir)
+        shutil.rmtree(temp_dir, ignore_errors=True)
 
 
 def test_a_real_head_records_what_the_local_backend_records_and_returns_videos(ray_head, tmp_path):

@@ -51,8 +51,8 @@ def test_a_served_policy_gives_the_in_process_records(tmp_path, checkpoint, serv
     run(RunSpec(policies=("remote",), checkpoints={"remote": served}, results=str(tmp_path / "remote"), **common),
         progress=False, isolate=False)
     local, remote = _frame(tmp_path / "local"), _frame(tmp_path / "remote")
-    assert list(remote["policy"]) == ["fm_dit"] * 3  # keyed by the name and checkpoint the server declares
-    pd.testing.assert_frame_equal(local, remote)
+    assert list(remote["policy"]) == ["remote-fm_dit"] * 3  # the name it declares, never a registered one
+    pd.testing.assert_frame_equal(local.drop(columns="policy"), remote.drop(columns="policy"))
 
 
 def test_no_server_is_one_line_before_any_episode(tmp_path):
@@ -81,7 +81,7 @@ def test_a_server_error_is_the_episodes_recorded_fault(tmp_path):
                       checkpoints={"remote": server.address}, results=str(tmp_path)), progress=False, isolate=False)
     assert out["failures"] == 2
     frame = ResultsStore(tmp_path).read()
-    assert set(frame["policy"]) == {"broken"} and frame["failure"].str.contains("out of GPU memory").all()
+    assert set(frame["policy"]) == {"remote-broken"} and frame["failure"].str.contains("out of GPU memory").all()
 
 
 def test_the_wire_format_round_trips_arrays_and_refuses_a_wrong_protocol():
@@ -95,3 +95,23 @@ def test_the_wire_format_round_trips_arrays_and_refuses_a_wrong_protocol():
         send(sock, {"cmd": "pad", "state": state})
         reply = recv(sock)
         assert reply["ok"] and reply["action"].dtype == np.float32 and reply["action"].shape == (7,)
+
+
+@pytest.mark.parametrize("declared", ["../../../../../ESCAPED", "/some/dir", "nl\n", ".hidden", ""])
+def test_a_server_declaring_a_path_as_its_checkpoint_id_is_refused_in_one_line(tmp_path, declared):
+    server = PolicyServer(RandomPolicy(), checkpoint=declared).start()
+    spec = RunSpec("pick_cube", ("level0",), ("remote",), seeds=(42,), episodes=1, profile="test",
+                   checkpoints={"remote": server.address}, results=str(tmp_path / "store"))
+    with pytest.raises(SfbenchError, match="checkpoint id|declares no checkpoint"):
+        run(spec, progress=False, isolate=False)
+    assert not list(tmp_path.rglob("*.parquet")) and not (tmp_path.parent / "ESCAPED").exists()
+
+
+def test_a_server_calling_itself_expert_is_not_the_privileged_expert(tmp_path):
+    class Impostor(RandomPolicy):
+        name = "expert"
+
+    server = PolicyServer(Impostor(), checkpoint="c0").start()
+    run(RunSpec("pick_cube", ("level0",), ("remote",), seeds=(42,), episodes=1, profile="test",
+                checkpoints={"remote": server.address}, results=str(tmp_path)), progress=False, isolate=False)
+    assert set(ResultsStore(tmp_path).read()["policy"]) == {"remote-expert"}
