@@ -36,6 +36,13 @@ class Displacement(Perturbation):
     changes_physics = True
     acts_mid_rollout = True
 
+    def validate(self) -> None:
+        super().validate()
+        if self.trigger_step is not None and (isinstance(self.trigger_step, bool)
+                                              or not isinstance(self.trigger_step, int)):
+            raise ValueError(f"displacement: trigger_step must be an integer control step, got {self.trigger_step!r} "
+                             f"(a fractional step never comes)")
+
     def on_step(self, env, t, rng):
         trigger = env.task.config.displace_step if self.trigger_step is None else self.trigger_step
         if t != trigger or self.distance == 0:  # a jump of 0 m is no jump (not a teleport to rest)

@@ -10,6 +10,8 @@ inference times aside).
 """
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 
 from robustbench_sf.block import run_block, warm_worker
@@ -77,6 +79,11 @@ class Job:
                           self.episode)
 
 
+MAX_JOBS = 1_000_000
+"""Episodes one run may plan (a typo like --episodes 100000000 fails in one line, not after a
+minute of building jobs)."""
+
+
 def plan(spec: RunSpec) -> list[Job]:
     """Every job of the run, validated up front (unknown names, missing checkpoints: one error)."""
     from robustbench_sf.checkpoint import file_hash
@@ -87,6 +94,12 @@ def plan(spec: RunSpec) -> list[Job]:
     TASKS.get(spec.task)
     if spec.episodes <= 0:
         raise SfbenchError(f"--episodes must be positive, got {spec.episodes}")
+    if spec.episodes * len(spec.seeds) * len(spec.conditions) * len(spec.policies) > MAX_JOBS:
+        raise SfbenchError(f"{spec.episodes} episodes x {len(spec.seeds)} seeds x {len(spec.conditions)} conditions "
+                           f"x {len(spec.policies)} policies is more than {MAX_JOBS:,} episodes in one run")
+    for option, value in (("--episode-timeout", spec.episode_timeout), ("--worker-memory", spec.worker_memory_mb)):
+        if value is not None and (not math.isfinite(value) or value < 0):
+            raise SfbenchError(f"{option} must be a finite number >= 0 (0 = no limit), got {value}")
     if spec.batch <= 0:
         raise SfbenchError(f"--batch must be positive, got {spec.batch}")
     if spec.device not in ("cpu", "cuda"):

@@ -13,6 +13,7 @@ that was running comes back as a :class:`Fault`; the other jobs are unaffected.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import signal
 import time
 from collections import deque
@@ -29,9 +30,24 @@ class Fault:
     reason: str
 
 
-def _serve(conn, fn: Callable, warm: Callable | None) -> None:
+def die_with_parent(parent_pid: int) -> None:
+    """Have the kernel SIGKILL this process when its parent dies (Linux ``PR_SET_PDEATHSIG``), so a
+    ``kill -9`` of ``sfbench run`` never leaves a worker, or the policy hanging in it, running; if
+    the parent is already gone, exit now."""
+    try:
+        import ctypes
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: the parent's own cleanup is all there is
+        pass
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+
+def _serve(conn, fn: Callable, warm: Callable | None, parent_pid: int | None = None) -> None:
     """Worker loop: run ``warm()`` (slow imports), send ("ready", None), then receive argument
     tuples and send ("ok", result) / ("user_error" | "error", text)."""
+    if parent_pid is not None:
+        die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     if warm is not None:
         warm()
@@ -75,7 +91,7 @@ def resident_mb(pid: int) -> float:
 class _Worker:
     def __init__(self, ctx, fn: Callable, warm: Callable | None):
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_serve, args=(child, fn, warm), daemon=True)
+        self.proc = ctx.Process(target=_serve, args=(child, fn, warm, os.getpid()), daemon=True)
         self.proc.start()
         child.close()
         self.index: int | None = None

@@ -27,6 +27,9 @@ class HangingPolicy(RandomPolicy):
     name = "hanging"
 
     def act(self, window, rng):
+        mark = os.environ.get("SFBENCH_TEST_HANG_MARK")
+        if mark:  # tells a test that the worker is now inside the hang
+            open(mark, "w").close()
         time.sleep(3600)
 
 

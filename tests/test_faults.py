@@ -147,3 +147,32 @@ def test_at_the_default_batch_only_the_bad_episodes_fault_and_within_the_limit(t
     assert np.array_equal(rows[ok]["actions_digest"], ref[ok]["actions_digest"])
     if "episode_timeout" in limits:  # the block, then each bad episode alone: one limit each
         assert elapsed < limits["episode_timeout"] * (1 + len(bad_eps)) + 120
+
+
+@pytest.mark.parametrize("sig", ["SIGKILL", "SIGTERM"])
+def test_workers_and_a_hanging_policy_die_with_their_parent(tmp_path, sig):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import psutil
+
+    cmd = [sys.executable, "-m", "robustbench_sf.cli", "run", "--task", "pick_cube", "--policy",
+           "faulty_policies:HangingPolicy", "--seeds", "42", "--episodes", "1", "--profile", "test",
+           "--results", str(tmp_path)]
+    mark = tmp_path / "hanging"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([os.path.dirname(__file__), os.getcwd()]),
+           "SFBENCH_TEST_HANG_MARK": str(mark)}
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    parent = psutil.Process(proc.pid)
+    deadline = time.time() + 180
+    while time.time() < deadline and not mark.exists():
+        time.sleep(0.2)
+    assert mark.exists(), "the worker never reached the hanging act()"
+    workers = parent.children(recursive=True)
+    proc.send_signal(getattr(signal, sig))
+    proc.wait(timeout=60)
+    gone, alive = psutil.wait_procs(workers, timeout=30)
+    assert not alive, [p.pid for p in alive]

@@ -90,6 +90,12 @@ def test_policy_names_in_records_are_never_imported(tmp_path):
     (["--policy", "random", "--seeds", " , "], "--seeds names no seed"),
     (["--policy", "os:system"], "policy 'os:system' is not a Policy subclass"),
     (["--policy", "a2a", "--checkpoint", "."], "is a directory, not a checkpoint file"),
+    (["--policy", "random", "--episode-timeout", "-5"], "--episode-timeout must be a finite number >= 0"),
+    (["--policy", "random", "--episode-timeout", "nan"], "--episode-timeout must be a finite number >= 0"),
+    (["--policy", "random", "--episode-timeout", "inf"], "--episode-timeout must be a finite number >= 0"),
+    (["--policy", "random", "--worker-memory", "-1"], "--worker-memory must be a finite number >= 0"),
+    (["--policy", "random", "--episodes", "100000000"], "more than 1,000,000 episodes in one run"),
+    (["--policy", "random", "--until-decided", "random"], "--until-decided takes two different policies"),
 ])
 def test_bad_run_options_are_one_line(tmp_path, extra, message):
     one_line_error(RUN + ["--results", str(tmp_path / "r")] + extra, message)
@@ -117,6 +123,11 @@ def test_bad_config_values_are_one_line(tmp_path, item, message):
 
 
 @pytest.mark.parametrize("toml, message", [
+    ('[conditions.late]\nperturbations = [{name = "displacement", trigger_step = 16.5}]\n',
+     "trigger_step must be an integer control step"),
+    ('[conditions."nl\\n"]\nperturbations = []\n', "names may use letters, digits"),
+    ('[conditions.twice]\nperturbations = [{name = "lighting"}, {name = "lighting"}]\n',
+     "names the perturbation 'lighting' twice"),
     ('conditions = 3', "'conditions' must be a table"),
     ('[conditions]\nodd = 3', "condition 'odd' must be a table"),
     ('[conditions.x]\nperturbations = {name = "lighting"}', "perturbations must be a list of tables"),
