@@ -53,8 +53,8 @@ def main() -> None:
     frames = {}
     for batch in (1, 10, 4, 7):
         spec = RunSpec(args.task, (args.condition,), (args.policy,), seeds=(args.seed,), episodes=args.episodes,
-                       profile=args.profile, checkpoints={args.policy: args.checkpoint}, results=str(root / f"b{batch}"),
-                       batch=batch)
+                       profile=args.profile, checkpoints={args.policy: args.checkpoint},
+                       results=str(root / f"b{batch}"), batch=batch)
         t0 = time.perf_counter()
         run(spec, workers=1, progress=False, isolate=not args.legacy)
         frame = ResultsStore(spec.results).read().sort_values("episode")[SAME + ["batch"]].reset_index(drop=True)
