@@ -253,7 +253,7 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
         if backend == "ray" and work:
             from robustbench_sf.ray_backend import run_ray
             admitted = [(b, w) for b, w in (gate.admit(i) for i in range(len(work))) if b is not None]
-            failures += run_ray(spec, admitted, workers, address, store, tally, bar)
+            failures += run_ray(spec, admitted, workers, address, store, tally, bar, timeout)
         elif workers == 1 and not isolate:
             for i in range(len(work)):
                 block, write = gate.admit(i)
