@@ -89,10 +89,13 @@ def _training_info(path: Path | None) -> dict:
             "epochs": train.get("epochs"), "recipe": train.get("recipe"),
             "demos": {"hash": train.get("dataset_hash"), "image_size": train.get("image_size"),
                       "count": None}, "training_versions": train.get("versions")}
-    data_meta = Path(str(train.get("dataset", ""))) / "meta.json"
-    if train.get("dataset") and data_meta.is_file():
-        episodes = json.loads(data_meta.read_text()).get("episodes")
-        info["demos"]["count"] = len(episodes) if isinstance(episodes, list) else None
+    if train.get("dataset"):  # a relative dataset path is relative to where training ran: the
+        rel = Path(str(train["dataset"]))  # directory above checkpoints/TASK/ by default
+        for data_meta in (rel / "meta.json", path.parents[2] / rel / "meta.json"):
+            if data_meta.is_file():
+                episodes = json.loads(data_meta.read_text()).get("episodes")
+                info["demos"]["count"] = len(episodes) if isinstance(episodes, (list, dict)) else None
+                break
     log = path.with_name(path.stem + ".log.jsonl")
     if log.is_file():  # the policy stage's epochs (a policy's own stage before it, e.g. CFM, not counted)
         seconds, step = 0.0, 0
@@ -146,11 +149,19 @@ def compact(results: str | Path, out: str | Path, tasks: list[str] | None = None
     return manifest
 
 
+def _shareable(tmp: str) -> None:
+    """mkstemp makes 0600 files; a shipped store is read by everyone (0644 less the umask)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o644 & ~umask)
+
+
 def _atomic_parquet(table: pa.Table, path: Path) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
     try:
         pq.write_table(table, tmp, compression="zstd")
+        _shareable(tmp)
         os.replace(tmp, path)
     finally:
         Path(tmp).unlink(missing_ok=True)
@@ -161,6 +172,7 @@ def _atomic_text(text: str, path: Path) -> None:
     try:
         with os.fdopen(fd, "w") as f:
             f.write(text)
+        _shareable(tmp)
         os.replace(tmp, path)
     finally:
         Path(tmp).unlink(missing_ok=True)

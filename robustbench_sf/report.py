@@ -53,6 +53,7 @@ def necessity_lines(frame: pd.DataFrame, task: str) -> list[str]:
         ok_sighted = best is not None and rates.loc[best, "mean"] >= SIGHTED_MIN
         verdict = ("the task needs the image: the instrument works" if ok_blind and ok_sighted else
                    "the blind control succeeds too often: this task can be solved without looking" if not ok_blind
+                   else "no sighted policy has been run here yet" if best is None
                    else "no sighted policy reaches 90 %: the task is not yet learnable at this profile")
         line = (f"- level0: blind control `{c}` {100 * rates.loc[c, 'mean']:.0f} % (n={int(rates.loc[c, 'size'])})"
                 + (f", best sighted `{best}` {100 * rates.loc[best, 'mean']:.0f} % (n={int(rates.loc[best, 'size'])})"
