@@ -140,10 +140,14 @@ def _with_reference(frame, chosen: dict, reference: Path, task: Optional[str], k
         mine, theirs = frame[frame["task"] == name], ref[ref["task"] == name]
         if theirs.empty:
             raise SfbenchError(f"the reference store {reference} has no records of task '{name}'")
-        new = sorted(set(mine["policy"]) - set(theirs["policy"]))
+        ref_ckpt = {p: c for (t, p), c in ref_chosen["checkpoints"].items() if t == name}
+        mine = mine[[ref_ckpt.get(p) != c for p, c in zip(mine["policy"], mine["checkpoint"])]].copy()
+        clash = mine["policy"].isin(set(theirs["policy"]))  # the same method, your own checkpoint
+        mine.loc[clash, "policy"] = mine.loc[clash, "policy"] + "-yours"
+        new = sorted(set(mine["policy"]))
         if not new:
-            raise SfbenchError(f"every policy of yours on {name} is already a reference row "
-                               f"({', '.join(sorted(set(mine['policy'])))}); nothing new to compare")
+            raise SfbenchError(f"every policy of yours on {name} is already a reference row with the same "
+                               f"checkpoint; nothing new to compare")
         mine = mine[mine["policy"].isin(new) & mine["condition"].isin(set(theirs["condition"]))]
         matched, summary = match(mine, theirs)
         console.print(f"### {name}: reference rows and yours ({', '.join(new)})", markup=False, highlight=False)
@@ -153,7 +157,7 @@ def _with_reference(frame, chosen: dict, reference: Path, task: Optional[str], k
         if summary["matched"]:
             console.print("", markup=False)
             emit(against_reference_markdown(theirs, matched, name, new))
-        ckpts = {**{k: v for k, v in ref_chosen["checkpoints"].items() if k[0] == name},
-                 **{k: v for k, v in chosen["checkpoints"].items() if k[0] == name and k[1] in new}}
-        console.print("checkpoints: " + ", ".join(f"{p}={c}" for (_, p), c in sorted(ckpts.items())),
+        yours = dict(zip(mine["policy"], mine["checkpoint"]))
+        console.print("checkpoints: reference " + ", ".join(f"{p}={c}" for p, c in sorted(ref_ckpt.items()))
+                      + "; yours " + ", ".join(f"{p}={c}" for p, c in sorted(yours.items())),
                       markup=False, style="dim", soft_wrap=True)

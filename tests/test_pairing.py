@@ -65,7 +65,7 @@ def test_a_changed_placement_is_refused_pairing_in_one_line(reference, tmp_path,
 def test_a_policy_already_in_the_reference_is_not_a_new_row(reference):
     res = CliRunner().invoke(app, ["table", "--task", "pick_cube", "--results", str(reference),
                                    "--reference", str(reference)])
-    assert res.exit_code == 2 and "already a reference row" in res.output
+    assert res.exit_code == 2 and "already a reference row with the same checkpoint" in res.output
 
 
 @pytest.mark.skipif(not (SHIPPED / "manifest.json").exists(), reason="no shipped reference store yet")
