@@ -292,6 +292,11 @@ def run(
     from robustbench_sf.runner import plan
     if until_decided or until_halfwidth is not None:
         return _run_adaptive(spec, workers, backend, address, until_decided, until_halfwidth, alpha)
+    if json_out is not None:  # a device node, FIFO or directory at --json: one line before anything runs
+        from robustbench_sf.atomic import replace_target
+        replace_target(json_out)
+        if json_out.parent.exists() and not json_out.parent.is_dir():
+            raise SfbenchError(f"--json {json_out}: {json_out.parent} is a file, not a directory")
     jobs = plan(spec) if json_out is not None else None  # bad input fails here, before any summary
     try:
         out = run_spec(spec, workers=workers, backend=backend, address=address)

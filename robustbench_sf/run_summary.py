@@ -8,6 +8,7 @@ import dataclasses
 import json
 from pathlib import Path
 
+from robustbench_sf.errors import SfbenchError
 from robustbench_sf.stats import wilson
 from robustbench_sf.store import ResultsStore
 
@@ -44,9 +45,17 @@ def run_summary(spec, jobs) -> dict:
 
 
 def write_run_summary(spec, jobs, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(run_summary(spec, jobs), indent=1, default=str) + "\n")
-    tmp.replace(path)
+    from robustbench_sf.atomic import replace_target, temp_beside
+
+    path = replace_target(Path(path))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SfbenchError(f"cannot write --json {path}: {exc.strerror or exc}") from None
+    tmp = temp_beside(path)
+    try:
+        tmp.write_text(json.dumps(run_summary(spec, jobs), indent=1, default=str) + "\n")
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path

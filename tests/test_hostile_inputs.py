@@ -263,3 +263,20 @@ def test_a_full_disk_while_saving_a_checkpoint_or_a_dataset_is_one_line_and_keep
     with pytest.raises(SfbenchError, match="could not write the dataset .*No space left"):
         data.write_dataset(tmp_path / "ds", [], {})
     assert not (tmp_path / "ds").exists() and not (tmp_path / "ds.tmp").exists()
+
+
+@pytest.mark.parametrize("where", ["fifo", "dir", "under_file"])
+def test_json_never_replaces_what_is_not_a_regular_file(tmp_path, where):
+    import os
+    target = tmp_path / "summary.json"
+    if where == "fifo":
+        os.mkfifo(target)
+    elif where == "dir":
+        target.mkdir()
+    else:
+        (tmp_path / "afile").write_text("x")
+        target = tmp_path / "afile" / "summary.json"
+    one_line_error(RUN + ["--policy", "random", "--results", str(tmp_path / "r"), "--json", str(target)],
+                   "not a regular file" if where != "under_file" else "is not a directory")
+    assert not (tmp_path / "r" / "pick_cube").exists()
+    assert (where != "fifo") or __import__("stat").S_ISFIFO(os.stat(target).st_mode)
