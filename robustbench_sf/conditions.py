@@ -145,9 +145,12 @@ def get_condition(name: str, extra_file: str | Path | None = None) -> Condition:
 def current_definitions(frame, extra_file: str | Path | None = None) -> dict[tuple[str, str], str]:
     """(task, condition) -> the definition id the condition has today, for every pair in records
     ``frame`` whose condition is still defined (built in or in ``extra_file``)."""
+    from robustbench_sf.registry import TASKS
+
     table = all_conditions(extra_file)
+    installed = set(TASKS.names())  # records of a task not installed here are no table's business
     pairs = frame[["task", "condition"]].drop_duplicates().itertuples(index=False) if len(frame) else []
-    return {(t, c): definition_id(table[c], t) for t, c in pairs if c in table}
+    return {(t, c): definition_id(table[c], t) for t, c in pairs if c in table and t in installed}
 
 
 def read_current(results: str | Path, extra_file: str | Path | None = None, checkpoints: dict | None = None,

@@ -113,3 +113,15 @@ def test_the_shipped_reference_store_regenerates_every_shipped_page_byte_for_byt
     for name in [f"{t}.md" for t in tasks] + [f"{t}_success.png" for t in tasks] + ["summary.md"]:
         assert (tmp_path / name).read_bytes() == (ROOT / "docs" / "results" / name).read_bytes(), name
     print(f"regenerated {len(tasks)} task pages in {elapsed:.1f} s")
+
+
+def test_records_of_a_task_not_installed_here_do_not_stop_another_tasks_table(store, tmp_path):
+    mixed = tmp_path / "mixed"
+    shutil.copytree(store, mixed)
+    one = ResultsStore(mixed).files()[0]
+    table = pq.read_table(one).to_pandas()
+    table["task"] = "someone_elses_task"
+    pq.write_table(pa.Table.from_pandas(table, preserve_index=False), mixed / "foreign.parquet")
+    res = CliRunner().invoke(app, ["table", "--task", "pick_cube", "--results", str(mixed)])
+    assert res.exit_code == 0, res.output
+    assert "| expert (privileged) |" in res.output
