@@ -69,9 +69,9 @@ def _differing(a: list[dict], b: list[dict], atol: float = 1e-9) -> set[str]:
 
 def _expert(env, streams, perturbations) -> dict:
     from robustbench_sf.episode import run_episode
-    from robustbench_sf.policies.base import ExpertPolicy
+    from robustbench_sf.registry import POLICIES
 
-    rec = run_episode(env, ExpertPolicy(), streams, perturbations)
+    rec = run_episode(env, POLICIES.get("expert")(), streams, perturbations)  # through the registry
     return {k: rec[k] for k in ("success", "steps", "failure", "actions_digest", "scene_fingerprint")}
 
 
