@@ -69,13 +69,19 @@ def test_the_manifest_not_file_times_says_which_checkpoint_is_current(store, tmp
     assert _tables(copied) == before
 
 
-def test_old_format_records_are_left_out_and_counted(store, tmp_path):
-    mixed = tmp_path / "mixed"
-    shutil.copytree(store, mixed)
-    one = ResultsStore(mixed).files()[0]
+def _copy_with_one_record_edited(store, dest, column, value, name=None):
+    """A copy of ``store`` whose first record has ``column`` set to ``value`` (written in place, or
+    as a new file ``name`` beside the original)."""
+    shutil.copytree(store, dest)
+    one = ResultsStore(dest).files()[0]
     table = pq.read_table(one).to_pandas()
-    table["format"] = "sfbench-episode-2"
-    pq.write_table(pa.Table.from_pandas(table, preserve_index=False), one)
+    table[column] = value
+    pq.write_table(pa.Table.from_pandas(table, preserve_index=False), dest / name if name else one)
+    return dest
+
+
+def test_old_format_records_are_left_out_and_counted(store, tmp_path):
+    mixed = _copy_with_one_record_edited(store, tmp_path / "mixed", "format", "sfbench-episode-2")
     frame, chosen = read_current(mixed)
     assert len(frame) == 15 and chosen["old_format"] == 1
     result = CliRunner().invoke(app, ["table", "--task", "pick_cube", "--results", str(mixed)])
@@ -116,12 +122,7 @@ def test_the_shipped_reference_store_regenerates_every_shipped_page_byte_for_byt
 
 
 def test_records_of_a_task_not_installed_here_do_not_stop_another_tasks_table(store, tmp_path):
-    mixed = tmp_path / "mixed"
-    shutil.copytree(store, mixed)
-    one = ResultsStore(mixed).files()[0]
-    table = pq.read_table(one).to_pandas()
-    table["task"] = "someone_elses_task"
-    pq.write_table(pa.Table.from_pandas(table, preserve_index=False), mixed / "foreign.parquet")
+    mixed = _copy_with_one_record_edited(store, tmp_path / "mixed", "task", "someone_elses_task", "foreign.parquet")
     res = CliRunner().invoke(app, ["table", "--task", "pick_cube", "--results", str(mixed)])
     assert res.exit_code == 0, res.output
     assert "| expert (privileged) |" in res.output
