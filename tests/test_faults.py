@@ -188,8 +188,7 @@ def test_on_ray_a_crash_or_hang_at_the_default_batch_is_the_same_recorded_fault(
     died, its episodes run again one per task, only the bad ones are recorded as faults."""
     import os
 
-    monkeypatch.setenv("RAY_AUTH_MODE", "disabled")  # before Ray is imported: it reads it then
-    pytest.importorskip("ray")
+    pytest.importorskip("ray")  # Ray's default auth, as the other in-process Ray tests (one setting per process)
     import robustbench_sf.ray_backend as ray_backend
     from faulty_policies import poisoned
     from robustbench_sf.seeding import EpisodeStreams
