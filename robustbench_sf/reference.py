@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import os
 import platform
-import tempfile
 from pathlib import Path
 
 import pyarrow as pa
@@ -149,33 +148,26 @@ def compact(results: str | Path, out: str | Path, tasks: list[str] | None = None
     return manifest
 
 
-def _shareable(tmp: str) -> None:
-    """mkstemp makes 0600 files; a shipped store is read by everyone (0644 less the umask)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o644 & ~umask)
-
-
 def _atomic_parquet(table: pa.Table, path: Path) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
+    from robustbench_sf.atomic import replace_target, temp_beside
+
+    tmp = temp_beside(replace_target(path))
     try:
         pq.write_table(table, tmp, compression="zstd")
-        _shareable(tmp)
         os.replace(tmp, path)
     finally:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
 
 
 def _atomic_text(text: str, path: Path) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    from robustbench_sf.atomic import replace_target, temp_beside
+
+    tmp = temp_beside(replace_target(path))
     try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        _shareable(tmp)
+        tmp.write_text(text)
         os.replace(tmp, path)
     finally:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
 
 
 def provenance_lines(manifest: dict | None, task: str) -> list[str]:
