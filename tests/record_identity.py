@@ -1,0 +1,53 @@
+"""A fixed small run whose records must not change when the code is reorganised.
+
+``python tests/record_identity.py tests/data/record_identity.json`` writes the expected values
+(done once, before a refactor); ``tests/test_record_identity.py`` re-runs the same keys and compares.
+The expert (privileged, float-driven) and the random policy (its noise stream) on push_cube and
+pick_cube, under conditions that exercise every perturbation kind, at the test profile.
+"""
+from __future__ import annotations
+
+import json
+import platform
+import sys
+from pathlib import Path
+
+RUNS = (  # (task, conditions, policies): every perturbation kind, the expert and a noise stream
+    ("push_cube", ("level0", "level3", "pos", "displace_5cm"), ("expert",)),
+    ("push_cube", ("level3",), ("random",)),
+    ("pick_cube", ("level0",), ("expert",)),
+)
+FIELDS = ("success", "steps", "definition", "scene_fingerprint", "actions_digest")
+
+
+def machine() -> str:
+    """What the exact action digests depend on (the rounded scene fingerprints do not)."""
+    cpu = next((ln.split(":", 1)[1].strip() for ln in Path("/proc/cpuinfo").read_text().splitlines()
+                if ln.startswith("model name")), platform.processor()) if Path("/proc/cpuinfo").exists() else ""
+    import mujoco
+    return f"{platform.machine()} {cpu} mujoco {mujoco.__version__}"
+
+
+def records(results: Path) -> dict:
+    """key -> {field: value} for the fixed run, made in ``results``."""
+    from robustbench_sf.runner import RunSpec, run
+    from robustbench_sf.store import ResultsStore
+
+    out = {}
+    for task, conditions, policies in RUNS:
+        spec = RunSpec(task, conditions, policies, seeds=(42,), episodes=1, profile="test", results=str(results))
+        run(spec, workers=1, progress=False, isolate=False)
+    for row in ResultsStore(results).read().itertuples():
+        key = f"{row.task}/{row.condition}/{row.policy}/{row.seed}/{row.episode}"
+        out[key] = {f: (bool(v) if f == "success" else int(v) if f == "steps" else str(v))
+                    for f in FIELDS for v in [getattr(row, f)]}
+    return out
+
+
+if __name__ == "__main__":
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        doc = {"machine": machine(), "records": records(Path(tmp) / "runs")}
+    Path(sys.argv[1]).write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
+    print(f"{len(doc['records'])} records -> {sys.argv[1]}")
