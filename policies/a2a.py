@@ -117,8 +117,6 @@ class A2AModel(LatentFlowModel):
 class A2APolicy(TorchPolicy):
     name = "a2a"
     config_cls = A2AConfig
-    tables = {"ablation": 0, "controlled": 0}
-    """Rows of the paper's ablation tables (``sfbench table --kind ablation|controlled``), by order."""
 
     @classmethod
     def traits(cls) -> dict:
@@ -138,4 +136,3 @@ class A2ABlindPolicy(A2APolicy):
     name = "a2a_blind"
     pinned_config = {"blind": True}
     control = True
-    tables: dict = {}

@@ -67,4 +67,3 @@ class FlowDiTBlindPolicy(FlowDiTPolicy):
     name = "fm_dit_blind"
     pinned_config = {"blind": True}
     control = True
-    protocol = False  # the protocol's control row is a2a_blind; this one is `make demo`'s

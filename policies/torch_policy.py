@@ -16,10 +16,12 @@ import numpy as np
 import torch
 from torch import nn
 
-from robustbench_sf.policies.base import ACTION_DIM, STATE_DIM, Policy
+from robustbench_sf.api import TrainablePolicy
+from robustbench_sf.policies.base import ACTION_DIM, STATE_DIM
 from robustbench_sf.policies.nn.image_aug import random_shift
 from robustbench_sf.policies.nn.normalizer import MinMaxNormalizer
 
+from robustbench_sf.api import kind_of
 BLIND_GREY = 128  #: the uint8 value of every pixel a blind policy sees
 
 
@@ -51,7 +53,7 @@ class TorchPolicyConfig:
     at evaluation; everything else is identical."""
 
 
-class TorchPolicy(Policy):
+class TorchPolicy(TrainablePolicy):
     """Wraps a model + normalisers behind the Policy interface. Subclasses set ``config_cls`` and
     implement ``build_model``."""
 
@@ -79,8 +81,8 @@ class TorchPolicy(Policy):
         c = cls.config_cls()
         steps = getattr(c, "flow_steps", getattr(c, "steps", 0))
         return {"steps": steps, "T_h": c.history_steps, "T_p": c.horizon, "n_action_steps": c.n_action_steps,
-                "kind": "control" if getattr(cls, "control", False) else
-                "ablation" if getattr(cls, "ablation", False) else "trainable"}
+                "kind": "control" if kind_of(cls).control else
+                "ablation" if kind_of(cls).ablation else "trainable"}
 
     def build_model(self) -> nn.Module:
         raise NotImplementedError

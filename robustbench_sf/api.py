@@ -2,6 +2,9 @@
 
     ACTION_DIM, STATE_DIM   the action (7,) and proprioceptive state (7,) sizes
     Policy                  the policy adapter interface (the window in, an action chunk out)
+    TrainablePolicy         a Policy the core trains (``sfbench train``): config, model, normalisers
+    Kind, kind_of           what a policy class is (trainable, privileged, batching, control, ...)
+    Task, Env               what the core and the perturbations call on a task and its simulator
     Perturbation            the perturbation hooks (frozen dataclass of parameters)
 
 The observation window a policy receives once per re-plan:
@@ -20,7 +23,8 @@ Perturbation hooks return the parameters they drew (JSON-able dict), recorded wi
     undo(env)             restore what ``on_model`` changed, without rebuilding the env
 
 Task plugins subclass ``robustbench_sf.tasks.base.Task`` (it needs the simulator, so it is not
-imported here); the normaliser and EMA the core's training loop uses live in
+imported here; ``Task`` below is the contract it meets, checked for every registered task in
+tests/test_contracts.py); the normaliser and EMA the core's training loop uses live in
 ``robustbench_sf.normalizer`` and ``robustbench_sf.ema``.
 """
 from __future__ import annotations
@@ -29,7 +33,7 @@ import math
 import weakref
 from abc import ABC, abstractmethod
 from dataclasses import asdict, dataclass, fields
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -55,6 +59,12 @@ class Policy(ABC):
     """True if ``act_batch`` answers several episodes' windows in one call and ``act`` keeps no
     per-episode state (``reset`` does nothing): the runner then steps ``--batch`` episodes in
     lockstep and asks once per round. False: episodes run one at a time."""
+    control: ClassVar[bool] = False
+    """True for a vision-necessity control (it never sees the image): its rows say "(control)"."""
+    ablation: ClassVar[bool] = False
+    """True for an ablation variant: a row only of the tables whose layout lists it."""
+    remote: ClassVar[bool] = False
+    """True for an adapter to a policy server: the server's handshake says what it is."""
 
     @classmethod
     def summary(cls) -> dict:
@@ -83,6 +93,89 @@ class Policy(ABC):
         one batched forward pass."""
         return [self.act(w, r) for w, r in zip(windows, rngs)]
 
+
+
+class TrainablePolicy(Policy):
+    """A policy the core's training loop trains and its checkpoints restore (``trainable``)."""
+
+    trainable: ClassVar[bool] = True
+    config_cls: ClassVar[type]
+    """The config dataclass; every field is a hyperparameter a profile or ``--set`` may change."""
+    pinned_config: ClassVar[dict] = {}
+    """Config fields a variant fixes (no override may change them)."""
+    config: Any
+    """This instance's config (a ``config_cls``)."""
+    model: Any
+    """The torch module: ``loss(batch) -> scalar tensor``, ``state_dict()``, ``load_state_dict()``."""
+    action_norm: Any
+    """``robustbench_sf.normalizer.MinMaxNormalizer`` of the actions (fitted by the training loop)."""
+    state_norm: Any
+    """The same for the proprioceptive states."""
+    train_meta: dict
+    """What the checkpoint header says about its training (task, image size, epochs, demo hash)."""
+
+    @abstractmethod
+    def train_batch(self, windows: dict) -> dict:
+        """A batch of training windows (``robustbench_sf.data``) -> the model's ``loss`` input."""
+
+
+@runtime_checkable
+class Env(Protocol):
+    """The simulator of one task, as the episode loop, the demos and the perturbations use it.
+    Positions in metres (world frame), quaternions (w, x, y, z), joint angles in radians."""
+
+    def reset(self, rng: np.random.Generator, arm_qpos: np.ndarray | None = None) -> dict: ...
+    def step(self, action: np.ndarray, privileged: bool = True) -> dict: ...
+    def apply(self, action: np.ndarray) -> None: ...
+    def observe(self, privileged: bool = True) -> dict: ...
+    def is_success(self) -> bool: ...
+    def is_unstable(self) -> bool: ...
+    def close(self) -> None: ...
+    def sim_state(self) -> np.ndarray: ...
+    def set_sim_state(self, state: np.ndarray) -> None: ...
+    def render_state(self) -> np.ndarray: ...
+    def arm_qpos(self) -> np.ndarray: ...
+    def set_arm_qpos(self, qpos: np.ndarray) -> None: ...
+    def arm_joint_limits(self) -> np.ndarray: ...
+    def body_pose(self, name: str) -> np.ndarray: ...
+    def set_object_pose(self, name: str, pos: np.ndarray, quat: np.ndarray | None = None) -> None: ...
+    def object_geom_ids(self, name: str) -> np.ndarray: ...
+    def background_textures(self) -> dict[str, int]: ...
+    def texture_view(self, texid: int) -> np.ndarray: ...
+
+
+@runtime_checkable
+class Task(Protocol):
+    """A task plugin (``robustbench_sf.tasks.base.Task`` implements it): ``config`` holds its
+    horizon, image size, camera, nominal placement and ``workspace``; ``version`` is part of every
+    condition's definition id, so changing what the task does bumps it."""
+
+    target_object: ClassVar[str]
+    version: ClassVar[int]
+
+    def make_env(self, image_size: int | None = None) -> Env: ...
+    def make_expert(self) -> Any: ...
+    def reset_scene(self, env: Env, rng: np.random.Generator) -> dict: ...
+    def is_success(self, env: Env) -> bool: ...
+
+
+@dataclass(frozen=True)
+class Kind:
+    """What a policy class is, read from its class attributes (see ``Policy``); one record instead
+    of loose flags, and all False for a name no longer registered (old records)."""
+    trainable: bool = False
+    privileged: bool = False
+    batches: bool = False
+    control: bool = False
+    ablation: bool = False
+    remote: bool = False
+
+
+def kind_of(policy) -> Kind:
+    """The ``Kind`` of a policy class or instance (None: the empty kind)."""
+    if policy is None:
+        return Kind()
+    return Kind(**{f.name: bool(getattr(policy, f.name, False)) for f in fields(Kind)})
 
 
 @dataclass(frozen=True)

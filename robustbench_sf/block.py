@@ -8,10 +8,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from robustbench_sf.api import kind_of
 from robustbench_sf.store import ResultsStore
 
 if TYPE_CHECKING:
-    from robustbench_sf.runner import Job, RunSpec
+    from robustbench_sf.spec import Job, RunSpec
 
 _CACHE: dict = {}
 
@@ -32,7 +33,7 @@ def _policy_for(job: Job, device: str = "cpu"):
         cls = POLICIES.get(job.source or job.policy, allow_import=True)
         if job.checkpoint_path is None:
             _CACHE[pkey] = cls()
-        elif getattr(cls, "trainable", False):
+        elif kind_of(cls).trainable:
             _CACHE[pkey] = load_policy(job.checkpoint_path, expect=job.policy, device=device)
         else:
             _CACHE[pkey] = cls.from_checkpoint(job.checkpoint_path)
@@ -92,7 +93,7 @@ def _run_block(spec: RunSpec, block: list[Job], write: list[bool] | None = None,
     perturbations = _CACHE[ckey]
     streams = [EpisodeStreams(j.seed, spec.task, j.condition, j.episode) for j in block]
     videos = [j.episode < spec.record and j.seed == spec.seeds[0] for j in block]
-    if len(block) > 1 and getattr(policy, "batches", False):
+    if len(block) > 1 and kind_of(policy).batches:
         recs = run_episodes([_env(spec, size, i) for i in range(len(block))], policy, streams, perturbations,
                             record=videos)
         batch = len(block)

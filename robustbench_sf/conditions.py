@@ -159,7 +159,7 @@ def read_current(results: str | Path, extra_file: str | Path | None = None, chec
     (``store.select_current``), and what was chosen. Definitions: today's, else the manifest's;
     checkpoints: ``checkpoints`` (the user's), else the last run's (``ResultsStore.name_current``),
     else the manifest's (``reference``), else the newest records'."""
-    from robustbench_sf.reference import manifest_choices, read_manifest
+    from robustbench_sf.manifest import manifest_choices, read_manifest
     from robustbench_sf.store import ResultsStore, select_current
 
     store = ResultsStore(results)

@@ -15,6 +15,7 @@ import numpy as np
 from robustbench_sf.conditions import get_condition
 from robustbench_sf.data import check_dataset_target, Episode, write_dataset
 from robustbench_sf.episode import PerturbedEpisode
+from robustbench_sf.protocol import default_condition
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.progress import progress_bar
 from robustbench_sf.registry import PERTURBATIONS, TASKS
@@ -81,7 +82,8 @@ def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image
                    max_attempts: int | None = None, progress: bool = True, train_jitter: float | None = None) -> dict:
     """Run the expert until ``n`` successful episodes are recorded; write them to ``out``.
 
-    Episode i's scene comes from ``EpisodeStreams(seed, task, "level0", i, purpose="demos")``.
+    Episode i's scene comes from ``EpisodeStreams(seed, task, "", i, purpose="demos")`` (no condition:
+    demos are never perturbed, and no stream depends on the condition).
     """
     if n <= 0:
         raise SfbenchError(f"--n must be positive, got {n}")
@@ -102,7 +104,7 @@ def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image
         while len(kept) < n:
             if attempt >= max_attempts:
                 raise SfbenchError(f"expert solved only {len(kept)} of {attempt} {task_name} episodes")
-            outcome = expert_episode(env, EpisodeStreams(seed, task_name, "level0", attempt, "demos"), record=True)
+            outcome = expert_episode(env, EpisodeStreams(seed, task_name, "", attempt, "demos"), record=True)
             outcome.episode.seed = attempt
             if outcome.success:
                 kept.append(outcome.episode)
@@ -123,12 +125,13 @@ def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image
             "seconds": elapsed, "bytes": size}
 
 
-def expert_success(task_name: str, episodes: int, condition: str = "level0", extra: Sequence[str] = (),
+def expert_success(task_name: str, episodes: int, condition: str | None = None, extra: Sequence[str] = (),
                    seed: int = 42, conditions_file: str | None = None, progress: bool = True) -> dict:
     """Success rate of the scripted expert over ``episodes`` seeded episodes under ``condition``
     (plus the ``extra`` perturbation names). Episode i's scene comes from (seed, task, label, i)."""
     if episodes <= 0:
         raise SfbenchError(f"--episodes must be positive, got {episodes}")
+    condition = condition or default_condition()
     perturbations = get_condition(condition, conditions_file).build() + make_perturbations(extra)
     label = "+".join([condition, *extra])
     env = make_task(task_name).make_env()

@@ -19,6 +19,7 @@ from robustbench_sf.seeding import EpisodeStreams
 from robustbench_sf.api import ACTION_DIM  # noqa: E402
 
 
+from robustbench_sf.api import kind_of
 class PerturbedEpisode:
     """One episode's perturbation bookkeeping on ``env``; ``params`` collects everything drawn."""
 
@@ -199,7 +200,7 @@ def run_episodes(envs: Sequence, policy, streams: Sequence[EpisodeStreams], pert
     (``policy.act_batch``). Each record's ``infer_ms`` is the batched call's time (what the episode
     waited). Records depend on the batch's composition only through the policy's batched
     arithmetic; the runner keeps batches fixed (episode blocks) so they are reproducible."""
-    if len(streams) > 1 and not getattr(policy, "batches", False):
+    if len(streams) > 1 and not kind_of(policy).batches:
         raise ValueError(f"policy '{policy.name}' does not batch (its act may keep per-episode state); "
                          f"run its episodes one at a time")
     if len(envs) < len(streams):

@@ -23,6 +23,7 @@ from robustbench_sf.profiles import get_profile
 from robustbench_sf.registry import POLICIES
 
 
+from robustbench_sf.api import kind_of
 def random_training_windows(policy, batch: int, size: int) -> dict:
     """A random training batch of ``policy``'s window shapes at ``size`` px (the compute of a step
     does not depend on the values)."""
@@ -109,12 +110,16 @@ def worker_start_seconds() -> float:
 
 def estimate(task: str, profile: str, to_train: dict[str, int], policies: Sequence[str],
              episodes: int | Mapping[str, int], batch: int = 10, workers: int = 1, train_jobs: int = 1,
-             conditions: Sequence[str] = ("level0",), block: int | None = None) -> dict:
+             conditions: Sequence[str] = (), block: int | None = None) -> dict:
     """``to_train``: policy -> optimiser steps left. ``episodes``: episodes to run per policy (one
     count for all, or policy -> count: a resumed run's missing ones), in blocks of ``block`` (default
-    ``batch``) under ``conditions`` (the step is timed on the last, usually the most perturbed).
+    ``batch``) under ``conditions`` (the step is timed on the last, usually the most perturbed;
+    none given: the protocol's default condition).
     Returns seconds {train, evaluate, total} and per-policy parts."""
+    from robustbench_sf.protocol import default_condition
+
     prof = get_profile(profile)
+    conditions = list(conditions) or [default_condition()]
     counts = {name: episodes.get(name, 0) if isinstance(episodes, Mapping) else episodes for name in policies}
     policies = [name for name in policies if counts[name] > 0]
     torch.set_num_threads(1)
@@ -126,9 +131,9 @@ def estimate(task: str, profile: str, to_train: dict[str, int], policies: Sequen
     evaluate, horizon = {}, None
     for name in policies:
         cls = POLICIES.get(name)
-        policy = cls(**prof.policy_overrides(cls)) if getattr(cls, "trainable", False) else cls()
+        policy = cls(**prof.policy_overrides(cls)) if kind_of(cls).trainable else cls()
         n = counts[name]
-        b = max(1, min(block or batch, n)) if getattr(policy, "batches", False) else 1
+        b = max(1, min(block or batch, n)) if kind_of(policy).batches else 1
         step, start, build = _rollout_seconds(task, policy, list(conditions)[-1], b, prof.image_size)
         if horizon is None:
             from robustbench_sf.demos import make_task

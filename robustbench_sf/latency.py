@@ -45,7 +45,10 @@ def measure_latency(policies: Sequence[str], profile: str = "quick", repeats: in
         rows.append({"policy": name, "steps": policy.inference_steps, "median_ms": float(np.median(times)),
                      "p90_ms": float(np.percentile(times, 90)), "threads": torch.get_num_threads(),
                      "params_M": sum(p.numel() for p in policy.model.parameters()) / 1e6})
-    base = next((r["median_ms"] for r in rows if r["policy"] == "a2a"), None)
+    from robustbench_sf.protocol import current
+
+    baseline = current().latency_baseline
+    base = next((r["median_ms"] for r in rows if r["policy"] == baseline), None)
     for r in rows:
-        r["x_a2a"] = r["median_ms"] / base if base else float("nan")
+        r["x_baseline"] = r["median_ms"] / base if base else float("nan")
     return rows

@@ -65,11 +65,35 @@ def plot_success(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
     return Path(png)
 
 
-def plot_recovery(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
-    """Success (%) against the mid-rollout displacement distance (cm), one line per policy, with
-    Wilson intervals; 0 cm is level0. Distances are read from the condition names displace_<N>cm."""
-    import re
+def mid_rollout_doses(conditions, conditions_file: str | None = None) -> tuple[dict[str, float], str]:
+    """Condition -> dose for the conditions that apply one mid-rollout perturbation (class attribute
+    ``acts_mid_rollout``) and nothing else, all of one kind, read from its ``dose`` parameter; the
+    protocol's default condition is dose 0. Returns ({condition: dose}, "perturbation.param")."""
+    from robustbench_sf.conditions import all_conditions
+    from robustbench_sf.protocol import default_condition
+    from robustbench_sf.registry import PERTURBATIONS
 
+    table, found = all_conditions(conditions_file), {}
+    for c in conditions:
+        cond = table.get(c)
+        if cond is None or len(cond.perturbations) != 1:
+            continue
+        (name, params), = cond.perturbations
+        cls = PERTURBATIONS.get(name)
+        if getattr(cls, "acts_mid_rollout", False) and cls.dose:
+            found[c] = (f"{name}.{cls.dose}", float(params.get(cls.dose, getattr(cls, cls.dose))))
+    if not found:
+        return {}, ""
+    what = sorted({kind for kind, _ in found.values()})[0]  # several kinds: the first alone
+    doses = {c: dose for c, (kind, dose) in found.items() if kind == what}
+    doses[default_condition()] = 0.0
+    return doses, what
+
+
+def plot_recovery(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
+    """Success (%) against the dose of the mid-rollout perturbation (``mid_rollout_doses``; the
+    paper's: displacement distance, shown in cm), one line per policy, with Wilson intervals; 0 is
+    the protocol's default condition."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -77,11 +101,11 @@ def plot_recovery(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
     from robustbench_sf.errors import SfbenchError
 
     frame = frame[frame["task"] == task]
-    dist = {c: float(m.group(1)) for c in frame["condition"].unique()
-            if (m := re.fullmatch(r"displace_(\d+(?:\.\d+)?)cm", c))}
+    dist, what = mid_rollout_doses(frame["condition"].unique())
     if not dist:
-        raise SfbenchError(f"no displace_*cm records for task '{task}'")
-    dist["level0"] = 0.0
+        raise SfbenchError(f"no records of a mid-rollout perturbation for task '{task}'")
+    metres = what.endswith(("distance", "offset"))
+    dist = {c: 100 * d if metres else d for c, d in dist.items()}
     fig, ax = plt.subplots(figsize=(6, 4))
     from robustbench_sf.tables import is_ablation, row_label
     for pol in [p for p in sorted(frame["policy"].unique()) if not is_ablation(p)]:
@@ -95,7 +119,7 @@ def plot_recovery(frame: pd.DataFrame, task: str, png: str | Path) -> Path:
             sub = frame[(frame["policy"] == pol) & frame["condition"].isin(list(dist))]
             ax.plot(d, r, marker="o", label=f"{row_label(pol)} ({_n_label(sub)})")
             ax.fill_between(d, lo, hi, alpha=0.12)
-    ax.set_xlabel("object displacement before the first contact (cm; the task's displace_step)")
+    ax.set_xlabel(f"{what} ({'cm' if metres else 'dose'})")
     ax.set_ylabel("success (%)")
     ax.set_ylim(0, 105)
     ax.set_title(f"{task}: recovery after mid-rollout displacement")

@@ -6,7 +6,8 @@ from pathlib import Path
 
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.block import run_block
-from robustbench_sf.runner import Job, RunSpec, _account
+from robustbench_sf.spec import Job, RunSpec
+from robustbench_sf.tally import account as _account
 from robustbench_sf.store import ResultsStore
 
 
@@ -63,7 +64,7 @@ def _ray_pass(ray, remote, spec, work, shipped, capacity, store, tally, bar, tim
     import time
     from collections import deque
 
-    from robustbench_sf.runner import worker_fault_record
+    from robustbench_sf.tally import worker_fault_record
 
     failures, alone, queue, inflight = 0, [], deque(range(len(work))), {}
 

@@ -45,7 +45,7 @@ def replay_episode(env, sim_states: np.ndarray, perturbations=(), streams=None) 
     return np.stack(images), np.stack(masks)
 
 
-def replay_dataset(data: str | Path, out: str | Path | None = None, condition: str = "level0",
+def replay_dataset(data: str | Path, out: str | Path | None = None, condition: str | None = None,
                    image_size: int | None = None, episodes: list[int] | None = None, video: str | Path | None = None,
                    conditions_file: str | None = None, progress: bool = True) -> dict:
     """Re-render demo dataset ``data`` under ``condition`` at ``image_size`` (default: the dataset's).
@@ -55,8 +55,10 @@ def replay_dataset(data: str | Path, out: str | Path | None = None, condition: s
     from robustbench_sf.data import DemoDataset, write_dataset
     from robustbench_sf.demos import make_task
     from robustbench_sf.progress import CountBar
+    from robustbench_sf.protocol import default_condition
     from robustbench_sf.seeding import EpisodeStreams
 
+    condition = condition or default_condition()
     if out is None and video is None:
         raise SfbenchError("replay needs --out (a new dataset) and/or --video")
     ds = DemoDataset(data)

@@ -13,13 +13,15 @@ from pathlib import Path
 
 import pandas as pd
 
-from robustbench_sf.table_layouts import condition_labels, get_layout
+from robustbench_sf.errors import SfbenchError
+from robustbench_sf.protocol import condition_labels, current, get_layout
 from robustbench_sf.tables import build_table, paired_comparison, row_label, to_markdown
 
 SATURATED = 0.95
 """A column where every sighted policy reaches this success rate cannot rank them."""
 BLIND_MAX = 0.40
-"""The instrument works on a task when the blind control stays at or below this rate at level0..."""
+"""The instrument works on a task when the blind control stays at or below this rate at the
+protocol's default condition..."""
 SIGHTED_MIN = 0.90
 """...and a sighted policy reaches at least this one."""
 
@@ -40,7 +42,8 @@ def saturated_columns(table: dict) -> list[str]:
 
 def necessity_lines(frame: pd.DataFrame, task: str) -> list[str]:
     """Level-0 verdict per blind control: blind vs the best sighted policy, paired."""
-    lvl0 = frame[(frame["task"] == task) & (frame["condition"] == "level0")]
+    base = current().default_condition
+    lvl0 = frame[(frame["task"] == task) & (frame["condition"] == base)]
     rates = lvl0.groupby("policy")["success"].agg(["mean", "size"])
     controls = [p for p in rates.index if is_control(p)]
     sighted = [p for p in rates.index if row_label(p) == p]
@@ -55,7 +58,7 @@ def necessity_lines(frame: pd.DataFrame, task: str) -> list[str]:
                    "the blind control succeeds too often: this task can be solved without looking" if not ok_blind
                    else "no sighted policy has been run here yet" if best is None
                    else "no sighted policy reaches 90 %: the task is not yet learnable at this profile")
-        line = (f"- level0: blind control `{c}` {100 * rates.loc[c, 'mean']:.0f} % (n={int(rates.loc[c, 'size'])})"
+        line = (f"- {base}: blind control `{c}` {100 * rates.loc[c, 'mean']:.0f} % (n={int(rates.loc[c, 'size'])})"
                 + (f", best sighted `{best}` {100 * rates.loc[best, 'mean']:.0f} % (n={int(rates.loc[best, 'size'])})"
                    if best else "") + f": {verdict}.")
         lines.append(line)
@@ -92,12 +95,13 @@ def comparison_lines(frame: pd.DataFrame, task: str, a: str, b: str) -> list[str
     return lines + [""]
 
 
-def effect_lines(frame: pd.DataFrame, task: str, control: str = "level0") -> list[str]:
+def effect_lines(frame: pd.DataFrame, task: str, control: str | None = None) -> list[str]:
     """What each condition costs each policy: its change from ``control`` on the same scene keys
     (paired difference with Newcombe's interval, McNemar's exact p, Holm's p across that policy's
     conditions)."""
     from robustbench_sf.stats import holm
 
+    control = control or current().default_condition
     frame = frame[frame["task"] == task]
     if control not in set(frame["condition"]):
         return []
@@ -116,10 +120,11 @@ def effect_lines(frame: pd.DataFrame, task: str, control: str = "level0") -> lis
     return lines + [""]
 
 
-def paired_effects(frame: pd.DataFrame, task: str, policy: str, control: str = "level0") -> list[dict]:
-    """Per condition other than ``control``: ``policy``'s paired change from ``control``."""
+def paired_effects(frame: pd.DataFrame, task: str, policy: str, control: str | None = None) -> list[dict]:
+    """Per condition other than ``control`` (default: the protocol's): ``policy``'s paired change from it."""
     from robustbench_sf.stats import mcnemar_exact, paired_difference
 
+    control = control or current().default_condition
     rows = frame[(frame["task"] == task) & (frame["policy"] == policy)]
     base = rows[rows["condition"] == control].set_index(["seed", "episode"])["success"].astype(bool)
     out = []
@@ -136,7 +141,7 @@ def paired_effects(frame: pd.DataFrame, task: str, policy: str, control: str = "
     return out
 
 
-def crn_selftest_lines(frame: pd.DataFrame, task: str, control: str = "level0",
+def crn_selftest_lines(frame: pd.DataFrame, task: str, control: str | None = None,
                        conditions_file: str | None = None) -> list[str]:
     """Self-test of common random numbers: a blind control's episodes under every visual-only
     condition (no perturbation ``changes_physics``) must equal its ``control`` episodes key by key,
@@ -144,6 +149,7 @@ def crn_selftest_lines(frame: pd.DataFrame, task: str, control: str = "level0",
     from robustbench_sf.conditions import all_conditions
     from robustbench_sf.registry import PERTURBATIONS
 
+    control = control or current().default_condition
     frame = frame[frame["task"] == task]
     table = all_conditions(conditions_file)
     visual = [c for c in _condition_order(set(frame["condition"])) if c in table and table[c].perturbations
@@ -184,7 +190,8 @@ def write_report(frame: pd.DataFrame, task: str, out: str | Path, command: str, 
              f"seeded scenes (rollout seeds {seeds}), so comparisons are paired.", "",
              "## Does the task need the image?", "", *necessity_lines(frame, task), ""]
     conditions = set(frame["condition"])
-    for kind, title in (("main", "Main table"), ("displacement", "Mid-rollout displacement")):
+    proto = current()
+    for kind, title in proto.report:
         if not conditions & {c for c, _ in get_layout(kind).columns}:
             continue
         table = build_table(frame, task, kind)
@@ -193,7 +200,7 @@ def write_report(frame: pd.DataFrame, task: str, out: str | Path, command: str, 
         if sat:
             parts += [f"Saturated (every sighted policy >= {100 * SATURATED:.0f} %, so these columns cannot rank "
                       f"the methods): {', '.join(sat)}.", ""]
-    for a, b in (("slotflow", "a2a"), ("a2a", "a2a_blind")):
+    for a, b in proto.comparisons:
         parts += comparison_lines(frame, task, a, b)
     parts += effect_lines(frame, task)
     parts += crn_selftest_lines(frame, task)
@@ -208,28 +215,36 @@ def write_report(frame: pd.DataFrame, task: str, out: str | Path, command: str, 
     return out
 
 
-def summary_table(frame: pd.DataFrame, sighted: str = "a2a", blind: str = "a2a_blind") -> str:
-    """One row per task: level-0 success of ``sighted`` and ``blind`` (Wilson 95 %, n), McNemar's
-    exact p on their paired episodes, the best sighted policy at level 0 (any non-control,
-    non-privileged row), and whether the instrument works on that task (judged on the best)."""
+def summary_table(frame: pd.DataFrame, sighted: str | None = None, blind: str | None = None) -> str:
+    """One row per task: success at the protocol's default condition of ``sighted`` and ``blind``
+    (default: the protocol's ``summary`` pair; Wilson 95 %, n), McNemar's exact p on their paired
+    episodes, the best sighted policy there (any non-control, non-privileged row), and whether the
+    instrument works on that task (judged on the best)."""
     from robustbench_sf.stats import wilson
     from robustbench_sf.tables import row_label
+
+    proto = current()
+    if sighted is None or blind is None:
+        if proto.summary is None:
+            raise SfbenchError(f"protocol {proto.name!r} names no (sighted, blind control) pair for a summary")
+        sighted, blind = sighted or proto.summary[0], blind or proto.summary[1]
+    base = proto.default_condition
 
     def text(g) -> str:
         lo, hi = wilson(int(g.sum()), len(g))
         return f"{100 * g.mean():.0f} [{100 * lo:.0f}-{100 * hi:.0f}] n={len(g)}"
 
-    lines = [f"| task | {sighted} level0 | {blind} (control) level0 | paired McNemar p | best sighted level0 "
+    lines = [f"| task | {sighted} {base} | {blind} (control) {base} | paired McNemar p | best sighted {base} "
              "| image needed? |", "|---|---|---|---|---|---|"]
     for task in sorted(frame["task"].unique()):
-        lvl0 = frame[(frame["task"] == task) & (frame["condition"] == "level0")]
+        lvl0 = frame[(frame["task"] == task) & (frame["condition"] == base)]
         cells, rates = [], {}
         for pol in (sighted, blind):
             g = lvl0[lvl0["policy"] == pol]["success"]
             cells.append(text(g) if len(g) else "-")
             if len(g):
                 rates[pol] = g.mean()
-        cmp = [r for r in paired_comparison(frame, task, sighted, blind) if r["condition"] == "level0"] \
+        cmp = [r for r in paired_comparison(frame, task, sighted, blind) if r["condition"] == base] \
             if len(rates) == 2 else []
         p = f"{cmp[0]['p']:.2g} ({cmp[0]['only_a']}/{cmp[0]['only_b']} discordant)" if cmp else "-"
         means = {pol: g.mean() for pol, g in lvl0.groupby("policy")["success"] if row_label(pol) == pol}

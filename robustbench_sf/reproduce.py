@@ -6,14 +6,16 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from robustbench_sf.conditions import builtin_conditions, read_current
+from robustbench_sf.conditions import read_current
 from robustbench_sf.profiles import get_profile
+from robustbench_sf.protocol import current
 from robustbench_sf.registry import POLICIES
 from robustbench_sf.runner import RunSpec, run
 from robustbench_sf.tables import build_table, to_latex, to_markdown
 from robustbench_sf.training import default_checkpoint, default_demo_dir, epochs_left, protocol_policies, train_policy
 
 
+from robustbench_sf.api import kind_of
 def _train_one(name: str, task: str, profile: str) -> tuple[str, float]:
     """One training job in its own (spawned) process, one torch thread: two of these side by side
     use both cores better than one job with two threads (``benchmarks/train_throughput.py``)."""
@@ -31,7 +33,7 @@ def train_all(policies: Sequence[str], task: str, profile: str, jobs: int = 2, p
     from robustbench_sf.demos import generate_demos
 
     prof = get_profile(profile)
-    policies = [p for p in policies if getattr(POLICIES.get(p), "trainable", False)]  # scripted ones need none
+    policies = [p for p in policies if kind_of(POLICIES.get(p)).trainable]  # scripted ones need none
     data = default_demo_dir(task, profile)
     if not (data / "meta.json").exists():  # once, before any job: parallel jobs must not race for it
         generate_demos(task, prof.demos_for(task), data, image_size=prof.image_size, progress=progress)
@@ -84,8 +86,9 @@ def reproduce(task: str, profile: str = "quick", policies: Sequence[str] | None 
     """demos -> train (``train_jobs`` at a time) -> evaluate (``workers`` processes, ``batch``
     episodes in lockstep each) -> tables and a plot. Returns files written and stage times (s)."""
     prof = get_profile(profile)
+    proto = current()
     policies = list(policies or protocol_policies())
-    conditions = list(conditions or builtin_conditions())
+    conditions = list(conditions or proto.conditions)
     episodes = episodes or prof.eval_episodes
     t0 = time.perf_counter()
     spec = RunSpec(task, tuple(conditions), tuple(policies), tuple(prof.eval_seeds), episodes, profile,
@@ -102,7 +105,7 @@ def reproduce(task: str, profile: str = "quick", policies: Sequence[str] | None 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    for kind in ("main", "displacement"):
+    for kind, _ in proto.report:
         if not any(c in conditions for c in _kind_conditions(kind)):
             continue
         tab = build_table(frame, task, kind, expected=episodes * len(prof.eval_seeds))
@@ -135,7 +138,7 @@ def eta_line(spec: RunSpec, policies: Sequence[str], workers: int, train_jobs: i
     to_train = {}
     for name in policies:
         cls = POLICIES.get(name)
-        if not getattr(cls, "trainable", False):
+        if not kind_of(cls).trainable:
             continue
         ckpt = default_checkpoint(spec.task, name, spec.profile)
         left = epochs_left(ckpt, cls, prof.policy_overrides(cls), prof.epochs)
@@ -158,7 +161,8 @@ def eta_line(spec: RunSpec, policies: Sequence[str], workers: int, train_jobs: i
     return (f"plan: train {len(to_train)} of {len(policies)} policies, run {to_run} episodes "
             f"({_plural(sum(n > 0 for n in per_policy.values()), 'policy', 'policies')}; the rest are stored); "
             f"estimate: training {fmt_duration(est['train']) if to_train else 'nothing'}"
-            + (" + SlotFlow's CFM stage" if any(n.startswith("slotflow") for n in to_train) else "")
+            + "".join(sorted({f" + {stage}" for n in to_train
+                              if (stage := getattr(POLICIES.get(n), "extra_training_stage", None))}))
             + (f", evaluation at most {fmt_duration(est['evaluate'])}" if to_run else ", evaluation nothing")
             + " (measured on this machine just now)"), est
 
@@ -168,5 +172,5 @@ def _plural(n: int, one: str, many: str) -> str:
 
 
 def _kind_conditions(kind: str) -> list[str]:
-    from robustbench_sf.table_layouts import get_layout
+    from robustbench_sf.protocol import get_layout
     return [c for c, _ in get_layout(kind).columns]

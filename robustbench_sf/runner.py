@@ -12,78 +12,18 @@ from __future__ import annotations
 
 import math
 
-from dataclasses import dataclass, field
-
 from robustbench_sf.block import run_block, warm_worker
 from robustbench_sf.claims import ClaimGate
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.progress import CountBar
-from robustbench_sf.store import EpisodeKey, ResultsStore
+from robustbench_sf.spec import MAX_JOBS, Job, RunSpec
+from robustbench_sf.store import ResultsStore
+from robustbench_sf.tally import account as _account
+from robustbench_sf.tally import worker_fault_record
 from robustbench_sf.workers import Fault, SupervisedPool
 
 
-@dataclass(frozen=True)
-class RunSpec:
-    task: str
-    conditions: tuple[str, ...]
-    policies: tuple[str, ...]
-    seeds: tuple[int, ...] = (42, 43, 44)
-    episodes: int = 50
-    profile: str = "quick"
-    checkpoints: dict = field(default_factory=dict)
-    """policy name -> checkpoint path (default: the profile's checkpoint for the task)."""
-    results: str = "results/runs"
-    record: int = 0
-    """Rollout videos per (policy, condition): the first ``record`` episodes of the first seed."""
-    conditions_file: str | None = None
-    fail_fast: bool = False
-    allow_partial: bool = False
-    """Evaluate half-trained checkpoints (refused by default)."""
-    episode_timeout: float | None = None
-    """Wall-clock limit (s) per episode, enforced from outside the worker; None = the task's
-    default (``default_episode_timeout``), 0 = no limit."""
-    worker_memory_mb: float | None = None
-    """Resident-memory ceiling per worker (MB); None = 80 % of RAM shared by the workers, 0 = none."""
-    recycle_after: int | None = 100
-    """Replace each worker after this many episodes (None: never)."""
-    retry_faults: bool = False
-    """Re-run episodes whose record is a fault (by default a recorded fault counts as done)."""
-    video_format: str = "mp4"
-    """``mp4`` or ``gif``: the format of the ``record`` videos (``<results>/../videos/``)."""
-    device: str = "cpu"
-    """Where trained policies run: ``cpu`` or ``cuda`` (each worker loads its copy there)."""
-    batch: int = 1
-    """Episodes a worker steps in lockstep, with one batched policy call per round (policies that
-    ``batches``). Episode i of a (policy, condition, seed) belongs to block i // batch, always run
-    whole, so records are the same for any worker count and after a resume; each record notes
-    its ``batch``. Batched arithmetic may differ from batch 1 in float rounding (~1e-6)."""
-
-
-@dataclass(frozen=True)
-class Job:
-    policy: str
-    """The name records are keyed by: the registry name, or a ``--policy pkg.mod:Class``'s ``name``."""
-    checkpoint_path: str | None
-    checkpoint_id: str
-    condition: str
-    definition: str
-    seed: int
-    episode: int
-    source: str = ""
-    """What to resolve the policy from (the name the user typed; default: ``policy``)."""
-    batch: int = 1
-    """Block size: ``spec.batch`` for a policy that batches, else 1 (episodes one at a time)."""
-
-    def key(self, task: str) -> EpisodeKey:
-        return EpisodeKey(task, self.condition, self.definition, self.policy, self.checkpoint_id, self.seed,
-                          self.episode)
-
-
-MAX_JOBS = 1_000_000
-"""Episodes one run may plan (a typo like --episodes 100000000 fails in one line, not after a
-minute of building jobs)."""
-
-
+from robustbench_sf.api import kind_of
 def plan(spec: RunSpec) -> list[Job]:
     """Every job of the run, validated up front (unknown names, missing checkpoints: one error)."""
     from robustbench_sf.checkpoint import file_hash
@@ -117,10 +57,10 @@ def plan(spec: RunSpec) -> list[Job]:
     jobs = []
     for name in spec.policies:
         cls = POLICIES.get(name, allow_import=True)
-        if getattr(cls, "privileged", False) and not callable(getattr(cls, "bind", None)):
+        if kind_of(cls).privileged and not callable(getattr(cls, "bind", None)):
             raise SfbenchError(f"policy '{name}' is privileged but has no bind(env) method to receive the env")
         batch = spec.batch if class_batches(cls) else 1
-        if getattr(cls, "remote", False):  # a policy server: it says who it is
+        if kind_of(cls).remote:  # a policy server: it says who it is
             path, record_name, ckpt = _remote_identity(cls, spec.checkpoints.get(name))
         else:
             record_name = record_name_of(name, cls)
@@ -201,14 +141,6 @@ def default_worker_memory_mb(workers: int) -> float:
     import psutil
 
     return 0.8 * psutil.virtual_memory().total / 2**20 / max(workers, 1)
-
-
-def worker_fault_record(reason: str) -> dict:
-    """The record of an episode whose worker crashed, hung or outgrew its memory ceiling."""
-    from robustbench_sf.episode import fault_record
-    from robustbench_sf.versions import software_versions
-
-    return {**fault_record(reason), "versions": software_versions()}
 
 
 def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "local",
@@ -318,17 +250,3 @@ def _supervised(spec: RunSpec, work: list, gate, workers: int, timeout: float, m
 def _to_run(status: str, spec: RunSpec) -> bool:
     """Whether an episode whose record has ``status`` (``ResultsStore.status``) is to be run."""
     return status in ("missing", "corrupt") or (status == "fault" and spec.retry_faults)
-
-
-def _account(spec: RunSpec, out: dict, tally: dict, bar) -> int:
-    k = (out["policy"], out["condition"])
-    if out["failure"]:
-        faults = tally.setdefault("_faults", {})
-        faults[(k, out["failure"])] = faults.get((k, out["failure"]), 0) + 1
-    ok, n = tally.get(k, (0, 0))
-    tally[k] = (ok + bool(out["success"]), n + 1)
-    counts = {key: v for key, v in tally.items() if key != "_faults"}
-    bar.advance(" ".join(f"{p}/{c} {s}/{m}" for (p, c), (s, m) in sorted(counts.items()))[-150:])
-    if out["failure"] and spec.fail_fast:
-        raise SfbenchError(f"--fail-fast: {out['policy']} on {out['condition']} failed: {out['failure']}")
-    return int(bool(out["failure"]))

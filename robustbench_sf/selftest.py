@@ -71,7 +71,12 @@ def _expert(env, streams, perturbations) -> dict:
     from robustbench_sf.episode import run_episode
     from robustbench_sf.registry import POLICIES
 
-    rec = run_episode(env, POLICIES.get("expert")(), streams, perturbations)  # through the registry
+    from robustbench_sf.protocol import current
+
+    expert = current().expert
+    if expert is None:
+        raise SfbenchError(f"protocol {current().name!r} names no expert policy to check scenes with")
+    rec = run_episode(env, POLICIES.get(expert)(), streams, perturbations)  # through the registry
     return {k: rec[k] for k in ("success", "steps", "failure", "actions_digest", "scene_fingerprint")}
 
 

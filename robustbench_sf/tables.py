@@ -13,8 +13,10 @@ import pandas as pd
 
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.stats import mcnemar_exact, paired_difference, wilson
-from robustbench_sf.table_layouts import TableLayout, condition_labels, get_layout
+from robustbench_sf.protocol import all_layouts, condition_labels, default_kind, get_layout
+from robustbench_sf.table_layouts import LATENCY, SUCCESS, TableLayout
 
+from robustbench_sf.api import kind_of
 @dataclass
 class Cell:
     rate: float  #: mean over seeds of the per-seed success rate
@@ -45,20 +47,21 @@ def cell(frame: pd.DataFrame) -> Cell:
     return Cell(float(np.mean(list(per_seed.values()))), lo, hi, len(frame), per_seed, faults=faults)
 
 
-def build_table(frame: pd.DataFrame, task: str, kind: str = "main", expected: int | None = None,
+def build_table(frame: pd.DataFrame, task: str, kind: str | None = None, expected: int | None = None,
                 conditions_file: str | None = None) -> dict:
     """{"columns": [...], "rows": [(policy, steps, [Cell...])], "traits": [...]} for ``task``, laid
     out by the registered table layout ``kind`` (``table_layouts``; ``all``: every condition in the
-    store), your TOML layouts included when ``conditions_file`` has them."""
+    store; None: the protocol's first report table), your TOML layouts included when
+    ``conditions_file`` has them."""
+    kind = kind or default_kind()
     layout = _success_layout(frame, kind, conditions_file)
     frame = frame[frame["task"] == task]
     if frame.empty:
         raise SfbenchError(f"no records for task '{task}' in the results store")
     cols = list(layout.columns)
     policies = sorted(frame["policy"].unique())
-    if layout.rows == "declared":
-        order = {p: _table_order(p, kind) for p in policies}
-        policies = sorted((p for p in policies if order[p] is not None), key=order.get)
+    if layout.rows != "all":  # the layout lists its rows, in order
+        policies = [p for p in layout.rows if p in set(policies)]
         if not policies:
             raise SfbenchError(f"no records of the policies in the '{kind}' table for task '{task}'")
     else:  # the ablation variants have their own tables
@@ -80,7 +83,7 @@ def _success_layout(frame: pd.DataFrame, kind: str, conditions_file: str | None)
     if kind == "all":
         return TableLayout(tuple(all_columns(frame, conditions_file)))
     layout = get_layout(kind, conditions_file)
-    if layout.measure != "success":
+    if layout.measure != SUCCESS:
         raise SfbenchError(f"table kind '{kind}' is a {layout.measure} table, not a success table")
     return layout
 
@@ -108,22 +111,18 @@ def all_columns(frame: pd.DataFrame, conditions_file: str | None = None) -> list
     return known + [(c, c) for c in sorted(present - set(labels))]
 
 
-def _table_order(policy: str, kind: str) -> int | None:
-    return getattr(_policy_class(policy), "tables", {}).get(kind)
-
-
 def is_ablation(policy: str) -> bool:
     """True for the ablation variants (class attribute ``ablation``): they have their own tables."""
-    return bool(getattr(_policy_class(policy), "ablation", False))
+    return bool(kind_of(_policy_class(policy)).ablation)
 
 
 def row_label(policy: str) -> str:
     """The policy's name as a table row: controls (class attribute ``control``, e.g. the blind
     policy) and privileged checks (``privileged``, e.g. the expert) say what they are."""
     cls = _policy_class(policy)
-    if getattr(cls, "control", False):
+    if kind_of(cls).control:
         return f"{policy} (control)"
-    if getattr(cls, "privileged", False):
+    if kind_of(cls).privileged:
         return f"{policy} (privileged)"
     return policy
 
@@ -134,9 +133,13 @@ def traits(policy: str) -> dict:
     return fn() if fn else {}
 
 
-def latency_table(frame: pd.DataFrame, task: str, kind: str = "latency", conditions_file: str | None = None) -> dict:
+def latency_table(frame: pd.DataFrame, task: str, kind: str | None = None, conditions_file: str | None = None) -> dict:
     """Mean act() time per policy over every stored episode of ``task`` (ms) and its ratio to the
-    layout's ``baseline`` policy (the paper's: A2A)."""
+    layout's ``baseline`` policy (the paper's: A2A). ``kind``: a latency layout (default: the first)."""
+    if kind is None:
+        kind = next((n for n, lay in all_layouts(conditions_file).items() if lay.measure == LATENCY), None)
+        if kind is None:
+            raise SfbenchError("no latency table layout is registered")
     layout = get_layout(kind, conditions_file)
     frame = frame[frame["task"] == task]
     if frame.empty:

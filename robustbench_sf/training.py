@@ -25,6 +25,7 @@ from robustbench_sf.seeding import key_entropy
 from robustbench_sf.versions import software_versions
 
 
+from robustbench_sf.api import kind_of
 def default_demo_dir(task: str, profile: str) -> Path:
     """``data/demos/<task>_<profile>``, with ``_n<count>`` where the profile gives the task its own
     demo count (so a dataset of the profile's general count is never taken for it)."""
@@ -44,7 +45,7 @@ def checkpoint_path(name: str, task: str, profile: str, checkpoint: str | Path |
     from robustbench_sf.registry import POLICIES
 
     cls = POLICIES.get(name, allow_import=True)  # spec policies are names the user typed
-    if not getattr(cls, "trainable", False):  # foreign adapters load their own checkpoint format, if any
+    if not kind_of(cls).trainable:  # foreign adapters load their own checkpoint format, if any
         if checkpoint and not Path(checkpoint).exists():
             raise SfbenchError(f"no checkpoint for '{name}' at {checkpoint}")
         if checkpoint and not hasattr(cls, "from_checkpoint"):
@@ -77,14 +78,14 @@ def trainable_policies(ablations: bool = True) -> list[str]:
     """Names of the registered policies the shared training loop can train (without the ablation
     variants, class attribute ``ablation = True``, when ``ablations`` is False)."""
     return [name for name, cls in POLICIES.items()
-            if getattr(cls, "trainable", False) and (ablations or not getattr(cls, "ablation", False))]
+            if kind_of(cls).trainable and (ablations or not kind_of(cls).ablation)]
 
 
 def protocol_policies() -> list[str]:
-    """What ``reproduce`` trains and runs by default: every trainable, non-ablation policy with one
-    blind control (a policy class sets ``protocol = False`` to stay out, as the second control
-    ``fm_dit_blind`` does; it is still one ``--policy`` away)."""
-    return [name for name in trainable_policies(ablations=False) if getattr(POLICIES.get(name), "protocol", True)]
+    """What ``reproduce`` trains and runs by default: the current protocol's policies."""
+    from robustbench_sf.protocol import current
+
+    return list(current().policies)
 
 
 def _config_json(cls, overrides: dict) -> dict:
@@ -133,7 +134,7 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
     """Train ``policy_name`` on ``task``'s demos (generated if missing); returns the checkpoint path."""
     prof = get_profile(profile)
     cls = POLICIES.get(policy_name, allow_import=True)
-    if not getattr(cls, "trainable", False):
+    if not kind_of(cls).trainable:
         raise SfbenchError(f"policy '{policy_name}' is not trainable")
     recipe = recipe or Recipe(warmup_steps=prof.warmup_steps, batch_size=prof.batch_size)
     epochs = prof.epochs if epochs is None else epochs

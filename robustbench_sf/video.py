@@ -45,9 +45,12 @@ def video_bytes(suffix: str, frames: Sequence[np.ndarray], fps: int = 20) -> byt
         return write_video(Path(tmp) / f"v{suffix}", frames, fps).read_bytes()
 
 
-def expert_video(task_name: str, path: str | Path, condition: str = "level0", extra: Sequence[str] = (),
+def expert_video(task_name: str, path: str | Path, condition: str | None = None, extra: Sequence[str] = (),
                  seed: int = 42, index: int = 0, conditions_file: str | None = None) -> Path:
     """Record the expert's episode ``index`` and write it to ``path``; returns (path, success)."""
+    from robustbench_sf.protocol import default_condition
+
+    condition = condition or default_condition()
     env = make_task(task_name).make_env()
     perturbations = get_condition(condition, conditions_file).build() + make_perturbations(extra)
     label = "+".join([condition, *extra])

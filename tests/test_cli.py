@@ -120,14 +120,16 @@ def test_reproduce_test_profile_end_to_end(tmp_path, monkeypatch):
     # a checkpoint trained with another config is retrained by train(); the estimate says so too
     from dataclasses import replace
 
+    import robustbench_sf.protocol as protocol_mod
     import robustbench_sf.reproduce as reproduce_mod
-    from robustbench_sf.profiles import PROFILES
     from robustbench_sf.runner import RunSpec
-    changed = replace(PROFILES["test"], model={**PROFILES["test"].model, "latent_dim": 48})
-    monkeypatch.setattr(reproduce_mod, "get_profile", lambda name: changed)
+    proto = protocol_mod.current()
+    test = {**proto.overrides["test"], "a2a": {**proto.overrides["test"]["a2a"], "latent_dim": 48}}
+    changed = replace(proto, overrides={**proto.overrides, "test": test})
+    monkeypatch.setattr(protocol_mod, "current", lambda: changed)
     spec = RunSpec("pick_cube", ("level0",), ("a2a", "fm_dit"), (42,), 1, "test", results="results/runs")
     line, _ = reproduce_mod.eta_line(spec, ["a2a", "fm_dit"], 1, 1, progress=False)
-    assert "train 1 of 2 policies" in line, line  # latent_dim is a2a's, not fm_dit's
+    assert "train 1 of 2 policies" in line, line  # the protocol changed a2a's config, not fm_dit's
 
 
 def test_reproduce_defaults_are_the_protocol():

@@ -6,11 +6,12 @@ from pathlib import Path
 import numpy as np
 
 import robustbench_sf
-from robustbench_sf.api import ACTION_DIM, STATE_DIM, Perturbation, Policy
+from robustbench_sf.api import ACTION_DIM, STATE_DIM, Env, Kind, Perturbation, Policy, Task, TrainablePolicy, kind_of
 from robustbench_sf.registry import PERTURBATIONS, POLICIES, TASKS
 
 CORE = Path(robustbench_sf.__file__).parent
-PLUGIN_PACKAGES = ("robustbench_sf.tasks", "robustbench_sf.policies", "robustbench_sf.perturbations")
+PLUGIN_PACKAGES = ("robustbench_sf.tasks", "robustbench_sf.policies", "robustbench_sf.perturbations",
+                   "robustbench_sf.protocols")
 
 
 def imported_modules(path: Path) -> set[str]:
@@ -45,12 +46,13 @@ def test_every_registered_policy_honours_the_contract():
     rng = np.random.default_rng(0)
     for name, cls in POLICIES.items():
         assert issubclass(cls, Policy), name
+        assert kind_of(cls).trainable == issubclass(cls, TrainablePolicy), f"{name}: trainable is TrainablePolicy"
         info = cls.summary()
         assert {"steps", "T_h", "T_p", "n_action_steps", "kind"} <= set(info), name
         if cls.privileged:
             assert callable(getattr(cls, "bind", None)), f"{name} is privileged without bind"
             continue
-        if getattr(cls, "remote", False):  # the adapter, talking to a served scripted policy
+        if cls.remote:  # the adapter, talking to a served scripted policy
             from robustbench_sf.policies.base import RandomPolicy
             from robustbench_sf.remote import PolicyServer
             policy = cls(PolicyServer(RandomPolicy()).start().address)
@@ -79,3 +81,20 @@ def test_every_registered_task_has_a_config_an_expert_and_a_target():
         assert task.name == name and task.target_object
         assert task.config.horizon > 0 and len(task.config.workspace) == 4
         assert callable(task.make_expert)
+
+
+def test_every_registered_task_and_its_env_meet_the_typed_contracts():
+    """``api.Task`` and ``api.Env`` list exactly what the core and the perturbations call."""
+    for name, cls in TASKS.items():
+        task = cls()
+        assert isinstance(task, Task), name
+        env = task.make_env(32)
+        try:
+            assert isinstance(env, Env), f"{name}'s env lacks a method of robustbench_sf.api.Env"
+        finally:
+            env.close()
+
+
+def test_a_policy_kind_is_one_typed_record():
+    assert kind_of(POLICIES.get("a2a_blind")) == Kind(trainable=True, batches=True, control=True)
+    assert kind_of(POLICIES.get("expert")).privileged and kind_of(None) == Kind()

@@ -46,7 +46,7 @@ def test_wheel_runs_beside_a_users_own_tasks_and_policies(wheel, tmp_path):
     subprocess.run([sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"), "install", "-q",
                     "--no-deps", "--no-index", str(wheel)], check=True, capture_output=True)
     user = tmp_path / "project"
-    for pkg in ("tasks", "policies", "perturbations"):
+    for pkg in ("tasks", "policies", "perturbations", "protocols"):
         (user / pkg).mkdir(parents=True)
         (user / pkg / "__init__.py").write_text("raise ImportError('the user\\'s own package was imported')\n")
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(user)}

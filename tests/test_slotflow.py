@@ -291,7 +291,7 @@ def test_recovery_plot_from_displacement_records(tmp_path):
     frame = _records({("a2a", "level0"): [1, 1], ("a2a", "displace_5cm"): [1, 0], ("a2a", "displace_15cm"): [0, 0],
                       ("slotflow", "displace_15cm"): [1, 0]})
     assert plot_recovery(frame, "close_box", tmp_path / "r.png").stat().st_size > 1000
-    with pytest.raises(SfbenchError, match="no displace"):
+    with pytest.raises(SfbenchError, match="no records of a mid-rollout perturbation"):
         plot_recovery(_records({("a2a", "level0"): [1]}), "close_box", tmp_path / "x.png")
 
 

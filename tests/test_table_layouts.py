@@ -1,4 +1,4 @@
-"""Table layouts are registered data: the paper's come through the `sfbench.tables` entry point,
+"""Table layouts are registered data: the paper's come with its protocol (`sfbench.protocols`),
 a user's come from the conditions TOML, and `sfbench table` lays out either."""
 import pandas as pd
 import pytest
@@ -6,8 +6,8 @@ from typer.testing import CliRunner
 
 from robustbench_sf.cli import app
 from robustbench_sf.errors import SfbenchError
-from robustbench_sf.registry import POLICIES
-from robustbench_sf.table_layouts import builtin_layouts, get_layout, load_toml
+from robustbench_sf.protocol import builtin_layouts, get_layout
+from robustbench_sf.table_layouts import load_toml
 from robustbench_sf.tables import build_table, latency_table, to_markdown
 
 TOML = """
@@ -30,13 +30,15 @@ def frame(rates: dict) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def test_the_paper_layouts_are_registered_through_the_entry_point():
+def test_the_paper_layouts_come_with_its_protocol_and_list_their_rows_as_data():
     layouts = builtin_layouts()
     assert {"main", "displacement", "ablation", "controlled", "latency"} <= set(layouts)
     assert [c for c, _ in layouts["main"].columns] == ["level0", "level1", "level2", "level3", "pos"]
-    assert layouts["ablation"].rows == "declared" and layouts["ablation"].traits
+    assert layouts["ablation"].rows[:3] == ("a2a", "slotflow_semantic_only", "slotflow") and layouts["ablation"].traits
     assert layouts["latency"].measure == "latency" and layouts["latency"].baseline == "a2a"
-    assert POLICIES.get("a2a").tables  # rows of declared tables come from the policies' classes
+    tab = build_table(frame({("slotflow", "level1"): [1], ("a2a", "level1"): [0], ("vita", "level1"): [1]}),
+                      "pick_cube", "controlled")
+    assert [r[0] for r in tab["rows"]] == ["a2a", "slotflow"]  # the layout's order; vita is no row of it
 
 
 def test_a_toml_layout_tables_its_own_conditions(tmp_path):
@@ -56,14 +58,15 @@ def test_a_toml_layout_tables_its_own_conditions(tmp_path):
     ('[tables.all]\ncolumns = ["level0"]', "redefines a built-in table"),
     ('[tables.x]\ncolumns = []', "non-empty list"),
     ('[tables.x]\ncolumns = [3]', "must be a condition name"),
-    ('[tables.x]\ncolumns = ["level0"]\nrows = "some"', "rows must be one of"),
+    ('[tables.x]\ncolumns = ["level0"]\nrows = "some"', "rows must be \"all\" or"),
+    ('[tables.x]\ncolumns = ["level0"]\nrows = []', "rows must be \"all\" or"),
     ('[tables.x]\ncolums = ["level0"]', "must be a table with keys"),
 ])
 def test_bad_toml_layouts_are_one_line(tmp_path, toml, message):
     path = tmp_path / "c.toml"
     path.write_text(toml)
     with pytest.raises(SfbenchError, match=message):
-        load_toml(path)
+        load_toml(path, builtin_layouts())
 
 
 def test_the_latency_baseline_is_the_layouts_and_unknown_kinds_list_the_valid_ones():

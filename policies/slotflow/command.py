@@ -7,11 +7,14 @@ from typing import List, Optional
 
 import typer
 
+from robustbench_sf.cli.app import task_option
+
+
 from robustbench_sf.errors import SfbenchError
 
 
 def cfm_eval_cmd(
-    task: str = typer.Option("close_box", help="Task name."),
+    task: str = task_option("Task name."),
     profile: str = typer.Option("quick", help="Profile of the default checkpoint."),
     checkpoint: Optional[Path] = typer.Option(None, help="A SlotFlow checkpoint or a CFM file "
                                               "[default: checkpoints/TASK/slotflow_PROFILE.safetensors]."),

@@ -178,7 +178,8 @@ class SlotFlowPolicy(A2APolicy):
 
     name = "slotflow"
     config_cls = SlotFlowConfig
-    tables = {"ablation": 2, "controlled": 9}
+    extra_training_stage = "SlotFlow's CFM stage"
+    """What ``reproduce``'s estimate line adds after the training time (not estimated there)."""
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
@@ -246,7 +247,7 @@ POLICIES.register("slotflow")(SlotFlowPolicy)
 
 class SlotFlowVariant(SlotFlowPolicy):
     """Base of the paper's SlotFlow ablations: each pins only the config fields its name says
-    (``pinned_config``) and says where it sits in the ablation tables (``tables``)."""
+    (``pinned_config``); the protocol lists which tables it is a row of."""
 
     ablation = True
 
@@ -257,7 +258,6 @@ class SlotFlowGaussianInit(SlotFlowVariant):
 
     name = "slotflow_gaussian_init"
     pinned_config = {"start_mode": "gaussian"}
-    tables = {"controlled": 1}
 
 
 @POLICIES.register("slotflow_spatial_only")
@@ -266,7 +266,6 @@ class SlotFlowSpatialOnly(SlotFlowVariant):
 
     name = "slotflow_spatial_only"
     pinned_config = {"semantic": "none"}
-    tables = {"controlled": 3}
 
 
 @POLICIES.register("slotflow_semantic_only")
@@ -275,7 +274,6 @@ class SlotFlowSemanticOnly(SlotFlowVariant):
 
     name = "slotflow_semantic_only"
     pinned_config = {"spatial": False}
-    tables = {"ablation": 1}
 
 
 @POLICIES.register("slotflow_no_crop")
@@ -284,7 +282,6 @@ class SlotFlowNoCrop(SlotFlowVariant):
 
     name = "slotflow_no_crop"
     pinned_config = {"crop": False}
-    tables = {"controlled": 4}
 
 
 @POLICIES.register("a2a_mask_pooled")
@@ -293,7 +290,6 @@ class A2AMaskPooled(SlotFlowVariant):
 
     name = "a2a_mask_pooled"
     pinned_config = {"semantic": "mask_pooled", "spatial": False, "crop": False}
-    tables = {"controlled": 2}
 
 
 @POLICIES.register("slotflow_effnet")
@@ -302,7 +298,6 @@ class SlotFlowEffNet(SlotFlowVariant):
 
     name = "slotflow_effnet"
     pinned_config = {"encoder": "efficientnet_lite0"}
-    tables = {"ablation": 4}
 
 
 VARIANTS: dict[str, dict] = {cls.name: cls.pinned_config for cls in SlotFlowVariant.__subclasses__()}
@@ -315,5 +310,4 @@ class A2AEffNetPolicy(A2APolicy):
 
     name = "a2a_effnet"
     ablation = True
-    tables = {"ablation": 3}
     pinned_config = {"encoder": "efficientnet_lite0"}

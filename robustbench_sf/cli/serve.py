@@ -7,10 +7,12 @@ from typing import List, Optional
 
 import typer
 
-from robustbench_sf.cli import app, console, user_errors
+
+from robustbench_sf.cli.app import app, console, task_option, user_errors
 from robustbench_sf.errors import SfbenchError
 
 
+from robustbench_sf.api import kind_of
 @app.command()
 @user_errors
 def serve(
@@ -28,13 +30,13 @@ def serve(
     from robustbench_sf.remote import PolicyServer
 
     cls = POLICIES.get(policy, allow_import=True)
-    if getattr(cls, "remote", False):
+    if kind_of(cls).remote:
         raise SfbenchError("cannot serve the remote adapter itself")
-    if getattr(cls, "privileged", False):
+    if kind_of(cls).privileged:
         raise SfbenchError(f"policy '{policy}' reads the simulator (privileged): it cannot be served")
     if checkpoint is not None and not checkpoint.is_file():
         raise SfbenchError(f"no checkpoint at {checkpoint}")
-    if getattr(cls, "trainable", False):
+    if kind_of(cls).trainable:
         if checkpoint is None:
             raise SfbenchError(f"policy '{policy}' needs --checkpoint")
         instance = load_policy(checkpoint, expect=cls.name, device=device)
@@ -71,7 +73,8 @@ def export(
 def replay(
     data: Path = typer.Option(..., help="A demo dataset directory (sfbench demos) with simulator states."),
     out: Optional[Path] = typer.Option(None, help="Write the re-rendered demos as a new dataset here."),
-    condition: str = typer.Option("level0", "--condition", "-c", help="A visual condition to render under."),
+    condition: Optional[str] = typer.Option(None, "--condition", "-c", help="A visual condition to render under "
+                                            "[default: the protocol's default condition]."),
     image_size: Optional[int] = typer.Option(None, help="Camera side in pixels [default: the dataset's]."),
     episode: List[int] = typer.Option([], "--episode", help="Episode index (repeatable) [default: all]."),
     video: Optional[Path] = typer.Option(None, help="Also write the first replayed episode as .mp4/.gif."),
@@ -79,8 +82,10 @@ def replay(
 ) -> None:
     """Re-render recorded demos from their simulator states: under another (visual) condition or at
     another resolution, without rerunning the expert; states and actions are kept."""
+    from robustbench_sf.protocol import current
     from robustbench_sf.replay import replay_dataset
 
+    condition = condition or current().default_condition
     done = replay_dataset(data, out, condition, image_size, episode or None, video,
                           str(conditions_file) if conditions_file else None)
     console.print(f"replayed {done['episodes']} episodes ({done['steps']} steps) under {condition}"
@@ -91,7 +96,7 @@ def replay(
 @app.command()
 @user_errors
 def gallery(
-    task: str = typer.Option("close_box", help="Task name."),
+    task: str = task_option("Task name."),
     results: Path = typer.Option(Path("results/runs"), help="Results store (videos are in its ../videos)."),
 ) -> None:
     """The failure gallery of a task's recorded episodes (`run --record N`): gallery.html (every

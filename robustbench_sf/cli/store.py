@@ -7,7 +7,7 @@ from typing import List, Optional
 
 import typer
 
-from robustbench_sf.cli import app, console, user_errors
+from robustbench_sf.cli.app import app, console, user_errors
 
 store_app = typer.Typer(no_args_is_help=True, help="Results store maintenance (compaction for shipping).")
 app.add_typer(store_app, name="store")

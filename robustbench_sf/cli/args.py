@@ -10,7 +10,9 @@ from robustbench_sf.errors import SfbenchError
 def resolve_condition_name(condition: Optional[str], level: Optional[int]) -> str:
     if condition and level is not None:
         raise SfbenchError("give --condition or --level, not both")
-    return f"level{level}" if level is not None else (condition or "level0")
+    from robustbench_sf.protocol import current
+
+    return current().level(level) if level is not None else (condition or current().default_condition)
 
 
 def parse_config_overrides(policy: str, items: List[str]) -> dict:

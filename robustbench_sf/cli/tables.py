@@ -6,8 +6,8 @@ from typing import List, Optional
 
 import typer
 
-from robustbench_sf.cli import app, console, emit, err_console, user_errors
-from robustbench_sf.cli_args import parse_pairs
+from robustbench_sf.cli.app import app, console, emit, err_console, user_errors
+from robustbench_sf.cli.args import parse_pairs
 from robustbench_sf.errors import SfbenchError
 
 
@@ -15,9 +15,10 @@ from robustbench_sf.errors import SfbenchError
 @user_errors
 def table(
     task: Optional[str] = typer.Option(None, help="Task name [default: every task in the store, one table each]."),
-    kind: str = typer.Option("main", help="A registered table layout (the paper's: main, displacement, "
-                             "ablation, controlled, latency; yours: [tables.NAME] in --conditions-file) or all "
-                             "(every condition in the store)."),
+    kind: Optional[str] = typer.Option(None, help="A table layout: the protocol's (the paper's: main, "
+                                       "displacement, ablation, controlled, latency), yours ([tables.NAME] in "
+                                       "--conditions-file), or all (every condition in the store) [default: the "
+                                       "protocol's first report table]."),
     fmt: str = typer.Option("md", "--format", help="md, latex, csv or json."),
     ci: bool = typer.Option(False, help="Show Wilson 95% intervals and episode counts."),
     per_seed: bool = typer.Option(False, help="Also print the per-seed success rates."),
@@ -36,7 +37,9 @@ def table(
     """The paper's tables from the stored episode records (one checkpoint per policy and the current
     definition of each condition: older records are left out, and the footer says so)."""
     from robustbench_sf.conditions import read_current
+    from robustbench_sf.protocol import default_kind
 
+    kind = kind or default_kind()
     if fmt not in ("md", "latex", "csv", "json"):
         raise SfbenchError(f"unknown --format '{fmt}'; valid: md, latex, csv, json")
     named = dict(parse_pairs(checkpoint, "--checkpoint"))
@@ -66,11 +69,13 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
                compare: Optional[str], improvement: Optional[str], episodes: Optional[int],
                conditions_file: Optional[str] = None, results: Optional[Path] = None) -> str:
     """Print one task's table (+ footer, per-seed rates, McNemar) and return its text."""
-    from robustbench_sf.table_layouts import get_layout
+    from robustbench_sf.protocol import get_layout
     from robustbench_sf.tables import (build_table, latency_markdown, latency_table, paired_comparison, to_csv,
                                        to_json, to_latex, to_markdown)
 
-    if kind != "all" and get_layout(kind, conditions_file).measure == "latency":
+    from robustbench_sf.table_layouts import LATENCY
+
+    if kind != "all" and get_layout(kind, conditions_file).measure == LATENCY:
         text = latency_markdown(latency_table(frame, task, kind, conditions_file))
         emit(text)
         return text

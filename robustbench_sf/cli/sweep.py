@@ -6,13 +6,14 @@ from typing import List, Optional
 
 import typer
 
-from robustbench_sf.cli import app, console, emit, user_errors
+
+from robustbench_sf.cli.app import app, console, emit, task_option, user_errors
 
 
 @app.command()
 @user_errors
 def sweep(
-    task: str = typer.Option("push_cube", help="Task name."),
+    task: str = task_option("Task name."),
     policy: List[str] = typer.Option([], "--policy", help="Policy (repeatable)."),
     perturbation: str = typer.Option(..., help="Registered perturbation (a plugin's too)."),
     param: str = typer.Option(..., help="Its numeric parameter to vary."),
@@ -29,7 +30,7 @@ def sweep(
 ) -> None:
     """One condition per dose (kept in RESULTS/.sweeps/ as TOML, keyed by definition like any
     condition), run on the same scene keys; a table and a plot of success against dose."""
-    from robustbench_sf.cli_args import parse_pairs, parse_seeds
+    from robustbench_sf.cli.args import parse_pairs, parse_seeds
     from robustbench_sf.conditions import read_current
     from robustbench_sf.runner import RunSpec, run
     from robustbench_sf.sweep import dose_markdown, dose_table, parse_values, plot_doses, sweep_conditions

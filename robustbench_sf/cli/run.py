@@ -1,0 +1,147 @@
+"""`sfbench run`: evaluate policies under conditions into the results store."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from robustbench_sf.cli.app import EXIT_FAULTS, app, console, err_console, task_option, user_errors
+from robustbench_sf.cli.args import cap_workers, parse_seeds
+from robustbench_sf.errors import SfbenchError
+from robustbench_sf.protocol import current
+
+
+def trained_policies(task: str, profile: str) -> list[str]:
+    """Policies with a checkpoint for ``task`` under the profile's default paths."""
+    from robustbench_sf.training import default_checkpoint, trainable_policies
+
+    return [p for p in trainable_policies() if default_checkpoint(task, p, profile).exists()]
+
+
+@app.command()
+@user_errors
+def run(
+    task: str = task_option("Task name."),
+    level: List[int] = typer.Option([], "--level", help="Level N = condition levelN (repeatable)."),
+    condition: List[str] = typer.Option([], "--condition", "-c", help="Condition name (repeatable)."),
+    policy: List[str] = typer.Option([], "--policy", help="Policy (repeatable) [default: every trained one]."),
+    seeds: str = typer.Option("42,43,44", help="Comma-separated rollout seeds."),
+    episodes: int = typer.Option(50, help="Episodes per seed."),
+    workers: int = typer.Option(1, help="Parallel worker processes (local) or CPUs of a local Ray instance."),
+    backend: str = typer.Option("local", help="local (processes on this machine) or ray."),
+    address: Optional[str] = typer.Option(None, help="Ray cluster address (with --backend ray), or the HOST:PORT "
+                                          "of a policy server (with --policy remote)."),
+    checkpoint: Optional[Path] = typer.Option(None, help="Checkpoint (with a single --policy)."),
+    record: int = typer.Option(0, help="Rollout videos per (policy, condition), under RESULTS/../videos."),
+    video_format: str = typer.Option("mp4", help="mp4 or gif (for --record)."),
+    results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
+    profile: str = typer.Option("quick", help="Profile of the default checkpoints and --train-missing."),
+    train_missing: bool = typer.Option(False, help="Train policies that have no checkpoint yet."),
+    fail_fast: bool = typer.Option(False, help="Stop at the first failed episode with a fault."),
+    allow_partial: bool = typer.Option(False, help="Evaluate half-trained checkpoints (refused by default)."),
+    conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),
+    episode_timeout: Optional[float] = typer.Option(None, help="Seconds an episode may take before it is a "
+                                                    "recorded fault [default: 60 + 2 per horizon step; 0 = none]."),
+    worker_memory: Optional[float] = typer.Option(None, help="MB a worker may grow to before its episode is a "
+                                                  "recorded fault [default: 80% of RAM / workers; 0 = none]."),
+    retry_faults: bool = typer.Option(False, help="Re-run episodes recorded as faults (crash, timeout, memory)."),
+    batch: int = typer.Option(10, help="Episodes each worker steps in lockstep, one batched policy call per "
+                              "round (policies that batch; records note it; 1 = one at a time)."),
+    device: str = typer.Option("cpu", help="cpu or cuda: where trained policies run."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the run's summary here (per cell: "
+                                            "success, Wilson 95 % interval, n, every episode; config, versions)."),
+    until_decided: Optional[str] = typer.Option(None, help="A:B: per condition, stop as soon as an anytime-valid "
+                                                "paired test (e-process) decides which is better; --episodes is "
+                                                "the cap per seed."),
+    until_halfwidth: Optional[float] = typer.Option(None, help="W: per condition, stop once every policy's "
+                                                    "anytime-valid 95 % interval is at most W wide on each side."),
+    alpha: float = typer.Option(0.05, help="Error rate of --until-decided / --until-halfwidth."),
+) -> None:
+    """Evaluate policies on a task under conditions; resumes, skipping episodes already stored.
+    Exit code 0: every planned episode has a record without a fault; 3: some episodes are
+    recorded faults (policy crashed, hung, leaked, raised or returned bad actions); 2: bad input."""
+    from robustbench_sf.profiles import get_profile
+    from robustbench_sf.runner import RunSpec
+    from robustbench_sf.runner import run as run_spec
+
+    get_profile(profile)
+    proto = current()
+    conds = list(dict.fromkeys([proto.level(n) for n in level] + list(condition))) or [proto.default_condition]
+    policies = list(dict.fromkeys(policy)) or trained_policies(task, profile)
+    if checkpoint and len(policies) != 1:
+        raise SfbenchError("--checkpoint needs exactly one --policy")
+    if train_missing:
+        from robustbench_sf.training import checkpoint_path
+        from robustbench_sf.training import train_policy
+        for name in policies:
+            try:
+                checkpoint_path(name, task, profile, checkpoint)
+            except SfbenchError:
+                train_policy(name, task, profile)
+    seed_list, note = parse_seeds(seeds)
+    if backend == "local":
+        workers, cap = cap_workers(workers)
+        note = "; ".join(n for n in (note, cap) if n) or None
+    if note:
+        err_console.print(f"[yellow]note:[/yellow] {note}", highlight=False, soft_wrap=True)
+    if checkpoint is not None and checkpoint.is_dir():
+        raise SfbenchError(f"--checkpoint {checkpoint} is a directory, not a checkpoint file")
+    checkpoints = {policies[0]: str(checkpoint)} if checkpoint else {}
+    from robustbench_sf.api import kind_of
+    from robustbench_sf.registry import POLICIES
+
+    for name in [p for p in policies if kind_of(POLICIES.get(p, allow_import=True)).remote]:
+        if backend == "ray":
+            raise SfbenchError(f"--policy {name} runs with the local backend (its --address is the policy server's)")
+        checkpoints[name] = address or ""
+        address = None
+    spec = RunSpec(task, tuple(conds), tuple(policies), tuple(seed_list), episodes, profile,
+                   checkpoints, str(results), record,
+                   str(conditions_file) if conditions_file else None, fail_fast, allow_partial,
+                   episode_timeout=episode_timeout, worker_memory_mb=worker_memory, retry_faults=retry_faults,
+                   video_format=video_format, batch=batch, device=device)
+    from robustbench_sf.runner import plan
+    if until_decided or until_halfwidth is not None:
+        return _run_adaptive(spec, workers, backend, address, until_decided, until_halfwidth, alpha)
+    if json_out is not None:  # a device node, FIFO or directory at --json: one line before anything runs
+        from robustbench_sf.atomic import replace_target
+        replace_target(json_out)
+        if json_out.parent.exists() and not json_out.parent.is_dir():
+            raise SfbenchError(f"--json {json_out}: {json_out.parent} is a file, not a directory")
+    jobs = plan(spec) if json_out is not None else None  # bad input fails here, before any summary
+    try:
+        out = run_spec(spec, workers=workers, backend=backend, address=address)
+    finally:  # a --fail-fast stop still leaves the summary of what ran
+        if jobs is not None:
+            from robustbench_sf.run_summary import write_run_summary
+            console.print(f"summary: [bold]{write_run_summary(spec, jobs, json_out)}[/bold]")
+    console.print(f"{out['ran']} episodes run, {out['skipped']} already in {results}, {out['failures']} faults"
+                  + (f" ({out['faults_recorded']} more recorded before; --retry-faults re-runs them)"
+                     if out["faults_recorded"] else "")
+                  + (f"; {out['corrupt']} corrupt records moved to {results}/.corrupt and re-run"
+                     if out["corrupt"] else "")
+                  + (f"; {out['claimed_elsewhere']} being run by another sfbench run on this store"
+                     " (rerun later to check they landed)" if out["claimed_elsewhere"] else "")
+                  + (f"; {out['done_elsewhere']} finished by another run meanwhile" if out["done_elsewhere"] else ""),
+                  soft_wrap=True)
+    for (pol, cond), rate in sorted(out["success"].items()):
+        console.print(f"  {pol:12s} {cond:14s} success {100 * rate:.0f}% (this run)")
+    for what, n in out["faults"].items():
+        err_console.print(f"[yellow]fault[/yellow] x{n} {what}", highlight=False, soft_wrap=True)
+    if out["failures"] or out["faults_recorded"]:
+        raise typer.Exit(EXIT_FAULTS)
+
+
+def _run_adaptive(spec, workers: int, backend: str, address: Optional[str], until_decided: Optional[str],
+                  until_halfwidth: Optional[float], alpha: float) -> None:
+    from robustbench_sf.adaptive import describe, parse_pair, run_adaptive
+    from robustbench_sf.runner import plan
+    from robustbench_sf.runner import run as run_spec
+
+    plan(spec)  # bad input: one line before anything runs
+    pair = parse_pair(until_decided) if until_decided else None
+    outcomes = run_adaptive(spec, run_spec, pair, until_halfwidth, alpha, workers=workers, backend=backend,
+                            address=address)
+    for out in outcomes:
+        console.print(describe(out), markup=False, highlight=False, soft_wrap=True)

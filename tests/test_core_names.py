@@ -1,0 +1,91 @@
+"""The core knows no plugin by name and has no import cycle: every task, policy, perturbation,
+condition, table and protocol name reaches it through a registry, and the import graph of
+``robustbench_sf`` (module-level imports and the ones inside functions) has no cycle."""
+import ast
+from pathlib import Path
+
+from robustbench_sf.conditions import builtin_conditions
+from robustbench_sf.protocol import builtin_layouts, current, protocols
+from robustbench_sf.registry import PERTURBATIONS, POLICIES, TASKS
+
+CORE = Path(__file__).resolve().parents[1] / "robustbench_sf"
+
+
+def _docstrings(tree) -> set[int]:
+    ids = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            body = node.body
+            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+                ids.add(id(body[0].value))
+        if isinstance(node, (ast.Module, ast.ClassDef)):  # attribute docstrings: a string after an assignment
+            for prev, nxt in zip(node.body, node.body[1:]):
+                if isinstance(prev, (ast.Assign, ast.AnnAssign)) and isinstance(nxt, ast.Expr) \
+                        and isinstance(nxt.value, ast.Constant):
+                    ids.add(id(nxt.value))
+    return ids
+
+
+ALLOWED = {  # words of the core's own vocabulary that a plugin happens to share
+    ("robustbench_sf/protocol.py", "expert"): "the [protocol] key that names a protocol's expert policy",
+    ("robustbench_sf/table_layouts.py", "latency"): "a table measure (TableLayout.measure)",
+}
+
+
+def test_the_core_names_no_plugin():
+    names = (set(POLICIES.builtin_names()) | set(TASKS.builtin_names()) | set(PERTURBATIONS.builtin_names())
+             | set(builtin_conditions()) | set(builtin_layouts()) | set(protocols().builtin_names()))
+    found = []
+    for path in sorted(CORE.rglob("*.py")):
+        tree = ast.parse(path.read_text())
+        skip = _docstrings(tree)
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in skip \
+                    and node.value in names \
+                    and (str(path.relative_to(CORE.parent)), node.value) not in ALLOWED:
+                found.append(f"{path.relative_to(CORE.parent)}:{node.lineno} {node.value!r}")
+    assert found == [], "the core names plugins:\n" + "\n".join(found)
+
+
+def _imports(path: Path, module: str) -> set[str]:
+    """robustbench_sf modules ``path`` imports (anywhere in it), as dotted names."""
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            base = node.module if node.level == 0 else ".".join(module.split(".")[:-node.level] + [node.module])
+            out.add(base)
+            out |= {f"{base}.{a.name}" for a in node.names}
+    return {m for m in out if m.startswith("robustbench_sf")}
+
+
+def test_the_core_import_graph_has_no_cycle():
+    modules = {}
+    for path in CORE.rglob("*.py"):
+        parts = path.relative_to(CORE.parent).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        modules[name] = path
+    graph = {m: {i for i in _imports(p, m) if i in modules and i != m} for m, p in modules.items()}
+    # a package's __init__ importing its own submodules is how packages are made, not a cycle
+    graph = {m: {i for i in deps if not (i.startswith(m + ".") and modules[m].name == "__init__.py")}
+             for m, deps in graph.items()}
+    state, cycle = {}, []
+
+    def visit(m, stack):
+        state[m] = "open"
+        for n in sorted(graph[m]):
+            if state.get(n) == "open":
+                cycle.append(stack[stack.index(n):] + [n] if n in stack else [m, n])
+            elif n not in state:
+                visit(n, stack + [n])
+        state[m] = "done"
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [m])
+    assert cycle == [], "import cycles: " + "; ".join(" -> ".join(c) for c in cycle[:5])
+
+
+def test_the_default_protocol_is_the_one_sfbench_ships():
+    assert protocols().builtin_names() == [current().name]

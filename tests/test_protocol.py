@@ -1,0 +1,90 @@
+"""A protocol is one registered object: a user's TOML protocol of two conditions and two policies
+gets `reproduce`, `table` and `report` exactly as the paper's does, and the paper's own protocol
+carries what the core used to hard-code."""
+from dataclasses import replace
+
+import pytest
+from typer.testing import CliRunner
+
+from robustbench_sf.cli import app
+from robustbench_sf.errors import SfbenchError
+from robustbench_sf.protocol import current, load_toml
+from robustbench_sf.registry import POLICIES
+
+LAB = """
+[protocol]
+name = "lab"
+description = "two conditions, two policies"
+default_task = "pick_cube"
+default_condition = "level0"
+conditions = ["level0", "level2"]
+policies = ["random", "expert"]
+report = [["lab", "Lab table"]]
+comparisons = [["expert", "random"]]
+summary = ["expert", "random"]
+expert = "expert"
+
+[tables.lab]
+columns = [["level0", "Nominal"], ["level2", "Shifted"]]
+rows = ["random", "expert"]
+"""
+
+
+def test_a_toml_protocol_drives_reproduce_table_and_report(tmp_path, monkeypatch):
+    proto = tmp_path / "lab.toml"
+    proto.write_text(LAB)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("SFBENCH_PROTOCOL", str(proto))  # restored after the test (the CLI sets it too)
+    cli = CliRunner()
+    res = cli.invoke(app, ["--protocol", str(proto), "reproduce", "--profile", "test", "--episodes", "1",
+                           "--results", "runs", "--out-dir", "out"])
+    assert res.exit_code == 0, res.output
+    assert "4 episodes run" in res.output  # 2 conditions x 2 policies x 1 seed x 1 episode, nothing else
+    assert (tmp_path / "out" / "pick_cube_test_lab.md").read_text().startswith("| Method | Steps | Nominal | Shifted |")
+    res = cli.invoke(app, ["--protocol", str(proto), "table", "--results", "runs"])
+    assert res.exit_code == 0, res.output
+    rows = [ln.split("|")[1].strip() for ln in res.output.splitlines() if ln.startswith("| ") and "Method" not in ln]
+    assert rows == ["random", "expert (privileged)"]  # the protocol's rows, in its order
+    res = cli.invoke(app, ["--protocol", str(proto), "report", "--results", "runs", "--out", "pages"])
+    assert res.exit_code == 0, res.output
+    page = (tmp_path / "pages" / "pick_cube.md").read_text()
+    assert f"`sfbench --protocol {proto} report --results runs`" in page
+    assert "## Lab table" in page and "| Nominal | Shifted |" in page and "## Main table" not in page
+    assert "`expert` vs `random` on the same episodes" in page
+    assert "## What each condition costs (paired, against level0)" in page
+    assert "| pick_cube | 100 [21-100] n=1 |" in (tmp_path / "pages" / "summary.md").read_text()
+
+
+def test_the_paper_protocol_is_the_default_and_owns_what_the_core_used_to_name():
+    proto = current()
+    assert proto.name == "slotflow_paper" and proto.default_condition == "level0"
+    assert proto.comparisons == (("slotflow", "a2a"), ("a2a", "a2a_blind")) and proto.latency_baseline == "a2a"
+    assert [k for k, _ in proto.report] == ["main", "displacement"] and proto.level(2) == "level2"
+    # per-policy overrides are checked against the policy's own config, never skipped
+    cls = POLICIES.get("fm_dit")
+    assert proto.policy_overrides("test", "fm_dit", set(cls.config_cls.__dataclass_fields__))["dit_dim"] == 32
+    bad = replace(proto, overrides={"quick": {"fm_dit": {"anchor_gain": 1.0}}})
+    with pytest.raises(SfbenchError, match="sets anchor_gain for policy 'fm_dit' at profile 'quick'"):
+        bad.policy_overrides("quick", "fm_dit", set(cls.config_cls.__dataclass_fields__))
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[protocol]\nname = 'x'", "needs 'default_condition'"),
+    ("x = 1", "no \\[protocol\\] table"),
+    ("[protocol]\nname='x'\ndefault_condition='level9'\nconditions=['level0']\npolicies=['random']",
+     "default_condition 'level9' is not one of its conditions"),
+    ("[protocol]\nname='x'\ndefault_condition='level0'\nconditions=['level0']\npolicies=['random']\n"
+     "report=[['nope', 'T']]", "report names the table 'nope'"),
+    ("[protocol]\nname='x'\nbogus=1", "unknown \\[protocol\\] key 'bogus'"),
+])
+def test_bad_protocol_files_are_one_line(tmp_path, text, message):
+    path = tmp_path / "p.toml"
+    path.write_text(text)
+    with pytest.raises(SfbenchError, match=message):
+        load_toml(path)
+
+
+def test_an_unknown_protocol_is_one_line_and_exit_2(monkeypatch):
+    monkeypatch.setenv("SFBENCH_PROTOCOL", "")
+    res = CliRunner().invoke(app, ["--protocol", "nope", "list"])
+    assert res.exit_code == 2 and "unknown protocol 'nope'" in res.output
