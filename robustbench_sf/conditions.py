@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from robustbench_sf.errors import SfbenchError
+from robustbench_sf.inputs import read_text
 from robustbench_sf.registry import PERTURBATIONS, entry_point_tables
 
 
@@ -84,7 +85,7 @@ def load_toml(path: str | Path) -> dict[str, Condition]:
     may not redefine a built-in condition; every value is checked for its type here and every
     perturbation parameter when the condition is built (one line each)."""
     try:
-        doc = tomllib.loads(Path(path).read_text())
+        doc = tomllib.loads(read_text(path, "conditions file"))
     except FileNotFoundError as exc:
         raise SfbenchError(f"no conditions file at {path}") from exc
     except (tomllib.TOMLDecodeError, UnicodeDecodeError, IsADirectoryError) as exc:

@@ -87,8 +87,11 @@ def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image
     """
     if n <= 0:
         raise SfbenchError(f"--n must be positive, got {n}")
-    if train_jitter is not None and train_jitter < 0:
-        raise SfbenchError(f"--train-jitter must be >= 0, got {train_jitter}")
+    from robustbench_sf import inputs
+
+    inputs.seed(seed)
+    inputs.image_size(image_size)
+    inputs.distance(train_jitter, "--train-jitter")
     overrides = {"image_size": image_size} if image_size else {}
     if train_jitter is not None:
         overrides["train_jitter"] = train_jitter  # wider placement spread than the task's default
@@ -129,8 +132,11 @@ def expert_success(task_name: str, episodes: int, condition: str | None = None, 
                    seed: int = 42, conditions_file: str | None = None, progress: bool = True) -> dict:
     """Success rate of the scripted expert over ``episodes`` seeded episodes under ``condition``
     (plus the ``extra`` perturbation names). Episode i's scene comes from (seed, task, label, i)."""
+    from robustbench_sf import inputs
+
     if episodes <= 0:
         raise SfbenchError(f"--episodes must be positive, got {episodes}")
+    inputs.seed(seed)
     condition = condition or default_condition()
     perturbations = get_condition(condition, conditions_file).build() + make_perturbations(extra)
     label = "+".join([condition, *extra])

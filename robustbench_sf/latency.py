@@ -23,6 +23,16 @@ def random_window(policy, size: int, rng: np.random.Generator) -> dict:
 def measure_latency(policies: Sequence[str], profile: str = "quick", repeats: int = 20, warmup: int = 3,
                     image_size: int | None = None, threads: int | None = None) -> list[dict]:
     """Untrained weights time exactly like trained ones (same architecture and step count)."""
+    from robustbench_sf import inputs
+    from robustbench_sf.api import kind_of
+    from robustbench_sf.errors import SfbenchError
+
+    inputs.positive_int(repeats, "--repeats")
+    inputs.positive_int(threads, "--threads")
+    inputs.image_size(image_size)
+    for name in policies:
+        if not kind_of(POLICIES.get(name, allow_import=True)).trainable:
+            raise SfbenchError(f"latency times the networks of trainable policies; '{name}' has none")
     if threads:
         torch.set_num_threads(threads)
     prof = get_profile(profile)

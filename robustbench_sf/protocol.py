@@ -29,6 +29,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from robustbench_sf.errors import SfbenchError
+from robustbench_sf.inputs import read_text
 from robustbench_sf.table_layouts import TableLayout, parse_layout, plugin_layouts
 from robustbench_sf.table_layouts import load_toml as load_layouts
 
@@ -164,7 +165,7 @@ def load_toml(path: str | Path) -> Protocol:
 
     Conditions are the registered ones (and those of a ``--conditions-file``)."""
     try:
-        doc = tomllib.loads(Path(path).read_text())
+        doc = tomllib.loads(read_text(path, "protocol file"))
     except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise SfbenchError(f"{path}: cannot read the protocol: {exc}") from exc
     head = doc.get("protocol")

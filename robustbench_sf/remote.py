@@ -31,6 +31,7 @@ import msgpack
 import numpy as np
 
 from robustbench_sf.api import ACTION_DIM, STATE_DIM
+from robustbench_sf.errors import SfbenchError
 
 PROTOCOL = 1
 _HEADER = struct.Struct(">I")
@@ -117,8 +118,13 @@ class PolicyServer:
 
     def __init__(self, policy, host: str = "127.0.0.1", port: int = 0, checkpoint: str = "none"):
         self.policy, self.meta = policy, metadata_of(policy, checkpoint)
+        from robustbench_sf import inputs
+
         self.lock = threading.Lock()
-        self.sock = socket.create_server((host, port))
+        try:
+            self.sock = socket.create_server((host, inputs.port(port)))
+        except OSError as exc:
+            raise SfbenchError(f"cannot serve on {host}:{port}: {exc.strerror or exc}") from None
         self.address = "%s:%d" % self.sock.getsockname()[:2]
 
     def serve_forever(self) -> None:

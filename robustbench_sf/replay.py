@@ -59,8 +59,13 @@ def replay_dataset(data: str | Path, out: str | Path | None = None, condition: s
     from robustbench_sf.seeding import EpisodeStreams
 
     condition = condition or default_condition()
+    from robustbench_sf import inputs
+
     if out is None and video is None:
         raise SfbenchError("replay needs --out (a new dataset) and/or --video")
+    inputs.image_size(image_size)
+    if out is not None and Path(out).resolve() == Path(data).resolve():
+        raise SfbenchError(f"--out {out} is the dataset being replayed; write the replay to a new directory")
     ds = DemoDataset(data)
     if ds.sim_states is None:
         raise SfbenchError(f"{data} has no simulator states (made before sfbench recorded them); "

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from robustbench_sf.errors import SfbenchError
+from robustbench_sf.inputs import read_text
 
 SUCCESS, LATENCY = "success", "latency"
 MEASURES = (SUCCESS, LATENCY)
@@ -83,7 +84,7 @@ def load_toml(path: str | Path, builtin: dict[str, TableLayout]) -> dict[str, Ta
     """``[tables.NAME]`` sections of a conditions TOML file (see module docstring), checked in one
     line each; a name may not redefine one of ``builtin`` or ``all``."""
     try:
-        doc = tomllib.loads(Path(path).read_text())
+        doc = tomllib.loads(read_text(path, "conditions file"))
     except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise SfbenchError(f"{path}: cannot read table layouts: {exc}") from exc
     table = doc.get("tables", {})

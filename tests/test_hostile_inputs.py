@@ -280,3 +280,39 @@ def test_json_never_replaces_what_is_not_a_regular_file(tmp_path, where):
                    "not a regular file" if where != "under_file" else "is not a directory")
     assert not (tmp_path / "r" / "pick_cube").exists()
     assert (where != "fifo") or __import__("stat").S_ISFIFO(os.stat(target).st_mode)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["run", "--task", "[/x]", "--policy", "random"], "unknown task '[/x]'"),  # rich markup is text
+    (["run", "--task", "pick_cube", "--policy", "a2a", "--checkpoint", "FIFO"], "is a FIFO, not a regular file"),
+    (["run", "--task", "pick_cube", "--policy", "random", "--conditions-file", "FIFO"], "is a FIFO, not a regular"),
+    (["run", "--task", "pick_cube", "--policy", "random", "--conditions-file", "/dev/zero"], "is a device or socket"),
+    (["--protocol", "FIFO.toml", "list"], "protocol file FIFO.toml is a FIFO"),
+    (["latency", "--repeats", "0", "--policy", "fm_dit"], "--repeats must be a positive integer, got 0"),
+    (["latency", "--threads", "-1", "--policy", "fm_dit"], "--threads must be a positive integer, got -1"),
+    (["latency", "--policy", "random"], "'random' has none"),
+    (["serve", "--port", "99999", "--policy", "random"], "--port must be in [0, 65535], got 99999"),
+    (["demos", "--task", "pick_cube", "--n", "1", "--image-size", "-5", "--out", "d"], "--image-size must be an"),
+    (["demos", "--task", "pick_cube", "--n", "1", "--image-size", "1000", "--out", "d"], "in [8, 480] pixels"),
+    (["demos", "--task", "pick_cube", "--n", "1", "--train-jitter", "inf", "--out", "d"], "--train-jitter must be"),
+    (["demos", "--task", "pick_cube", "--n", "1", "--seed", "-1", "--out", "d"], "--seed must be in [0, 2**32)"),
+    (["expert", "--task", "pick_cube", "--episodes", "1", "--seed", "-1"], "--seed must be in [0, 2**32)"),
+    (["replay", "--data", "DATA", "--out", "DATA"], "is the dataset being replayed"),
+])
+def test_more_hostile_inputs_are_one_line_and_write_nothing(tmp_path, monkeypatch, args, message):
+    import os
+    monkeypatch.chdir(tmp_path)
+    os.mkfifo("FIFO")
+    os.mkfifo("FIFO.toml")
+    (tmp_path / "DATA").mkdir()
+    monkeypatch.setenv("SFBENCH_PROTOCOL", "")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    one_line_error(args, message)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_a_port_in_use_is_one_line():
+    import socket
+    with socket.create_server(("127.0.0.1", 0)) as taken:
+        port = taken.getsockname()[1]
+        one_line_error(["serve", "--port", str(port), "--policy", "random"], f"cannot serve on 127.0.0.1:{port}")

@@ -11,6 +11,7 @@ from typing import Optional
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 import robustbench_sf  # noqa: F401  (MUJOCO_GL=egl before anything imports mujoco)
 from robustbench_sf.errors import SfbenchError
@@ -46,7 +47,7 @@ def user_errors(fn):
         try:
             return fn(*args, **kwargs)
         except SfbenchError as exc:
-            err_console.print(f"[red]error:[/red] {exc}", highlight=False, soft_wrap=True)
+            err_console.print(f"[red]error:[/red] {escape(str(exc))}", highlight=False, soft_wrap=True)
             raise typer.Exit(2)
 
     return wrapper
@@ -64,7 +65,7 @@ def _options(protocol: Optional[str] = typer.Option(
         try:
             proto.get(protocol)
         except SfbenchError as exc:
-            err_console.print(f"[red]error:[/red] {exc}", highlight=False, soft_wrap=True)
+            err_console.print(f"[red]error:[/red] {escape(str(exc))}", highlight=False, soft_wrap=True)
             raise typer.Exit(2)
         os.environ[proto.ENV] = protocol  # spawned workers inherit it
 

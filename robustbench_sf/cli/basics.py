@@ -15,36 +15,41 @@ from robustbench_sf.errors import SfbenchError
 @app.command("list")
 @user_errors
 def list_cmd() -> None:
-    """Show the registered tasks, perturbations and policies."""
+    """Show the registered tasks, perturbations and policies (names are never cut, even when piped)."""
     from robustbench_sf.registry import PERTURBATIONS, POLICIES, TASKS
 
+    def name_column(table, names) -> None:
+        table.add_column("name", no_wrap=True, min_width=max((len(n) for n in names), default=4))
+
     table = Table(title="tasks")
-    for col in ("name", "target object", "horizon", "image", "camera", "nominal xy (m)", "workspace (m)"):
-        table.add_column(col)
+    name_column(table, TASKS.names())
+    for col in ("target object", "horizon", "image", "camera", "nominal xy (m)", "workspace (m)"):
+        table.add_column(col, overflow="fold")
     for name, cls in TASKS.items():
         c = cls.config_cls()
         table.add_row(name, cls.target_object, str(c.horizon), f"{c.image_size}px", c.camera,
                       f"{c.nominal_xy} +-{c.train_jitter}", str(c.workspace))
     console.print(table)
     table = Table(title="perturbations")
-    table.add_column("name")
-    table.add_column("parameters")
-    table.add_column("what it does")
+    name_column(table, PERTURBATIONS.names())
+    table.add_column("parameters", overflow="fold")
+    table.add_column("what it does", overflow="fold")
     for name, cls in PERTURBATIONS.items():
         table.add_row(name, str(cls().params()), " ".join((cls.__doc__ or "").split()))
     console.print(table)
     from robustbench_sf.conditions import all_conditions
 
     table = Table(title="conditions")
-    for col in ("name", "what", "perturbations"):
-        table.add_column(col)
+    name_column(table, list(all_conditions()))
+    for col in ("what", "perturbations"):
+        table.add_column(col, overflow="fold")
     for name, cond in all_conditions().items():
         table.add_row(name, cond.description, cond.summary())
     console.print(table)
     table = Table(title="policies")
-    table.add_column("name", no_wrap=True)
+    name_column(table, POLICIES.names())
     for col in ("steps", "T_h", "T_p", "n_action_steps", "kind"):
-        table.add_column(col)
+        table.add_column(col, overflow="fold")
     for name, cls in POLICIES.items():
         info = cls.summary()
         table.add_row(name, str(info["steps"]), str(info["T_h"]), str(info["T_p"]), str(info["n_action_steps"]),

@@ -9,14 +9,6 @@ import typer
 from robustbench_sf.cli.app import EXIT_FAULTS, app, console, err_console, task_option, user_errors
 from robustbench_sf.cli.args import cap_workers, parse_seeds
 from robustbench_sf.errors import SfbenchError
-from robustbench_sf.protocol import current
-
-
-def trained_policies(task: str, profile: str) -> list[str]:
-    """Policies with a checkpoint for ``task`` under the profile's default paths."""
-    from robustbench_sf.training import default_checkpoint, trainable_policies
-
-    return [p for p in trainable_policies() if default_checkpoint(task, p, profile).exists()]
 
 
 @app.command()
@@ -61,47 +53,22 @@ def run(
     """Evaluate policies on a task under conditions; resumes, skipping episodes already stored.
     Exit code 0: every planned episode has a record without a fault; 3: some episodes are
     recorded faults (policy crashed, hung, leaked, raised or returned bad actions); 2: bad input."""
-    from robustbench_sf.profiles import get_profile
-    from robustbench_sf.runner import RunSpec
+    from robustbench_sf.execute import RunRequest, account, prepare
+    from robustbench_sf.runner import plan
     from robustbench_sf.runner import run as run_spec
 
-    get_profile(profile)
-    proto = current()
-    conds = list(dict.fromkeys([proto.level(n) for n in level] + list(condition))) or [proto.default_condition]
-    policies = list(dict.fromkeys(policy)) or trained_policies(task, profile)
-    if checkpoint and len(policies) != 1:
-        raise SfbenchError("--checkpoint needs exactly one --policy")
-    if train_missing:
-        from robustbench_sf.training import checkpoint_path
-        from robustbench_sf.training import train_policy
-        for name in policies:
-            try:
-                checkpoint_path(name, task, profile, checkpoint)
-            except SfbenchError:
-                train_policy(name, task, profile)
     seed_list, note = parse_seeds(seeds)
     if backend == "local":
         workers, cap = cap_workers(workers)
         note = "; ".join(n for n in (note, cap) if n) or None
     if note:
         err_console.print(f"[yellow]note:[/yellow] {note}", highlight=False, soft_wrap=True)
-    if checkpoint is not None and checkpoint.is_dir():
-        raise SfbenchError(f"--checkpoint {checkpoint} is a directory, not a checkpoint file")
-    checkpoints = {policies[0]: str(checkpoint)} if checkpoint else {}
-    from robustbench_sf.api import kind_of
-    from robustbench_sf.registry import POLICIES
-
-    for name in [p for p in policies if kind_of(POLICIES.get(p, allow_import=True)).remote]:
-        if backend == "ray":
-            raise SfbenchError(f"--policy {name} runs with the local backend (its --address is the policy server's)")
-        checkpoints[name] = address or ""
-        address = None
-    spec = RunSpec(task, tuple(conds), tuple(policies), tuple(seed_list), episodes, profile,
-                   checkpoints, str(results), record,
-                   str(conditions_file) if conditions_file else None, fail_fast, allow_partial,
-                   episode_timeout=episode_timeout, worker_memory_mb=worker_memory, retry_faults=retry_faults,
-                   video_format=video_format, batch=batch, device=device)
-    from robustbench_sf.runner import plan
+    options = dict(results=str(results), record=record, conditions_file=str(conditions_file) if conditions_file
+                   else None, fail_fast=fail_fast, allow_partial=allow_partial, episode_timeout=episode_timeout,
+                   worker_memory_mb=worker_memory, retry_faults=retry_faults, video_format=video_format, batch=batch,
+                   device=device)
+    spec, address = prepare(RunRequest(task, level, condition, policy, seed_list, episodes, profile, checkpoint,
+                                       backend, address, train_missing, options))
     if until_decided or until_halfwidth is not None:
         return _run_adaptive(spec, workers, backend, address, until_decided, until_halfwidth, alpha)
     if json_out is not None:  # a device node, FIFO or directory at --json: one line before anything runs
@@ -116,19 +83,11 @@ def run(
         if jobs is not None:
             from robustbench_sf.run_summary import write_run_summary
             console.print(f"summary: [bold]{write_run_summary(spec, jobs, json_out)}[/bold]")
-    console.print(f"{out['ran']} episodes run, {out['skipped']} already in {results}, {out['failures']} faults"
-                  + (f" ({out['faults_recorded']} more recorded before; --retry-faults re-runs them)"
-                     if out["faults_recorded"] else "")
-                  + (f"; {out['corrupt']} corrupt records moved to {results}/.corrupt and re-run"
-                     if out["corrupt"] else "")
-                  + (f"; {out['claimed_elsewhere']} being run by another sfbench run on this store"
-                     " (rerun later to check they landed)" if out["claimed_elsewhere"] else "")
-                  + (f"; {out['done_elsewhere']} finished by another run meanwhile" if out["done_elsewhere"] else ""),
-                  soft_wrap=True)
-    for (pol, cond), rate in sorted(out["success"].items()):
-        console.print(f"  {pol:12s} {cond:14s} success {100 * rate:.0f}% (this run)")
-    for what, n in out["faults"].items():
-        err_console.print(f"[yellow]fault[/yellow] x{n} {what}", highlight=False, soft_wrap=True)
+    for stream, line in account(out, results):
+        if stream == "fault":
+            err_console.print(f"[yellow]fault[/yellow] {line}", highlight=False, soft_wrap=True)
+        else:
+            console.print(line, soft_wrap=True, markup=False, highlight=False)
     if out["failures"] or out["faults_recorded"]:
         raise typer.Exit(EXIT_FAULTS)
 
