@@ -39,6 +39,9 @@ import numpy as np
 
 ACTION_DIM = 7
 STATE_DIM = 7
+EEF_NOMINAL_FRAME = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+"""The nominal end-effector frame (columns: the site's x, y, z axes in world coordinates: gripper
+pointing straight down, fingers opening along world y); states' rotation vectors are relative to it."""
 
 
 class Policy(ABC):
@@ -142,6 +145,7 @@ class Env(Protocol):
     def object_geom_ids(self, name: str) -> np.ndarray: ...
     def background_textures(self) -> dict[str, int]: ...
     def texture_view(self, texid: int) -> np.ndarray: ...
+    def model_xml(self) -> str: ...
 
 
 @runtime_checkable

@@ -61,6 +61,10 @@ class SfEnv:
         self._target_geoms = self.object_geoms(task.target_object)
         self.t = 0
 
+    def model_xml(self) -> str:
+        """The MJCF of the scene as built (robosuite's model XML; what robomimic calls ``model_file``)."""
+        return self.scene.model.get_xml()
+
     # ----- episode control -------------------------------------------------------------
     def reset(self, rng: np.random.Generator, arm_qpos: np.ndarray | None = None) -> dict:
         """Soft reset: arm to ``arm_qpos`` (default HOME_QPOS), objects placed by the task from ``rng``."""

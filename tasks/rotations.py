@@ -10,8 +10,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-#: Nominal end-effector frame (columns are the site's x, y, z axes in world coordinates).
-R_REF = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+from robustbench_sf.api import EEF_NOMINAL_FRAME as R_REF  # noqa: E402  (the core's state convention)
 
 
 def to_rel_rotvec(world_rot: np.ndarray) -> np.ndarray:
