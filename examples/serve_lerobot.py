@@ -9,6 +9,7 @@ The whole loop, with the exact commands (tested with lerobot 0.4.4, ACT, CPU):
 
     # 2. LeRobot's venv: train on them (no hub access needed; ACT's ImageNet backbone switched off)
     python3 -m venv lerobot-venv && lerobot-venv/bin/pip install lerobot==0.4.4
+    lerobot-venv/bin/pip install msgpack             # the protocol's wire format (LeRobot lacks it)
     lerobot-venv/bin/pip install --no-deps -e .      # sfbench's protocol module only (numpy, msgpack)
     lerobot-venv/bin/lerobot-train --dataset.repo_id=sfbench/close_box --dataset.root=lerobot/close_box \\
         --dataset.video_backend=pyav --policy.type=act --policy.pretrained_backbone_weights=null \\
