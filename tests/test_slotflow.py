@@ -321,3 +321,30 @@ def test_a_cfm_of_another_length_has_its_own_file(tmp_path):
     default, short = cfm_path(tmp_path, c, "quick", "abcdef0"), cfm_path(tmp_path, c, "quick", "abcdef0", epochs=4)
     assert default != short and short.name.endswith("_abcdef_e4_quick.safetensors")
     assert default.name.endswith("_abcdef_quick.safetensors")
+
+
+def test_a_blind_slotflow_training_batch_carries_nothing_from_the_image(tmp_path):
+    """``--set blind=true``: no CFM distillation on the frames and a cache of grey-frame features,
+    so two demo sets that differ only in their images give identical training inputs."""
+    from types import SimpleNamespace
+
+    from robustbench_sf.profiles import get_profile
+
+    cls = POLICIES.get("slotflow")
+    prof = get_profile("test")
+    rng = np.random.default_rng(0)
+    caches = []
+    for seed in (0, 1):
+        torch.manual_seed(0)
+        policy = cls(**{**prof.policy_overrides(cls), "blind": True})
+        images = np.random.default_rng(seed).integers(0, 256, (6, 32, 32, 3), dtype=np.uint8)
+        ds = SimpleNamespace(images=images, masks=images[..., 0] > 128)
+        policy.prepare_training(ds, tmp_path / f"ck{seed}.safetensors", prof, Recipe(), progress=False)
+        window = {"images": images[None, :2], "states": rng.normal(size=(1, 2, 7)).astype(np.float32),
+                  "history": np.zeros((1, 8, 7), np.float32), "obs_index": np.array([[0, 1]])}
+        batch = policy.to_batch(window)
+        assert (batch["images"] == 128).all()
+        caches.append({k: v.clone() for k, v in policy._cache.items()})
+    assert not list(tmp_path.glob("*cfm*"))  # nothing distilled
+    for k in caches[0]:
+        assert torch.equal(caches[0][k], caches[1][k]), k

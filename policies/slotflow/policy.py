@@ -206,10 +206,18 @@ class SlotFlowPolicy(A2APolicy):
         return {**super().traits(), "semantic": c.semantic == "slot", "spatial": c.spatial}
 
     def prepare_training(self, ds, out: Path, profile, recipe, progress: bool = True, dataset_hash: str = "") -> None:
-        """Stage 1 (distil or reuse the CFM), load it frozen, and cache its outputs per demo frame."""
+        """Stage 1 (distil or reuse the CFM), load it frozen, and cache its outputs per demo frame.
+        A blind variant never sees the image, here either: no distillation (the CFM keeps its seeded
+        initialisation, which the checkpoint stores) and the cache holds the features of grey frames,
+        exactly what evaluation computes."""
         from robustbench_sf.policies.slotflow.distill import cfm_path, distill_cfm, load_cfm
+        from robustbench_sf.policies.torch_policy import BLIND_GREY
 
         c = self.config
+        if c.blind:
+            self.model.cfm.requires_grad_(False).eval()
+            self._cache = self.cfm_cache(np.full_like(ds.images, BLIND_GREY), progress)
+            return
         epochs = c.cfm_epochs or profile.epochs
         path = cfm_path(Path(out).parent, c.cfm_config(), profile.name, dataset_hash,
                         epochs=None if epochs == profile.epochs else epochs)
