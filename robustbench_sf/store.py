@@ -142,7 +142,31 @@ class ResultsStore:
 
     def files(self) -> Iterable[Path]:
         return sorted(p for p in self.root.rglob("*.parquet")
-                      if not any(part.startswith(".") for part in p.relative_to(self.root).parts))
+                      if p.is_file() and not any(part.startswith(".") for part in p.relative_to(self.root).parts))
+
+    def _check_rows(self, path: Path, rows: list[dict]) -> None:
+        """A record's content must agree with where it lies: an episode file holds the one episode
+        its path names; a compacted file (``<task>.parquet``) holds only its task; success is a
+        boolean and seed/episode are integers. One-line error otherwise (a copied or forged file)."""
+        def integer(v) -> bool:
+            return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+
+        for r in rows:
+            if not isinstance(r.get("success"), bool) or not (integer(r.get("seed")) and integer(r.get("episode"))):
+                raise SfbenchError(f"{path}: a record without a boolean success or an integer seed and episode "
+                                   f"(success={r.get('success')!r}, seed={r.get('seed')!r}); not one sfbench wrote")
+        parts = path.relative_to(self.root).parts
+        if len(parts) == 7:
+            want = self.path(EpisodeKey(*(rows[0][k] for k in KEY))) if len(rows) == 1 else None
+            if want is None or want.resolve() != path.resolve():
+                said = ", ".join(f"{k}={rows[0].get(k)!r}" for k in ("policy", "condition", "seed", "episode"))
+                raise SfbenchError(f"{path}: its content ({len(rows)} rows; {said}) is not the episode its path names "
+                                   f"(a copied or edited record); move it out of the store")
+        elif len(parts) == 1:
+            tasks = {r["task"] for r in rows}
+            if tasks != {path.stem}:
+                raise SfbenchError(f"{path}: a compacted file of task {path.stem!r} holds records of "
+                                   f"{', '.join(sorted(map(str, tasks)))}")
 
     def read(self, **filters) -> pd.DataFrame:
         """Every record (optionally filtered by key fields) as a DataFrame, one row per episode:
@@ -163,9 +187,16 @@ class ResultsStore:
                 continue
             if formats != {RECORD_FORMAT}:
                 raise SfbenchError(f"{path} is not an sfbench episode record (foreign file in the results store)")
-            rows.extend(table.select([c for c in COLUMNS if c in table.column_names]).to_pylist())
+            got = table.select([c for c in COLUMNS if c in table.column_names]).to_pylist()
+            self._check_rows(path, got)
+            rows.extend(got)
             written.extend([path.stat().st_mtime] * table.num_rows)
         frame = pd.DataFrame(rows, columns=list(COLUMNS))
+        twice = frame.duplicated(list(KEY), keep=False)
+        if twice.any():
+            k = frame[twice].iloc[0]
+            raise SfbenchError(f"{self.root}: two records of one episode ({k['task']}/{k['condition']}/{k['policy']} "
+                               f"seed {k['seed']} episode {k['episode']}); a store holds each episode once")
         frame["batch"] = pd.to_numeric(frame["batch"]).fillna(1).astype(int)
         frame["written"] = written  # file mtime (s): only where no manifest names the checkpoint
         for k, v in filters.items():

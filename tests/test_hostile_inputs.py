@@ -316,3 +316,51 @@ def test_a_port_in_use_is_one_line():
     with socket.create_server(("127.0.0.1", 0)) as taken:
         port = taken.getsockname()[1]
         one_line_error(["serve", "--port", str(port), "--policy", "random"], f"cannot serve on 127.0.0.1:{port}")
+
+
+@pytest.fixture(scope="module")
+def small_store(tmp_path_factory):
+    """Two real random-policy episodes on pick_cube (test profile)."""
+    from robustbench_sf.runner import RunSpec, run
+    root = tmp_path_factory.mktemp("store") / "runs"
+    run(RunSpec("pick_cube", ("level0",), ("random",), (42,), 2, "test", results=str(root)), workers=1,
+        progress=False, isolate=False)
+    return root
+
+
+def _edit_record(path, **changes):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    rows = pq.read_table(path).to_pylist()
+    for r in rows:
+        r.update(changes)
+    pq.write_table(pa.Table.from_pylist(rows), path)
+
+
+@pytest.mark.parametrize("forge, message", [
+    (lambda ep0, root: _edit_record(ep0, policy="expert"), "is not the episode its path names"),
+    (lambda ep0, root: _edit_record(ep0, success=None), "without a boolean success"),
+    (lambda ep0, root: _edit_record(ep0, seed=None), "without a boolean success or an integer seed"),
+    (lambda ep0, root: (ep0.parent.parent / "seed43").mkdir() or __import__("shutil").copy(
+        ep0, ep0.parent.parent / "seed43" / ep0.name), "is not the episode its path names"),
+    (lambda ep0, root: __import__("shutil").copy(ep0, root / "push_cube.parquet"),
+     "a compacted file of task 'push_cube' holds records of pick_cube"),
+    (lambda ep0, root: __import__("shutil").copy(ep0, root / "pick_cube.parquet"), "two records of one episode"),
+])
+def test_records_whose_content_disagrees_with_their_path_are_refused_in_one_line(small_store, tmp_path, forge,
+                                                                                message):
+    import shutil
+    root = tmp_path / "runs"
+    shutil.copytree(small_store, root)
+    ep0 = next(p for p in root.rglob("ep00000.parquet"))
+    forge(ep0, root)
+    one_line_error(["table", "--task", "pick_cube", "--results", str(root)], message)
+
+
+def test_a_directory_named_like_a_record_is_not_a_record(small_store, tmp_path):
+    import shutil
+    root = tmp_path / "runs"
+    shutil.copytree(small_store, root)
+    (next(p for p in root.rglob("ep00000.parquet")).parent / "ep00009.parquet").mkdir()
+    res = runner.invoke(app, ["table", "--task", "pick_cube", "--results", str(root)])
+    assert res.exit_code == 0 and "| random |" in res.output, res.output
