@@ -68,3 +68,33 @@ def port(value: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 65535:
         raise SfbenchError(f"--port must be in [0, 65535], got {value!r}")
     return value
+
+
+IMAGE_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
+
+
+def output_file(path: str | Path | None, what: str, suffixes: tuple[str, ...] | None = None) -> Path | None:
+    """A path a command will write a file to: not a directory, under a directory (or a missing
+    one), with one of ``suffixes`` when given. Checked before any work is done."""
+    if path is None:
+        return None
+    path = Path(path)
+    if path.is_dir():
+        raise SfbenchError(f"{what} {path} is a directory; name a file")
+    if suffixes and path.suffix.lower() not in suffixes:
+        raise SfbenchError(f"{what} {path}: the file must end in {', '.join(suffixes)}")
+    parent = next((p for p in [path.parent, *path.parent.parents] if p.exists()), None)
+    if parent is not None and not parent.is_dir():
+        raise SfbenchError(f"{what} {path}: {parent} is a file, not a directory")
+    return path
+
+
+def output_dir(path: str | Path | None, what: str) -> Path | None:
+    """A directory a command will write into (made if missing): not an existing file."""
+    if path is None:
+        return None
+    path = Path(path)
+    existing = next((p for p in [path, *path.parents] if p.exists()), None)
+    if existing is not None and not existing.is_dir():
+        raise SfbenchError(f"{what} {path}: {existing} is a file, not a directory")
+    return path

@@ -364,3 +364,22 @@ def test_a_directory_named_like_a_record_is_not_a_record(small_store, tmp_path):
     (next(p for p in root.rglob("ep00000.parquet")).parent / "ep00009.parquet").mkdir()
     res = runner.invoke(app, ["table", "--task", "pick_cube", "--results", str(root)])
     assert res.exit_code == 0 and "| random |" in res.output, res.output
+
+
+@pytest.mark.parametrize("args, message", [
+    (["table", "--task", "pick_cube", "--out", "DIR"], "--out DIR is a directory; name a file"),
+    (["table", "--task", "pick_cube", "--out", "FILE/x.md"], "FILE is a file, not a directory"),
+    (["report", "--out", "FILE"], "--out FILE: FILE is a file, not a directory"),
+    (["report", "--task", "pick_cube", "--out", "DIR"], "--out DIR is a directory; name a file"),
+    (["plot", "--task", "pick_cube", "--out", "x.txt"], "the file must end in .png"),
+    (["train", "--task", "pick_cube", "--policy", "fm_dit", "--profile", "test", "--plot", "loss.txt"],
+     "--plot loss.txt: the file must end in .png"),
+])
+def test_bad_output_paths_are_one_line_before_any_work(small_store, tmp_path, monkeypatch, args, message):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "DIR").mkdir()
+    (tmp_path / "FILE").write_text("mine")
+    extra = [] if args[0] == "train" else ["--results", str(small_store)]
+    one_line_error(args + extra, message)
+    assert (tmp_path / "FILE").read_text() == "mine" and not list((tmp_path / "DIR").iterdir())
+    assert not (tmp_path / "checkpoints").exists()  # train refused before training

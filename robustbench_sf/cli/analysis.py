@@ -61,7 +61,10 @@ def report(
     from robustbench_sf.conditions import read_current
     from robustbench_sf.protocol import cli_flag, current
     from robustbench_sf.reference import read_manifest
+    from robustbench_sf.inputs import output_dir, output_file
     from robustbench_sf.report import summary_table, write_report
+
+    (output_file(out, "--out", (".md",)) if task else output_dir(out, "--out"))
 
     frame, chosen = read_current(results, conditions_file, task=task)
     manifest = read_manifest(results)

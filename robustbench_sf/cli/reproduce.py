@@ -57,7 +57,10 @@ def plot(
 ) -> None:
     """Grouped bars: success per condition per policy, with Wilson intervals; or the recovery curve."""
     from robustbench_sf.conditions import read_current
+    from robustbench_sf.inputs import IMAGE_SUFFIXES, output_file
     from robustbench_sf.plots import plot_recovery, plot_success
+
+    output_file(out, "--out", IMAGE_SUFFIXES)
 
     plots = {"success": plot_success, "recovery": plot_recovery}
     if kind not in plots:

@@ -39,7 +39,10 @@ def table(
     from robustbench_sf.conditions import read_current
     from robustbench_sf.protocol import default_kind
 
+    from robustbench_sf.inputs import output_file
+
     kind = kind or default_kind()
+    output_file(out, "--out")
     if fmt not in ("md", "latex", "csv", "json"):
         raise SfbenchError(f"unknown --format '{fmt}'; valid: md, latex, csv, json")
     named = dict(parse_pairs(checkpoint, "--checkpoint"))

@@ -33,7 +33,10 @@ def train(
     """Train a policy on a task's demos (resumes an interrupted run unless --fresh)."""
     from robustbench_sf.training import plot_losses, train_policy
 
+    from robustbench_sf.inputs import IMAGE_SUFFIXES, output_file
+
     policy = policy or current().policies[0]
+    output_file(plot, "--plot", IMAGE_SUFFIXES)  # before training, not after it
     path = train_policy(policy, task, profile, epochs=epochs, device=device, out=out, data=data, resume=not fresh,
                         **parse_config_overrides(policy, set_))
     console.print(f"checkpoint: [bold]{path}[/bold]")
