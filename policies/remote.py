@@ -5,6 +5,7 @@ declares; a dead or hung server fails the episodes it should have answered, as r
 from __future__ import annotations
 
 import json
+import uuid
 from typing import ClassVar
 
 import numpy as np
@@ -26,6 +27,8 @@ class RemotePolicy(Policy):
         for key in ("n_obs_steps", "history_steps", "horizon", "n_action_steps"):
             setattr(self, key, self.meta[key])
         self.train_meta = {"image_size": self.meta["image_size"]}
+        self.episode = uuid.uuid4().hex
+        """This episode's id on the server (its own policy state there; a new one at every reset)."""
 
     @classmethod
     def from_checkpoint(cls, address: str) -> "RemotePolicy":
@@ -41,15 +44,16 @@ class RemotePolicy(Policy):
             client.close()
 
     def reset(self) -> None:
-        self.client.call({"cmd": "reset"})
+        self.episode = uuid.uuid4().hex
+        self.client.call({"cmd": "reset", "episode": self.episode})
 
     def act(self, window, rng):
         reply = self.client.call({"cmd": "act", "window": {k: window[k] for k in ("images", "states", "history")},
-                                  "rng": rng_state(rng)})
+                                  "rng": rng_state(rng), "episode": self.episode})
         rng.bit_generator.state = json.loads(reply["rng"])
         return reply["chunk"]
 
     def pad_action(self, state: np.ndarray) -> np.ndarray:
         """The server's own history padding (trained policies pad with their training mid-range)."""
-        return np.asarray(self.client.call({"cmd": "pad", "state": np.asarray(state, dtype=np.float32)})["action"],
-                          dtype=np.float32)
+        reply = self.client.call({"cmd": "pad", "state": np.asarray(state, dtype=np.float32), "episode": self.episode})
+        return np.asarray(reply["action"], dtype=np.float32)

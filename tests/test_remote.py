@@ -1,6 +1,8 @@
 """The policy server protocol: a served policy gives the in-process records; bad servers fail clearly."""
+import socket
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pandas as pd
@@ -115,3 +117,114 @@ def test_a_server_calling_itself_expert_is_not_the_privileged_expert(tmp_path):
     run(RunSpec("pick_cube", ("level0",), ("remote",), seeds=(42,), episodes=1, profile="test",
                 checkpoints={"remote": server.address}, results=str(tmp_path)), progress=False, isolate=False)
     assert set(ResultsStore(tmp_path).read()["policy"]) == {"remote-expert"}
+
+
+def _drip_server(delay: float):
+    """A server that answers one byte every ``delay`` seconds (never in time), then closes."""
+    import threading
+    sock = socket.create_server(("127.0.0.1", 0))
+
+    def serve():
+        conn, _ = sock.accept()
+        with conn:
+            conn.recv(1 << 16)
+            for b in b"\x00\x00\x00\x10" + b"x" * 16:
+                time.sleep(delay)
+                try:
+                    conn.sendall(bytes([b]))
+                except OSError:
+                    return
+    threading.Thread(target=serve, daemon=True).start()
+    return sock
+
+
+def test_a_server_that_drips_bytes_hits_the_handshake_deadline():
+    from robustbench_sf.remote import PolicyClient
+    sock = _drip_server(0.3)
+    t0 = time.monotonic()
+    with pytest.raises(TimeoutError, match="did not answer 'hello' within 1 s"):
+        PolicyClient("127.0.0.1:%d" % sock.getsockname()[1], timeout=1.0).hello()
+    assert time.monotonic() - t0 < 2.0  # one deadline, not one per byte
+    sock.close()
+
+
+class Slow(RandomPolicy):
+    name = "slow"
+    calls = 0
+
+    def act(self, window, rng):
+        Slow.calls += 1
+        if Slow.calls == 1:
+            time.sleep(1.5)  # the first answer comes after the client gave up on it
+        return np.full((self.horizon, 7), float(Slow.calls), np.float32)
+
+
+def test_after_a_timeout_the_client_reconnects_and_never_takes_a_late_reply():
+    from robustbench_sf.remote import PolicyClient, rng_state
+    server = PolicyServer(Slow()).start()
+    client = PolicyClient(server.address, timeout=0.5)
+    client.hello()
+    window = {"images": np.zeros((1, 8, 8, 3), np.uint8), "states": np.zeros((1, 7), np.float32),
+              "history": np.zeros((8, 7), np.float32)}
+    msg = {"cmd": "act", "window": window, "rng": rng_state(np.random.default_rng(0))}
+    with pytest.raises(TimeoutError):
+        client.call(msg)
+    time.sleep(1.2)  # the late reply to the first request is on the old, closed connection
+    client.timeout = 5.0
+    assert client.call(msg)["chunk"][0, 0] == 2.0  # the answer to this request, not the first one's
+
+
+class Counter(RandomPolicy):
+    """A stateful policy: its chunk says how many act() calls it saw since its reset."""
+    name = "counter"
+
+    def reset(self):
+        self.n = 0
+
+    def act(self, window, rng):
+        self.n += 1
+        return np.full((self.horizon, 7), float(self.n), np.float32)
+
+
+def test_each_episode_has_its_own_policy_state_on_the_server():
+    from robustbench_sf.policies.remote import RemotePolicy
+    server = PolicyServer(Counter()).start()
+    a, b = RemotePolicy(server.address), RemotePolicy(server.address)
+    window = {"images": np.zeros((1, 8, 8, 3), np.uint8), "states": np.zeros((1, 7), np.float32),
+              "history": np.zeros((8, 7), np.float32)}
+    a.reset()
+    a.act(window, np.random.default_rng(0))
+    b.reset()  # another client's episode starts: a's state is untouched
+    assert a.act(window, np.random.default_rng(0))[0, 0] == 2.0
+    assert b.act(window, np.random.default_rng(0))[0, 0] == 1.0
+
+
+def test_concurrent_requests_to_a_batching_policy_are_one_forward_pass_and_the_same_answers(checkpoint):
+    """Four clients at once: the server answers them with act_batch, each exactly as act alone."""
+    import threading
+
+    from robustbench_sf.checkpoint import load_policy
+    from robustbench_sf.policies.remote import RemotePolicy
+    policy = load_policy(checkpoint)
+    server = PolicyServer(policy, max_wait_s=0.2).start()
+    rng = np.random.default_rng(0)
+    windows = [{"images": rng.integers(0, 256, (policy.n_obs_steps, 32, 32, 3), dtype=np.uint8),
+                "states": rng.normal(size=(policy.n_obs_steps, 7)).astype(np.float32),
+                "history": rng.normal(size=(policy.history_steps, 7)).astype(np.float32)} for _ in range(4)]
+    alone = [policy.act(w, np.random.default_rng(i)) for i, w in enumerate(windows)]
+    clients = [RemotePolicy(server.address) for _ in windows]
+    got = [None] * 4
+    barrier = threading.Barrier(4)
+
+    def ask(i):
+        barrier.wait()
+        got[i] = clients[i].act(windows[i], np.random.default_rng(i))
+
+    threads = [threading.Thread(target=ask, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert server.batches_served < 4  # some requests shared a forward pass
+    for a, g in zip(alone, got):
+        np.testing.assert_array_equal(a, g)

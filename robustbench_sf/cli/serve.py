@@ -21,6 +21,8 @@ def serve(
     host: str = typer.Option("127.0.0.1", help="Interface to listen on (0.0.0.0: every one)."),
     port: int = typer.Option(5555, help="TCP port (0: any free one; the address is printed)."),
     device: str = typer.Option("cpu", help="cpu or cuda."),
+    max_batch: int = typer.Option(16, help="Concurrent act requests answered by one batched forward pass "
+                                  "(policies that batch; 1: one request at a time)."),
 ) -> None:
     """Serve a policy so `sfbench run --policy remote --address HOST:PORT` can evaluate it from
     another process or machine. Prints `serving NAME (CHECKPOINT) on HOST:PORT`, then serves until
@@ -44,7 +46,10 @@ def serve(
         instance = cls.from_checkpoint(str(checkpoint))
     else:
         instance = cls()
-    server = PolicyServer(instance, host, port, checkpoint=file_hash(checkpoint) if checkpoint else "none")
+    if max_batch < 1:
+        raise SfbenchError(f"--max-batch must be a positive integer, got {max_batch}")
+    server = PolicyServer(instance, host, port, checkpoint=file_hash(checkpoint) if checkpoint else "none",
+                          max_batch=max_batch)
     console.print(f"serving {instance.name} ({server.meta['checkpoint']}) on {server.address}", markup=False,
                   highlight=False)
     try:
