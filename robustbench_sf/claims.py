@@ -29,7 +29,7 @@ def _process_started(pid: int) -> float | None:
     """Creation time (s since the epoch) of process ``pid``, or None if there is none."""
     try:
         return psutil.Process(pid).create_time()
-    except psutil.Error:
+    except (psutil.Error, ValueError, OverflowError):  # no such process, or not a pid at all
         return None
 
 
@@ -67,13 +67,18 @@ class Claims:
             return True
         try:
             owner = json.loads(path.read_text())
-        except (OSError, ValueError):
+            pid = owner.get("pid", -1)
+            created = owner.get("created")
+            if isinstance(pid, bool) or not isinstance(pid, int) or not isinstance(owner.get("host"), str) or not (
+                    created is None or isinstance(created, (int, float))):
+                raise ValueError("not a claim")
+        except (OSError, ValueError, AttributeError, RecursionError):  # not a claim sfbench wrote
             return age > 60
         if self.stale_s is not None and age > self.stale_s:
             return True
         if owner.get("host") == HOST:
-            started = _process_started(int(owner.get("pid", -1)))
-            return started is None or (owner.get("created") is not None and abs(started - owner["created"]) > 1)
+            started = _process_started(pid)
+            return started is None or (created is not None and abs(started - created) > 1)
         return False
 
     def acquire(self, key) -> bool:

@@ -24,6 +24,11 @@ from robustbench_sf.workers import Fault, SupervisedPool
 
 
 from robustbench_sf.api import kind_of
+STALE_WITHOUT_TIMEOUT_S = 6 * 3600.0
+"""With no episode timeout (``--episode-timeout 0``), another host's claim is taken over after this
+long (a crashed machine's claims must not block a store for ever; no episode runs for 6 h)."""
+
+
 def plan(spec: RunSpec) -> list[Job]:
     """Every job of the run, validated up front (unknown names, missing checkpoints: one error)."""
     from robustbench_sf.checkpoint import file_hash
@@ -177,7 +182,7 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
     work = blocks(spec, jobs, todo)
     timeout = default_episode_timeout(spec.task) if spec.episode_timeout is None else spec.episode_timeout
     gate = ClaimGate(store, spec.task, work, lambda status: _to_run(status, spec),
-                     stale_s=2 * timeout + 300 if timeout else None)
+                     stale_s=2 * timeout + 300 if timeout else STALE_WITHOUT_TIMEOUT_S)
     tally: dict = {}
     bar = CountBar("episodes", len(todo), progress)
     failures = 0

@@ -5,6 +5,8 @@ import os
 import subprocess
 import sys
 import time
+
+import pytest
 from pathlib import Path
 
 import pandas as pd
@@ -84,3 +86,30 @@ def test_claims_of_dead_processes_and_expired_claims_are_taken_over(tmp_path):
     os.utime(far, (old, old))
     assert mine.acquire(b), "an expired claim is taken over"
     assert json.loads(mine.path(b).read_text())["pid"] == os.getpid()
+
+
+@pytest.mark.parametrize("text", ["[1, 2]", '"just a string"', '{"pid": "abc", "host": "me"}', '{"pid": -5}',
+                                  '{"pid": 1, "created": "yesterday"}', "{" * 5000, "not json"])
+def test_a_claim_file_with_odd_json_is_no_claim_once_a_minute_old(tmp_path, text):
+    store = ResultsStore(tmp_path)
+    a, _ = keys(tmp_path)
+    path = Claims(store).path(a)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    mine = Claims(store)
+    assert not mine.acquire(a)  # a writer may still be filling it in
+    old = time.time() - 120
+    os.utime(path, (old, old))
+    assert mine.acquire(a)
+
+
+def test_without_an_episode_timeout_another_hosts_claim_still_expires(tmp_path):
+    from robustbench_sf.runner import STALE_WITHOUT_TIMEOUT_S
+    store = ResultsStore(tmp_path)
+    a, _ = keys(tmp_path)
+    far = write_claim(Claims(store), a, host="another-machine")
+    mine = Claims(store, stale_s=STALE_WITHOUT_TIMEOUT_S)  # what the runner uses at --episode-timeout 0
+    assert not mine.acquire(a)
+    old = time.time() - STALE_WITHOUT_TIMEOUT_S - 60
+    os.utime(far, (old, old))
+    assert mine.acquire(a)
