@@ -35,7 +35,12 @@ class ExpertOutcome:
 
 
 def make_task(name: str, **overrides):
-    return TASKS.get(name)(**overrides)
+    """The registered task ``name`` built with config ``overrides`` (a bad config: one line)."""
+    cls = TASKS.get(name)
+    try:
+        return cls(**overrides)
+    except (TypeError, ValueError) as exc:
+        raise SfbenchError(f"task '{name}': {exc}") from None
 
 
 def make_perturbations(names: Sequence[str]) -> list:

@@ -38,6 +38,25 @@ class TaskConfig:
     full, at a re-plan boundary (a multiple of 8), before the expert's first contact with the
     target in any episode, so the jump always changes what the policy has to do."""
 
+    def __post_init__(self) -> None:
+        """One-line ValueError for a config that would fail late, per episode (a task plugin's
+        ``workspace`` of the wrong shape, a nominal placement outside it, a non-positive horizon)."""
+        import math
+
+        ws = self.workspace
+        if not (isinstance(ws, (tuple, list)) and len(ws) == 4 and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in ws)
+                and ws[0] < ws[1] and ws[2] < ws[3]):
+            raise ValueError(f"{type(self).__name__}.workspace must be (x_min, x_max, y_min, y_max) in metres with "
+                             f"x_min < x_max and y_min < y_max, got {ws!r}")
+        xy = self.nominal_xy
+        if not (isinstance(xy, (tuple, list)) and len(xy) == 2 and ws[0] <= xy[0] <= ws[1] and ws[2] <= xy[1] <= ws[3]):
+            raise ValueError(f"{type(self).__name__}.nominal_xy {xy!r} must be an (x, y) inside the workspace {ws!r}")
+        for name in ("horizon", "image_size", "control_freq"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{type(self).__name__}.{name} must be a positive integer, got {v!r}")
+
 
 class Expert(ABC):
     """A scripted controller with privileged access to the simulator (for demos and checks only)."""

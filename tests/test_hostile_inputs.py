@@ -383,3 +383,15 @@ def test_bad_output_paths_are_one_line_before_any_work(small_store, tmp_path, mo
     one_line_error(args + extra, message)
     assert (tmp_path / "FILE").read_text() == "mine" and not list((tmp_path / "DIR").iterdir())
     assert not (tmp_path / "checkpoints").exists()  # train refused before training
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("workspace", (0.1, 0.2, 0.3), "workspace must be (x_min, x_max, y_min, y_max)"),
+    ("workspace", (0.2, 0.1, -0.1, 0.1), "x_min < x_max"),
+    ("nominal_xy", (0.5, 0.0), "must be an (x, y) inside the workspace"),
+    ("horizon", 0, "horizon must be a positive integer"),
+])
+def test_a_task_config_of_the_wrong_shape_is_one_line_when_built(field, value, message):
+    from robustbench_sf.demos import make_task
+    with pytest.raises(SfbenchError, match=message.replace("(", "\\(").replace(")", "\\)")):
+        make_task("pick_cube", **{field: value})
