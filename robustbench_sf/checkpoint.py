@@ -61,7 +61,7 @@ def read_meta(path: str | Path) -> dict:
         raise SfbenchError(f"{path}: safetensors file without sfbench metadata (not an sfbench checkpoint)")
     try:
         meta = json.loads(raw)
-    except json.JSONDecodeError as exc:
+    except (json.JSONDecodeError, RecursionError) as exc:
         raise SfbenchError(f"{path}: checkpoint metadata is not JSON ({exc})") from None
     if not isinstance(meta, dict):
         raise SfbenchError(f"{path}: checkpoint metadata must be a JSON object, got {type(meta).__name__}")

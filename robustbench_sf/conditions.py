@@ -90,6 +90,8 @@ def load_toml(path: str | Path) -> dict[str, Condition]:
         raise SfbenchError(f"no conditions file at {path}") from exc
     except (tomllib.TOMLDecodeError, UnicodeDecodeError, IsADirectoryError) as exc:
         raise SfbenchError(f"{path}: invalid TOML: {exc}") from exc
+    except RecursionError:
+        raise SfbenchError(f"{path}: invalid TOML: nested too deep") from None
     table = doc.get("conditions", {})
     if not isinstance(table, dict):
         raise SfbenchError(f"{path}: 'conditions' must be a table of [conditions.NAME] sections")

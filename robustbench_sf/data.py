@@ -87,7 +87,7 @@ def check_dataset_target(path: str | Path) -> None:
     meta = path / "meta.json"
     try:
         ours = meta.exists() and "format_version" in json.loads(meta.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError, OSError, TypeError):
+    except (json.JSONDecodeError, UnicodeDecodeError, OSError, TypeError, RecursionError):
         ours = False
     if any((path / n).exists() for n in DATASET_FILES) and not ours:
         raise SfbenchError(f"--out {path} is not an sfbench dataset (its meta.json is not ours); "
@@ -171,7 +171,7 @@ class DemoDataset:
             table = pq.read_table(path / "steps.parquet")
         except FileNotFoundError as exc:
             raise SfbenchError(f"no demo dataset at {path} (missing {Path(exc.filename).name})") from exc
-        except (json.JSONDecodeError, UnicodeDecodeError, pa.ArrowInvalid, OSError) as exc:
+        except (json.JSONDecodeError, UnicodeDecodeError, pa.ArrowInvalid, OSError, RecursionError) as exc:
             raise SfbenchError(f"corrupt demo dataset at {path}: {exc}") from exc
         if not isinstance(self.meta, dict) or self.meta.get("format_version") != FORMAT_VERSION:
             version = self.meta.get("format_version") if isinstance(self.meta, dict) else None
@@ -196,6 +196,10 @@ class DemoDataset:
         self.sim_states = (np.stack(table.column("sim_state").to_numpy(zero_copy_only=False))
                            if "sim_state" in table.column_names else None)
         self.episodes = self.meta["episodes"]
+        for e in self.episodes if isinstance(self.episodes, list) else [None]:
+            if not isinstance(e, dict) or not all(isinstance(e.get(k), int) and not isinstance(e.get(k), bool)
+                                                  for k in ("index", "seed", "length", "offset")):
+                raise ValueError(f"meta.json episode entry {e!r} needs integer index, seed, length and offset")
         self.action_center = (self.actions.min(axis=0) + self.actions.max(axis=0)) / 2
         """(7,) mid-range of the actions: the history padding (= the fitted normaliser's centre)."""
 

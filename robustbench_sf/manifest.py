@@ -18,7 +18,7 @@ def read_manifest(store: str | Path) -> dict | None:
         return None
     try:
         doc = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
         raise SfbenchError(f"{path}: not a JSON manifest ({exc})") from None
     if not isinstance(doc, dict) or doc.get("format") != MANIFEST_FORMAT or not isinstance(doc.get("tasks"), dict):
         raise SfbenchError(f"{path}: not an sfbench reference manifest (format {MANIFEST_FORMAT})")

@@ -166,7 +166,7 @@ def load_toml(path: str | Path) -> Protocol:
     Conditions are the registered ones (and those of a ``--conditions-file``)."""
     try:
         doc = tomllib.loads(read_text(path, "protocol file"))
-    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
         raise SfbenchError(f"{path}: cannot read the protocol: {exc}") from exc
     head = doc.get("protocol")
     if not isinstance(head, dict):

@@ -85,7 +85,7 @@ def load_toml(path: str | Path, builtin: dict[str, TableLayout]) -> dict[str, Ta
     line each; a name may not redefine one of ``builtin`` or ``all``."""
     try:
         doc = tomllib.loads(read_text(path, "conditions file"))
-    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
         raise SfbenchError(f"{path}: cannot read table layouts: {exc}") from exc
     table = doc.get("tables", {})
     if not isinstance(table, dict):

@@ -52,6 +52,7 @@ def edited(checkpoint, tmp_path, edit):
     (lambda m: json.dumps({**m, "config": {**m["config"], "dit_dim": 20000, "dit_depth": 8}}),
      "G-parameter model"),
     (lambda m: json.dumps({**m, "policy": "this:s"}), "holds a 'this:s' policy"),
+    (lambda m: '{"a":' * 100000 + "1" + "}" * 100000, "metadata is not JSON"),
 ])
 def test_hostile_checkpoint_headers_are_one_line(checkpoint, tmp_path, edit, message):
     import sys
@@ -192,6 +193,11 @@ def test_corrupt_demo_datasets_are_one_line(tmp_path):
     (d / "steps.parquet").write_bytes((good / "steps.parquet").read_bytes())
     with pytest.raises(SfbenchError, match="missing 'image_size'"):
         DemoDataset(d)
+    meta = json.loads((good / "meta.json").read_text())
+    del meta["episodes"][0]["seed"]  # a meta.json without a seed
+    (d / "meta.json").write_text(json.dumps(meta))
+    with pytest.raises(SfbenchError, match="needs integer index, seed, length and offset"):
+        DemoDataset(d)
 
 
 def test_a_full_disk_is_one_line_and_leaves_no_temp_file(tmp_path, monkeypatch):
@@ -298,6 +304,8 @@ def test_json_never_replaces_what_is_not_a_regular_file(tmp_path, where):
     (["demos", "--task", "pick_cube", "--n", "1", "--seed", "-1", "--out", "d"], "--seed must be in [0, 2**32)"),
     (["expert", "--task", "pick_cube", "--episodes", "1", "--seed", "-1"], "--seed must be in [0, 2**32)"),
     (["replay", "--data", "DATA", "--out", "DATA"], "is the dataset being replayed"),
+    (["run", "--task", "pick_cube", "--policy", "random", "--conditions-file", "DEEP.toml"], "nested too deep"),
+    (["--protocol", "DEEP.toml", "list"], "cannot read the protocol"),
 ])
 def test_more_hostile_inputs_are_one_line_and_write_nothing(tmp_path, monkeypatch, args, message):
     import os
@@ -305,6 +313,7 @@ def test_more_hostile_inputs_are_one_line_and_write_nothing(tmp_path, monkeypatc
     os.mkfifo("FIFO")
     os.mkfifo("FIFO.toml")
     (tmp_path / "DATA").mkdir()
+    (tmp_path / "DEEP.toml").write_text("x = " + "[" * 5000 + "]" * 5000 + "\n")
     monkeypatch.setenv("SFBENCH_PROTOCOL", "")
     before = sorted(p.name for p in tmp_path.iterdir())
     one_line_error(args, message)
