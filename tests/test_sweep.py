@@ -16,6 +16,14 @@ def test_sweep_writes_conditions_table_and_plot_and_dose_zero_is_level0(tmp_path
     assert res.exit_code == 0, res.output
     assert "| expert | " in res.output and "max_offset = 0.1" in res.output
     assert (tmp_path / "sweeps" / "pick_cube_translation_max_offset.png").stat().st_size > 1000
+    page = (tmp_path / "sweeps" / "pick_cube_translation_max_offset.md").read_text()
+    again = page.split("Generated from the stored records by `")[1].split("`")[0]
+    assert again.startswith("sfbench sweep --task pick_cube --policy expert") and "--no-run" in again
+    # --no-run tables what is stored, runs nothing, and regenerates the same page
+    (tmp_path / "sweeps" / "pick_cube_translation_max_offset.md").unlink()
+    res = CliRunner().invoke(app, again.split()[1:] + ["--profile", "test"])
+    assert res.exit_code == 0 and "0 episodes run" in res.output, res.output
+    assert (tmp_path / "sweeps" / "pick_cube_translation_max_offset.md").read_text() == page
     toml = store / ".sweeps" / "translation-max_offset.toml"
     run(RunSpec("pick_cube", ("level0",), ("expert",), seeds=(42,), episodes=2, profile="test", results=str(store)),
         progress=False, isolate=False)

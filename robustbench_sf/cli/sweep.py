@@ -27,6 +27,8 @@ def sweep(
     batch: int = typer.Option(10, help="Episodes stepped in lockstep (see `run --batch`)."),
     out: Optional[Path] = typer.Option(None, help="Write the table (.md) and plot (.png) under this prefix "
                                        "[default: RESULTS/../sweeps/TASK_PERTURBATION_PARAM]."),
+    run_missing: bool = typer.Option(True, "--run/--no-run", help="Run the episodes not stored yet; --no-run "
+                                     "tables and plots what RESULTS holds (no checkpoint needed)."),
 ) -> None:
     """One condition per dose (kept in RESULTS/.sweeps/ as TOML, keyed by definition like any
     condition), run on the same scene keys; a table and a plot of success against dose."""
@@ -44,14 +46,19 @@ def sweep(
     spec = RunSpec(task, tuple(names), tuple(dict.fromkeys(policy)), tuple(seed_list), episodes, profile,
                    dict(parse_pairs(checkpoint, "--checkpoint")), str(results), conditions_file=str(toml),
                    batch=batch)
-    done = run(spec, workers=workers)
+    done = run(spec, workers=workers) if run_missing else {"ran": 0, "skipped": "all"}
     frame, _ = read_current(results, toml, task=task, condition=names, policy=list(spec.policies))
     table = dose_table(frame, task, names, doses, param)
     text = dose_markdown(table, param)
     emit(text)
     prefix = out or Path(results).parent / "sweeps" / f"{task}_{perturbation.split(':')[-1]}_{param}"
     prefix.parent.mkdir(parents=True, exist_ok=True)
-    Path(f"{prefix}.md").write_text(f"{task}: {perturbation}.{param} sweep (conditions in {toml})\n\n{text}\n")
+    again = (f"sfbench sweep --task {task} " + " ".join(f"--policy {p}" for p in spec.policies)
+             + f" --perturbation {perturbation} --param {param} --values {values} --seeds {seeds} --episodes {episodes}"
+             f" --results {results} --no-run --out {prefix}")
+    Path(f"{prefix}.md").write_text(f"# {task}: success against {perturbation}.{param}\n\nGenerated from the stored "
+                                    f"records by `{again}` (the dose conditions: {toml}).\n\n{text}\n\n"
+                                    f"![success against dose]({Path(f'{prefix}.png').name})\n")
     png = plot_doses(table, param, f"{task}: {perturbation} {param}", f"{prefix}.png")
     console.print(f"{done['ran']} episodes run, {done['skipped']} already stored; wrote {prefix}.md and {png}",
                   markup=False, highlight=False, soft_wrap=True)
