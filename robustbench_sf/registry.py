@@ -133,7 +133,23 @@ def entry_point_tables(group: str, what: str) -> dict:
 
 
 def _qualname(obj: Any) -> str:
-    return f"{getattr(obj, '__module__', '?')}.{getattr(obj, '__qualname__', repr(obj))}"
+    """``module.Class (the file it is in)``: the import path and the path a reader can open (the
+    built-in plugin folders install under another name than their folder's)."""
+    import inspect
+    import os
+
+    name = f"{getattr(obj, '__module__', '?')}.{getattr(obj, '__qualname__', repr(obj))}"
+    try:
+        path = inspect.getsourcefile(obj)
+    except TypeError:
+        return name
+    if not path:
+        return name
+    try:
+        path = os.path.relpath(path)
+    except ValueError:
+        pass
+    return f"{name} ({path})"
 
 
 def _policy_base() -> type:
