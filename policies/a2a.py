@@ -119,7 +119,7 @@ class A2APolicy(TorchPolicy):
     config_cls = A2AConfig
 
     @classmethod
-    def traits(cls) -> dict:
+    def traits(cls, config: dict | None = None) -> dict:
         """Ablation-table columns: the image backbone (``profile`` = the profile's encoder), the
         semantic (object slot) and spatial (anchor) conditioning."""
         return {"backbone": cls.pinned_config.get("encoder", "profile"), "semantic": False, "spatial": False}

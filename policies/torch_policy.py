@@ -77,8 +77,18 @@ class TorchPolicy(TrainablePolicy):
         self.model.eval()
 
     @classmethod
-    def summary(cls) -> dict:
-        c = cls.config_cls()
+    def config_of(cls, config: dict | None = None):
+        """The config a checkpoint header's ``config`` dict describes (unknown fields ignored;
+        None: the class's defaults with its pinned fields)."""
+        base = dataclasses.replace(cls.config_cls(), **cls.pinned_config)
+        if not config:
+            return base
+        known = set(cls.config_cls.__dataclass_fields__)
+        return dataclasses.replace(base, **{k: v for k, v in config.items() if k in known})
+
+    @classmethod
+    def summary(cls, config: dict | None = None) -> dict:
+        c = cls.config_of(config)
         steps = getattr(c, "flow_steps", getattr(c, "steps", 0))
         return {"steps": steps, "T_h": c.history_steps, "T_p": c.horizon, "n_action_steps": c.n_action_steps,
                 "kind": "control" if kind_of(cls).control else

@@ -70,8 +70,9 @@ class Policy(ABC):
     """True for an adapter to a policy server: the server's handshake says what it is."""
 
     @classmethod
-    def summary(cls) -> dict:
-        """What ``sfbench list`` shows, without building any network."""
+    def summary(cls, config: dict | None = None) -> dict:
+        """What ``sfbench list`` and a table row show (steps, window sizes, kind), without building
+        any network; ``config``: a checkpoint header's config (a trainable policy reads it there)."""
         kind = "privileged check" if cls.privileged else "baseline"
         return {"steps": cls.inference_steps, "T_h": cls.history_steps, "T_p": cls.horizon,
                 "n_action_steps": cls.n_action_steps, "kind": kind}

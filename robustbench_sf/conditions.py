@@ -170,4 +170,13 @@ def read_current(results: str | Path, extra_file: str | Path | None = None, chec
     manifest = read_manifest(results)
     defs, named = manifest_choices(manifest) if manifest else ({}, {})
     named = {**named, **store.named_current(), **(checkpoints or {})}  # the user's choice first
-    return select_current(frame, {**defs, **current_definitions(frame, extra_file)}, named)
+    frame, chosen = select_current(frame, {**defs, **current_definitions(frame, extra_file)}, named)
+    configs = {}
+    for task, entry in (manifest or {}).get("tasks", {}).items():
+        for pol, info in (entry.get("policies") or {}).items():
+            if isinstance(info.get("config"), dict):
+                configs[str(info.get("checkpoint"))] = info["config"]
+    configs.update(store.noted_configs())
+    frame.attrs["configs"] = {key: configs[c] for key, c in chosen["checkpoints"].items() if c in configs}
+    """(task, policy) -> the config of the row's checkpoint (its steps and traits come from it)."""
+    return frame, chosen

@@ -29,6 +29,17 @@ STALE_WITHOUT_TIMEOUT_S = 6 * 3600.0
 long (a crashed machine's claims must not block a store for ever; no episode runs for 6 h)."""
 
 
+def _header_config(path: str) -> dict | None:
+    """The policy config a checkpoint file's header holds (None: not an sfbench checkpoint)."""
+    try:
+        from robustbench_sf.checkpoint import read_meta
+
+        config = read_meta(path).get("config")
+    except Exception:  # noqa: BLE001  (a foreign adapter's file: no config to note)
+        return None
+    return config if isinstance(config, dict) else None
+
+
 def plan(spec: RunSpec) -> list[Job]:
     """Every job of the run, validated up front (unknown names, missing checkpoints: one error)."""
     from robustbench_sf.checkpoint import file_hash
@@ -169,6 +180,10 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
     store.check_writable()
     for policy, ckpt in sorted({(j.policy, j.checkpoint_id) for j in jobs}):
         store.name_current(spec.task, policy, ckpt)  # this run's checkpoint is the table's, explicitly
+    for path, ckpt in sorted({(j.checkpoint_path, j.checkpoint_id) for j in jobs if j.checkpoint_path}):
+        config = _header_config(path)
+        if config is not None:
+            store.note_config(ckpt, config)
     todo, recorded_faults, corrupt = set(), 0, 0
     for i, job in enumerate(jobs):
         status = store.status(job.key(spec.task))

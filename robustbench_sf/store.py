@@ -77,6 +77,31 @@ class ResultsStore:
         tmp.write_text(checkpoint + "\n")
         os.replace(tmp, path)
 
+    def note_config(self, checkpoint: str, config: dict) -> None:
+        """Keep the config of checkpoint ``checkpoint`` (its header's) beside the records
+        (``<root>/.configs/<id>.json``): a table row's steps and traits come from it, not from
+        whatever the policy class's defaults are today."""
+        if not _COMPONENT.match(checkpoint):
+            return
+        path = self.root / ".configs" / f"{checkpoint}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(config, sort_keys=True))
+        os.replace(tmp, path)
+
+    def noted_configs(self) -> dict[str, dict]:
+        """checkpoint id -> the config ``note_config`` kept (unreadable notes are skipped)."""
+        out = {}
+        base = self.root / ".configs"
+        for path in sorted(base.glob("*.json")) if base.is_dir() else []:
+            try:
+                doc = json.loads(path.read_text())
+            except (OSError, ValueError, RecursionError):
+                continue
+            if isinstance(doc, dict):
+                out[path.stem] = doc
+        return out
+
     def named_current(self) -> dict[tuple[str, str], str]:
         """(task, policy) -> the checkpoint the last run of it named (``name_current``)."""
         out = {}
@@ -146,8 +171,8 @@ class ResultsStore:
 
     def _check_rows(self, path: Path, rows: list[dict]) -> None:
         """A record's content must agree with where it lies: an episode file holds the one episode
-        its path names; a compacted file (``<task>.parquet``) holds only its task; success is a
-        boolean and seed/episode are integers. One-line error otherwise (a copied or forged file)."""
+        its path names; success is a boolean and seed/episode are integers; no episode is in the
+        store twice (``read``). One-line error otherwise (a copied or forged file)."""
         def integer(v) -> bool:
             return isinstance(v, numbers.Integral) and not isinstance(v, bool)
 
@@ -162,11 +187,6 @@ class ResultsStore:
                 said = ", ".join(f"{k}={rows[0].get(k)!r}" for k in ("policy", "condition", "seed", "episode"))
                 raise SfbenchError(f"{path}: its content ({len(rows)} rows; {said}) is not the episode its path names "
                                    f"(a copied or edited record); move it out of the store")
-        elif len(parts) == 1:
-            tasks = {r["task"] for r in rows}
-            if tasks != {path.stem}:
-                raise SfbenchError(f"{path}: a compacted file of task {path.stem!r} holds records of "
-                                   f"{', '.join(sorted(map(str, tasks)))}")
 
     def read(self, **filters) -> pd.DataFrame:
         """Every record (optionally filtered by key fields) as a DataFrame, one row per episode:

@@ -55,6 +55,7 @@ def build_table(frame: pd.DataFrame, task: str, kind: str | None = None, expecte
     ``conditions_file`` has them."""
     kind = kind or default_kind()
     layout = _success_layout(frame, kind, conditions_file)
+    configs = frame.attrs.get("configs", {})
     frame = frame[frame["task"] == task]
     if frame.empty:
         raise SfbenchError(f"no records for task '{task}' in the results store")
@@ -69,12 +70,14 @@ def build_table(frame: pd.DataFrame, task: str, kind: str | None = None, expecte
     rows = []
     for policy in policies:
         sub = frame[frame["policy"] == policy]
-        rows.append((policy, _steps(policy), [cell(sub[sub["condition"] == c]) for c, _ in cols]))
+        rows.append((policy, _steps(policy, configs.get((task, policy))),
+                     [cell(sub[sub["condition"] == c]) for c, _ in cols]))
     full = expected or max((c.n for _, _, cells in rows for c in cells), default=0)
     for _, _, cells in rows:
         for c in cells:
             c.complete = c.n == 0 or c.n >= full  # an empty cell shows "-" on its own
     return {"task": task, "kind": kind, "columns": [label for _, label in cols], "rows": rows,
+            "configs": {p: c for (t, p), c in configs.items() if t == task},
             "conditions": [c for c, _ in cols], "traits": list(layout.traits),
             "not_shown": sorted(set(frame["condition"]) - {c for c, _ in cols})}
 
@@ -97,9 +100,13 @@ def _policy_class(policy: str):
         return None
 
 
-def _steps(policy: str):
+def _steps(policy: str, config: dict | None = None):
+    """A row's network evaluations per chunk: from its checkpoint's config (``config``, the header's,
+    noted beside the records or in the manifest) when known, else the policy class's defaults."""
     cls = _policy_class(policy)
-    return cls.summary()["steps"] if cls is not None else "?"
+    if cls is None:
+        return config.get("flow_steps", config.get("steps", "?")) if config else "?"
+    return cls.summary(config)["steps"] if config else cls.summary()["steps"]
 
 
 def all_columns(frame: pd.DataFrame, conditions_file: str | None = None) -> list[tuple[str, str]]:
@@ -127,10 +134,11 @@ def row_label(policy: str) -> str:
     return policy
 
 
-def traits(policy: str) -> dict:
-    """What a policy's class says about itself for the ablation table (backbone, semantic, spatial)."""
+def traits(policy: str, config: dict | None = None) -> dict:
+    """What a policy says about itself for the ablation table (backbone, semantic, spatial), read
+    from its checkpoint's ``config`` when known."""
     fn = getattr(_policy_class(policy), "traits", None)
-    return fn() if fn else {}
+    return (fn(config) if config else fn()) if fn else {}
 
 
 def latency_table(frame: pd.DataFrame, task: str, kind: str | None = None, conditions_file: str | None = None) -> dict:
@@ -149,7 +157,8 @@ def latency_table(frame: pd.DataFrame, task: str, kind: str | None = None, condi
     base = means.get(layout.baseline) if layout.baseline else None
     rows = []
     for pol in sorted(means, key=means.get):
-        rows.append((pol, _steps(pol), means[pol], p90[pol], means[pol] / base if base else float("nan")))
+        rows.append((pol, _steps(pol, frame.attrs.get("configs", {}).get((task, pol))), means[pol], p90[pol],
+                     means[pol] / base if base else float("nan")))
     return {"task": task, "kind": kind, "rows": rows, "baseline": layout.baseline}
 
 
@@ -161,7 +170,7 @@ def latency_markdown(table: dict) -> str:
 
 
 def _trait_cells(table: dict, policy: str) -> list[str]:
-    t = traits(policy)
+    t = traits(policy, table.get("configs", {}).get(policy))
     out = []
     for key, _ in table.get("traits", []):
         v = t.get(key, "?")

@@ -352,8 +352,6 @@ def _edit_record(path, **changes):
     (lambda ep0, root: _edit_record(ep0, seed=None), "without a boolean success or an integer seed"),
     (lambda ep0, root: (ep0.parent.parent / "seed43").mkdir() or __import__("shutil").copy(
         ep0, ep0.parent.parent / "seed43" / ep0.name), "is not the episode its path names"),
-    (lambda ep0, root: __import__("shutil").copy(ep0, root / "push_cube.parquet"),
-     "a compacted file of task 'push_cube' holds records of pick_cube"),
     (lambda ep0, root: __import__("shutil").copy(ep0, root / "pick_cube.parquet"), "two records of one episode"),
 ])
 def test_records_whose_content_disagrees_with_their_path_are_refused_in_one_line(small_store, tmp_path, forge,

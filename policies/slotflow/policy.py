@@ -16,7 +16,6 @@ Variants are explicit subclasses of ``SlotFlowVariant`` that pin config fields (
 """
 from __future__ import annotations
 
-import dataclasses
 from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
@@ -201,9 +200,9 @@ class SlotFlowPolicy(A2APolicy):
         return out
 
     @classmethod
-    def traits(cls) -> dict:
-        c = dataclasses.replace(cls.config_cls(), **cls.pinned_config)
-        return {**super().traits(), "semantic": c.semantic == "slot", "spatial": c.spatial}
+    def traits(cls, config: dict | None = None) -> dict:
+        c = cls.config_of(config)
+        return {**super().traits(config), "semantic": c.semantic == "slot", "spatial": c.spatial}
 
     def prepare_training(self, ds, out: Path, profile, recipe, progress: bool = True, dataset_hash: str = "") -> None:
         """Stage 1 (distil or reuse the CFM), load it frozen, and cache its outputs per demo frame.
