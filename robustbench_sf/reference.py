@@ -89,7 +89,9 @@ def compact(results: str | Path, out: str | Path, tasks: list[str] | None = None
             checkpoint_dirs: list[Path] | None = None, conditions_file: str | Path | None = None) -> dict:
     """Write the current records of ``results`` (one checkpoint per policy, one definition per
     condition: ``read_current``) as ``<out>/<task>.parquet`` plus ``<out>/manifest.json``; tasks
-    already in ``out`` and not named keep their file and manifest entry. Returns the manifest."""
+    already in ``out`` and not named keep their file and manifest entry, and a policy whose
+    checkpoint file is not at hand keeps what ``out``'s manifest said made it (same checkpoint id).
+    Returns the manifest."""
     from robustbench_sf.conditions import read_current
     from robustbench_sf.store import COLUMNS, KEY, RECORD_FORMAT
 
@@ -110,10 +112,14 @@ def compact(results: str | Path, out: str | Path, tasks: list[str] | None = None
         entry = {"episodes": int(len(rows)),
                  "conditions": {c: d for (t, c), d in sorted(chosen["definitions"].items()) if t == task},
                  "policies": {}, "record_versions": [json.loads(v) for v in versions if v]}
+        prior = (manifest["tasks"].get(task) or {}).get("policies") or {}
         for pol, g in rows.groupby("policy"):
             ckpt = chosen["checkpoints"][task, pol]
-            entry["policies"][pol] = {"checkpoint": ckpt, "episodes": int(len(g)),
-                                      **(_training_info(index.get(ckpt)) if ckpt != "none" else {})}
+            if ckpt != "none" and index.get(ckpt) is None and (prior.get(pol) or {}).get("checkpoint") == ckpt:
+                info = {k: v for k, v in prior[pol].items() if k not in ("checkpoint", "episodes")}  # kept
+            else:
+                info = _training_info(index.get(ckpt)) if ckpt != "none" else {}
+            entry["policies"][pol] = {"checkpoint": ckpt, "episodes": int(len(g)), **info}
         entry["machine"] = {"cpu": cpu_model(), "platform": platform.platform(), "python": platform.python_version(),
                             "note": "the machine that compacted the store"}
         manifest["tasks"][task] = entry

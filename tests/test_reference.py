@@ -126,3 +126,18 @@ def test_records_of_a_task_not_installed_here_do_not_stop_another_tasks_table(st
     res = CliRunner().invoke(app, ["table", "--task", "pick_cube", "--results", str(mixed)])
     assert res.exit_code == 0, res.output
     assert "| expert (privileged) |" in res.output
+
+
+def test_recompacting_without_the_checkpoint_files_keeps_what_made_each_row(tmp_path):
+    """Adding a row to the shipped store (compact a merged store into it) must not lose the other
+    rows' training details because their checkpoint files are not on this machine."""
+    import json
+    if not (SHIPPED / "manifest.json").is_file():
+        pytest.skip("no shipped reference store in this checkout")
+    merged, out = tmp_path / "merged", tmp_path / "out"
+    shutil.copytree(SHIPPED, merged)
+    shutil.copytree(SHIPPED, out)
+    compact(merged, out, ["push_cube"])
+    before = json.loads((SHIPPED / "manifest.json").read_text())["tasks"]["push_cube"]["policies"]
+    after = json.loads((out / "manifest.json").read_text())["tasks"]["push_cube"]["policies"]
+    assert after == before
