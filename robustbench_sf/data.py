@@ -97,15 +97,19 @@ def check_dataset_target(path: str | Path) -> None:
 def write_dataset(path: str | Path, episodes: Iterable[Episode], meta: dict) -> Path:
     """Write episodes + meta atomically (to a temp dir, then rename). Returns the dataset path.
     A full disk is a one-line error; the temp dir is removed and an old dataset stays intact."""
+    import shutil
+    import tempfile
+
     path = Path(path)
     check_dataset_target(path)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))  # ours alone:
+    try:  # a foreign sibling (``X.tmp/``) is never adopted nor deleted
         return _write_dataset(path, tmp, episodes, meta)
     except OSError as exc:
-        import shutil
-        shutil.rmtree(tmp, ignore_errors=True)
         raise SfbenchError(f"could not write the dataset {path}: {exc.strerror or exc}") from None
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def _write_dataset(path: Path, tmp: Path, episodes: Iterable[Episode], meta: dict) -> Path:

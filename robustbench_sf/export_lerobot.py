@@ -96,14 +96,17 @@ def export_lerobot(data: str | Path, out: str | Path) -> Path:
     if out.exists():
         raise SfbenchError(f"{out} exists; export to a new directory")
     fps = int(ds.meta.get("task_config", {}).get("control_freq", 20))
-    tmp = out.with_name(f".{out.name}.tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
+    import tempfile
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))  # ours alone
     try:
         _write(ds, tmp, fps, write_video)
         tmp.replace(out)
     except OSError as exc:
-        shutil.rmtree(tmp, ignore_errors=True)
         raise SfbenchError(f"could not write the LeRobot dataset {out}: {exc.strerror or exc}") from None
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
     return out
 
 

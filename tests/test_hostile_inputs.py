@@ -402,3 +402,21 @@ def test_a_task_config_of_the_wrong_shape_is_one_line_when_built(field, value, m
     from robustbench_sf.demos import make_task
     with pytest.raises(SfbenchError, match=message.replace("(", "\\(").replace(")", "\\)")):
         make_task("pick_cube", **{field: value})
+
+
+def test_foreign_temp_siblings_are_neither_adopted_nor_deleted(tmp_path):
+    """A user's own ``X.tmp/`` or ``.X.tmp/`` beside a dataset or an export: sfbench writes through a
+    temp directory it created itself and leaves theirs alone."""
+    for name in ("d.tmp", ".d.tmp", ".lr.tmp"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "theirs.txt").write_text("mine")
+    res = runner.invoke(app, ["demos", "--task", "pick_cube", "--n", "1", "--image-size", "32", "--out",
+                              str(tmp_path / "d")])
+    assert res.exit_code == 0, res.output
+    assert not (tmp_path / "d" / "theirs.txt").exists()
+    res = runner.invoke(app, ["export", "--data", str(tmp_path / "d"), "--out", str(tmp_path / "lr"),
+                              "--format", "lerobot"])
+    assert res.exit_code == 0, res.output
+    for name in ("d.tmp", ".d.tmp", ".lr.tmp"):
+        assert (tmp_path / name / "theirs.txt").read_text() == "mine", name
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".d.tmp", ".lr.tmp", "d", "d.tmp", "lr"]
