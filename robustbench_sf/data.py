@@ -157,11 +157,19 @@ def _remove_dataset(path: Path) -> None:
     path.rmdir()
 
 
+VOLATILE_META = ("seconds",)
+"""meta.json fields that say how long the recording took, not what was recorded: left out of the
+hash (they made every regeneration of the same demos, and every checkpoint trained on them, hash
+differently: found when a retrained SlotFlow acted identically on all 60 reference episodes)."""
+
+
 def dataset_hash(path: str | Path) -> str:
-    """Short content hash of a dataset (steps + meta), for checkpoint metadata."""
+    """Short content hash of a dataset (steps + meta without ``VOLATILE_META``), for checkpoint
+    metadata: the same demos regenerated anywhere hash the same."""
     h = hashlib.blake2b(digest_size=8)
-    for name in ("meta.json", "steps.parquet"):
-        h.update((Path(path) / name).read_bytes())
+    meta = json.loads((Path(path) / "meta.json").read_text())
+    h.update(json.dumps({k: v for k, v in meta.items() if k not in VOLATILE_META}, sort_keys=True).encode())
+    h.update((Path(path) / "steps.parquet").read_bytes())
     return h.hexdigest()
 
 
