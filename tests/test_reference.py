@@ -141,3 +141,22 @@ def test_recompacting_without_the_checkpoint_files_keeps_what_made_each_row(tmp_
     before = json.loads((SHIPPED / "manifest.json").read_text())["tasks"]["push_cube"]["policies"]
     after = json.loads((out / "manifest.json").read_text())["tasks"]["push_cube"]["policies"]
     assert after == before
+
+
+def test_the_shipped_sweep_page_regenerates_from_the_shipped_sweep_store(tmp_path, monkeypatch):
+    """docs/results/push_cube_translation_sweep.md names the command that made it; run from a
+    fresh clone (no checkpoint, nothing run) it gives the same table and plot."""
+    page = ROOT / "docs" / "results" / "push_cube_translation_sweep.md"
+    if not page.is_file():
+        pytest.skip("no shipped sweep page in this checkout")
+    monkeypatch.chdir(ROOT)
+    command = page.read_text().split("Generated from the stored records by `")[1].split("`")[0]
+    args = command.split()[1:]
+    out = tmp_path / "sweep"
+    args[args.index("--out") + 1] = str(out)
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0 and "0 episodes run" in res.output, res.output
+    table = lambda text: [ln for ln in text.splitlines() if ln.startswith("|")]  # noqa: E731
+    assert table(Path(f"{out}.md").read_text()) == table(page.read_text())
+    assert len(table(page.read_text())) == 5  # header, rule, and the three policies
+    assert Path(f"{out}.png").read_bytes() == page.with_suffix(".png").read_bytes()
