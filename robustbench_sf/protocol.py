@@ -81,20 +81,10 @@ class Protocol:
         return dict(wanted)
 
 
-def _registry():
-    from robustbench_sf.registry import Registry
-
-    return Registry("protocol", group="sfbench.protocols")
-
-
-PROTOCOLS = None
-
-
 def protocols():
     """The registry of protocols (entry point group ``sfbench.protocols``)."""
-    global PROTOCOLS
-    if PROTOCOLS is None:
-        PROTOCOLS = _registry()
+    from robustbench_sf.registry import PROTOCOLS
+
     return PROTOCOLS
 
 
