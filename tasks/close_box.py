@@ -5,6 +5,11 @@ only shuts when pushed over from its hinge side, so the direction of the closing
 read from the image: a fixed motion closes about a third of the boxes at best
 (``benchmarks/blind_motion.py``).
 
+Version 2: the hinge's friction is 0.01 N m (was 0.10): the lid stays open past upright, but once
+tipped below ~83 deg from its hinge side it falls shut under its own weight, so a policy has to
+read the side and tip the lid over, not ride the whole contact-rich arc down (version 1's learned
+policies stopped on that arc on sideways boxes; docs/results/close_box_sighted_ceiling.md).
+
 Success: hinge angle below 0.1 rad (5.7 deg): the lid's free edge is then within 1.6 cm of the
 rim, i.e. visibly shut, while the lid resting on the walls reads ~0 rad (contact margins), so the
 threshold never fires on a lid that is still falling or held open by the gripper above ~6 deg.
@@ -35,8 +40,8 @@ class CloseBoxConfig(TaskConfig):
     """The expert first touches a robot-side lid at step 22 (``benchmarks/expert_conditions.py``)."""
     open_angle: float = 1.68
     """Initial lid angle (rad); ~96 deg, just past upright: pressing down on the box does not shut
-    it, only a push on the lid's outer face from the hinge side does. Hinge friction holds the lid
-    at any angle (it never falls shut by itself)."""
+    it, only a push on the lid's outer face from the hinge side does. The hinge's friction holds the
+    lid open here; pushed below ~83 deg it falls shut."""
     open_jitter: float = 0.05
     """Half-width (rad) of the uniform jitter of the initial lid angle."""
     success_angle: float = 0.10
@@ -51,6 +56,7 @@ class CloseBoxConfig(TaskConfig):
 @TASKS.register("close_box")
 class CloseBox(Task):
     name = "close_box"
+    version = 2
     config_cls = CloseBoxConfig
     target_object = "box"
     hinge_joint = "box_hinge"
@@ -94,7 +100,7 @@ class CloseBox(Task):
 
 class CloseBoxExpert(Expert):
     """Come in above the hinge, then sweep the closed gripper down along an arc that rides on the
-    lid's outer face, pushing it all the way down (hinge friction holds it wherever it is left)."""
+    lid's outer face (the lid falls shut ahead of it once tipped past ~83 deg), and press it shut."""
 
     radius = 0.13  #: m, arc radius about the hinge where the fingertips touch the lid
     speed = 0.02  #: m per control step (0.4 m/s at 20 Hz)
