@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 from typing import Sequence
 
+from robustbench_sf.api import kind_of
 from robustbench_sf.conditions import read_current
 from robustbench_sf.profiles import get_profile
 from robustbench_sf.protocol import current
@@ -15,7 +16,6 @@ from robustbench_sf.tables import build_table, to_latex, to_markdown
 from robustbench_sf.training import default_checkpoint, default_demo_dir, epochs_left, protocol_policies, train_policy
 
 
-from robustbench_sf.api import kind_of
 def _train_one(name: str, task: str, profile: str) -> tuple[str, float]:
     """One training job in its own (spawned) process, one torch thread: two of these side by side
     use both cores better than one job with two threads (``benchmarks/train_throughput.py``)."""
@@ -46,9 +46,7 @@ def train_all(policies: Sequence[str], task: str, profile: str, jobs: int = 2, p
             log(f"trained {name}: {default_checkpoint(task, name, profile)} ({timings[name]:.0f} s)")
         return timings
     import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
-    from concurrent.futures import FIRST_COMPLETED, wait
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     log(f"training {len(policies)} policies on {task}, {jobs} jobs at a time (one thread each)")
     t0 = time.perf_counter()

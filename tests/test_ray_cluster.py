@@ -1,6 +1,7 @@
 """Against a real Ray head (`ray start --head` in its own processes, not `ray.init()` in this one):
-`sfbench run --backend ray --address HOST:PORT` records what the local backend records, and the
-videos its workers record come back to the driver."""
+`sfbench run --backend ray --address HOST:PORT` records what the local backend records, the
+videos its workers record come back to the driver, and a policy that aborts or hangs at the
+default batch is the same recorded fault as on the local backend, within the documented limit."""
 import os
 import socket
 import subprocess
@@ -65,7 +66,9 @@ def ray_head(tmp_path):
 
     port, client_port = free_port(), free_port()
     temp_dir = tempfile.mkdtemp(prefix="sfbray", dir="/tmp")  # short: Ray's socket paths must fit in 107 bytes
-    env = {**os.environ, "RAY_AUTH_MODE": "disabled", "MUJOCO_GL": "egl"}  # Ray 2.61+ wants a token otherwise
+    env = {**os.environ, "RAY_AUTH_MODE": "disabled", "MUJOCO_GL": "egl",  # Ray 2.61+ wants a token otherwise
+           # the head's workers import the test's faulty policies (they inherit the head's environment)
+           "PYTHONPATH": os.pathsep.join([os.path.dirname(__file__), os.getcwd()])}
     start = subprocess.run([*RAY_CLI, "start", "--head", f"--port={port}", "--node-ip-address=127.0.0.1",
                             "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats",
                             f"--ray-client-server-port={client_port}", f"--temp-dir={temp_dir}"],
@@ -96,3 +99,35 @@ def test_a_real_head_records_what_the_local_backend_records_and_returns_videos(r
     assert client_run.returncode == 0, client_run.stdout + client_run.stderr
     pd.testing.assert_frame_equal(records(tmp_path / "client" / "runs"), records(tmp_path / "local" / "runs"))
     assert sorted(p.relative_to(tmp_path / "client") for p in (tmp_path / "client" / "videos").rglob("*.mp4")) == videos
+
+
+def test_on_a_real_head_an_aborting_and_a_hanging_policy_at_the_default_batch_are_recorded_faults(ray_head, tmp_path):
+    """Both bad policies in one run at the CLI's default batch: each one's lockstep block dies or
+    is cancelled, its episodes run again one per task, and only the poisoned episodes are recorded
+    as faults (the others are the random policy's records); the run exits 3 (faults), in about
+    two limits of the hanging one (its block, then its poisoned episode alone)."""
+    import time
+
+    sys.path.insert(0, os.path.dirname(__file__))
+    from faulty_policies import poisoned
+    from robustbench_sf.seeding import EpisodeStreams
+
+    address, _, env = ray_head
+    limit, eps = 30, 3
+    bad = {i for i in range(eps) if poisoned(EpisodeStreams(42, "pick_cube", "level0", i).policy())}
+    assert 0 < len(bad) < eps
+    t0 = time.perf_counter()
+    out = sfbench("run", "--task", "pick_cube", "--policy", "faulty_policies:PoisonedAbortingPolicy", "--policy",
+                  "faulty_policies:PoisonedHangingPolicy", "-c", "level0", "--seeds", "42", "--episodes", str(eps),
+                  "--profile", "test", "--episode-timeout", str(limit), "--results", "runs", "--backend", "ray",
+                  "--address", address, env=env, cwd=tmp_path / "faults")
+    elapsed = time.perf_counter() - t0
+    assert out.returncode == 3, out.stdout + out.stderr
+    rows = ResultsStore(tmp_path / "faults" / "runs").read()
+    assert len(rows) == 2 * eps
+    for policy, reason in (("poisoned_aborting", "worker died"), ("poisoned_hanging", f"timed out after {limit} s")):
+        mine = rows[rows["policy"] == policy]
+        faulted = mine[mine["failure"] != ""]
+        assert set(faulted["episode"]) == bad, list(mine["failure"])
+        assert faulted["failure"].str.contains(reason).all(), list(faulted["failure"])
+    assert elapsed < limit * (1 + len(bad)) + 150, elapsed
