@@ -3,8 +3,8 @@
     python benchmarks/blind_motion.py [--episodes 30] [--tasks close_box,pick_cube,push_cube]
 
 The fixed motion is the scripted expert's action sequence on the task's nominal scene (no jitter,
-the first hinge side): the best a policy that never reads the image could do if it memorised the average
-demonstration. A task where this succeeds often does not measure vision. Prints success per task.
+the first hinge side, the centre lane): the best a policy that never reads the image could do if it
+memorised the average demonstration. A task where this succeeds often does not measure vision. Prints success per task.
 """
 from __future__ import annotations
 
@@ -26,6 +26,8 @@ def nominal_motion(task: str) -> np.ndarray:
                                                                                "open_jitter")}
     if any(f.name == "hinge_sides" for f in dataclasses.fields(base.config)):
         pinned["hinge_sides"] = (0.0,)
+    if any(f.name == "lanes" for f in dataclasses.fields(base.config)):
+        pinned["lanes"] = (0.0,)
     env = make_task(task, **pinned).make_env()
     out = expert_episode(env, EpisodeStreams(0, task, "level0", 0), record=True, tail=0)
     env.close()

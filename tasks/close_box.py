@@ -1,18 +1,21 @@
 """close_box: shut a hinged box lid that starts open just past upright (~96 degrees).
 
-The box's yaw is drawn per episode (the hinge faces the robot, the left or the right), and the lid
-only shuts when pushed over from its hinge side, so the direction of the closing sweep has to be
-read from the image: a fixed motion closes about a third of the boxes at best
-(``benchmarks/blind_motion.py``).
-
-Version 2: the hinge's friction is 0.01 N m (was 0.10): the lid stays open past upright, but once
-tipped below ~83 deg from its hinge side it falls shut under its own weight, so a policy has to
-read the side and tip the lid over, not ride the whole contact-rich arc down (version 1's learned
-policies stopped on that arc on sideways boxes; docs/results/close_box_sighted_ceiling.md).
+The box stands in one of three lanes across the table (left, centre, right, 15 cm apart, drawn
+per episode), its hinge on the robot side; the lid only shuts when pushed over from the hinge
+side, and a push in the wrong lane misses the 16 cm lid. So where to push has to be read from the
+image: a fixed motion closes about a third of the boxes (``benchmarks/blind_motion.py``).
 
 Success: hinge angle below 0.1 rad (5.7 deg): the lid's free edge is then within 1.6 cm of the
-rim, i.e. visibly shut, while the lid resting on the walls reads ~0 rad (contact margins), so the
-threshold never fires on a lid that is still falling or held open by the gripper above ~6 deg.
+rim, i.e. visibly shut, while the lid resting on the walls reads ~0 rad (contact margins).
+
+Version history (records say which version made them; versions are never pooled):
+2: the hinge's friction is 0.01 N m (was 0.10): the lid stays open past upright, but once tipped
+   below ~83 deg it falls shut under its own weight, so a policy has to tip the lid over, not ride
+   the whole contact-rich arc down.
+3: three lanes with the hinge on the robot side, instead of one spot with the hinge turned to the
+   robot, the left or the right. Learned policies closed robot-side lids (FM-DiT 91 %) but not the
+   sideways ones (13-22 %), and the blind control learned the robot-side motion (77 % of those):
+   docs/results/close_box_sighted_ceiling.md.
 """
 from __future__ import annotations
 
@@ -33,8 +36,13 @@ BOX_HEIGHT = 0.07  #: m, box bottom to hinge axis
 class CloseBoxConfig(TaskConfig):
     horizon: int = 200
     nominal_xy: tuple[float, float] = (0.10, 0.0)
-    train_jitter: float = 0.06
-    workspace: tuple[float, float, float, float] = (0.0, 0.19, -0.17, 0.17)
+    train_jitter: float = 0.02
+    """Half-width (m) of the uniform jitter of the box centre about its lane, per axis."""
+    lanes: tuple[float, ...] = (-0.15, 0.0, 0.15)
+    """Box-centre y offsets (m) from ``nominal_xy``, one drawn per episode with equal probability:
+    far enough apart that a push aimed at one lane misses a lid in another, hand included (13 cm
+    apart was not: the expert's centre-lane motion closed some side-lane lids; 15 cm closes none)."""
+    workspace: tuple[float, float, float, float] = (0.0, 0.19, -0.19, 0.19)
     """Box centre range (m); nearer the robot the open lid would start against the gripper."""
     displace_step: int = 16
     """The expert first touches a robot-side lid at step 22 (``benchmarks/expert_conditions.py``)."""
@@ -46,9 +54,10 @@ class CloseBoxConfig(TaskConfig):
     """Half-width (rad) of the uniform jitter of the initial lid angle."""
     success_angle: float = 0.10
     """Lid counts as closed below this hinge angle (rad)."""
-    hinge_sides: tuple[float, ...] = (0.0, 1.5708, -1.5708)
+    hinge_sides: tuple[float, ...] = (0.0,)
     """Box yaws (rad) drawn with equal probability per episode: 0 = hinge on the robot side,
-    +-pi/2 = hinge on the left/right side (the arm cannot reach round a hinge facing away)."""
+    +-pi/2 = hinge on the left/right side (version 2 drew all three; the arm cannot reach round
+    a hinge facing away)."""
     yaw_jitter: float = 0.25
     """Half-width (rad) of the uniform jitter added to the drawn yaw."""
 
@@ -56,7 +65,7 @@ class CloseBoxConfig(TaskConfig):
 @TASKS.register("close_box")
 class CloseBox(Task):
     name = "close_box"
-    version = 2
+    version = 3
     config_cls = CloseBoxConfig
     target_object = "box"
     hinge_joint = "box_hinge"
@@ -67,14 +76,16 @@ class CloseBox(Task):
                                 obj_type="all", duplicate_collision_geoms=True)]
 
     def reset_scene(self, env, rng):
-        xy = jittered(self.config.nominal_xy, self.config.train_jitter, rng)
+        lanes = self.config.lanes
+        lane = int(rng.integers(len(lanes)))
+        xy = jittered(self.config.nominal_xy, self.config.train_jitter, rng) + np.array([0.0, lanes[lane]])
         angle = float(self.config.open_angle + rng.uniform(-self.config.open_jitter, self.config.open_jitter))
         sides = self.config.hinge_sides
         yaw = float(sides[rng.integers(len(sides))] + rng.uniform(-self.config.yaw_jitter, self.config.yaw_jitter))
         quat = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
         env.set_object_pose("box", np.array([xy[0], xy[1], env.rest_height("box")]), quat)
         env.set_joint_qpos(self.hinge_joint, angle)
-        return {"box_xy": xy.tolist(), "lid_angle": angle, "box_yaw": yaw}
+        return {"box_xy": xy.tolist(), "lane": lane, "lid_angle": angle, "box_yaw": yaw}
 
     def lid_angle(self, env) -> float:
         return env.joint_qpos(self.hinge_joint)
