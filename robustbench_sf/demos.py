@@ -83,12 +83,68 @@ def expert_episode(env, streams: EpisodeStreams, perturbations: Sequence = (), r
     return ExpertOutcome(success_at is not None, success_at or horizon, episode.params, recorded)
 
 
+_WORKER_ENV: tuple | None = None
+"""(task name, env) of a demo worker process, built once by ``_demo_worker``."""
+
+
+def _demo_worker(task_name: str, overrides: dict) -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    global _WORKER_ENV
+    _WORKER_ENV = (task_name, make_task(task_name, **overrides).make_env())
+
+
+def _demo_attempt(seed: int, attempt: int) -> ExpertOutcome:
+    task_name, env = _WORKER_ENV
+    return _record_attempt(env, task_name, seed, attempt)
+
+
+def _record_attempt(env, task_name: str, seed: int, attempt: int) -> ExpertOutcome:
+    outcome = expert_episode(env, EpisodeStreams(seed, task_name, "", attempt, "demos"), record=True)
+    outcome.episode.seed = attempt
+    return outcome
+
+
+def _attempts(task_name: str, overrides: dict, seed: int, limit: int, workers: int):
+    """Expert outcomes of attempts 0, 1, ... (at most ``limit``), in attempt order. With
+    ``workers`` > 1 they run in that many spawned processes, a few attempts ahead of the consumer;
+    each attempt is a function of its key alone, so the outcomes are the same either way."""
+    if workers <= 1:
+        env = make_task(task_name, **overrides).make_env()
+        try:
+            for attempt in range(limit):
+                yield _record_attempt(env, task_name, seed, attempt)
+        finally:
+            env.close()
+        return
+    import multiprocessing as mp
+    from collections import deque
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_demo_worker,
+                             initargs=(task_name, overrides)) as pool:
+        ahead = deque()
+        try:
+            for attempt in range(limit):
+                ahead.append(pool.submit(_demo_attempt, seed, attempt))
+                if len(ahead) > 2 * workers:
+                    yield ahead.popleft().result()
+            while ahead:
+                yield ahead.popleft().result()
+        finally:
+            for fut in ahead:
+                fut.cancel()
+
+
 def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image_size: int | None = None,
-                   max_attempts: int | None = None, progress: bool = True, train_jitter: float | None = None) -> dict:
+                   max_attempts: int | None = None, progress: bool = True, train_jitter: float | None = None,
+                   workers: int = 1) -> dict:
     """Run the expert until ``n`` successful episodes are recorded; write them to ``out``.
 
     Episode i's scene comes from ``EpisodeStreams(seed, task, "", i, purpose="demos")`` (no condition:
-    demos are never perturbed, and no stream depends on the condition).
+    demos are never perturbed, and no stream depends on the condition). ``workers`` > 1 records
+    attempts in that many processes; the dataset is the same (its content hash too).
     """
     if n <= 0:
         raise SfbenchError(f"--n must be positive, got {n}")
@@ -100,28 +156,30 @@ def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image
     overrides = {"image_size": image_size} if image_size else {}
     if train_jitter is not None:
         overrides["train_jitter"] = train_jitter  # wider placement spread than the task's default
+    inputs.positive_int(workers, "--workers")
     check_dataset_target(out)  # before any episode: never over a directory sfbench did not write
     task = make_task(task_name, **overrides)
-    env = task.make_env()
     max_attempts = max_attempts or 2 * n + 10
-    kept, discarded, attempt = [], 0, 0
+    kept, discarded = [], 0
     t0 = time.perf_counter()
     bar = progress_bar(progress)
+    outcomes = _attempts(task_name, overrides, seed, max_attempts, workers)
     with bar or nullcontext():
         job = bar.add_task(f"demos {task_name}", total=n, info="") if bar else None
-        while len(kept) < n:
-            if attempt >= max_attempts:
-                raise SfbenchError(f"expert solved only {len(kept)} of {attempt} {task_name} episodes")
-            outcome = expert_episode(env, EpisodeStreams(seed, task_name, "", attempt, "demos"), record=True)
-            outcome.episode.seed = attempt
-            if outcome.success:
-                kept.append(outcome.episode)
-            else:
-                discarded += 1
-            attempt += 1
-            if bar:
-                bar.update(job, completed=len(kept), info=f"discarded {discarded}")
-    env.close()
+        try:
+            for outcome in outcomes:
+                if outcome.success:
+                    kept.append(outcome.episode)
+                else:
+                    discarded += 1
+                if bar:
+                    bar.update(job, completed=len(kept), info=f"discarded {discarded}")
+                if len(kept) == n:
+                    break
+        finally:
+            outcomes.close()
+    if len(kept) < n:
+        raise SfbenchError(f"expert solved only {len(kept)} of {max_attempts} {task_name} episodes")
     elapsed = time.perf_counter() - t0
     meta = {"task": task_name, "task_config": task.config.__dict__, "image_size": task.config.image_size,
             "state_dim": kept[0].states.shape[1], "action_dim": kept[0].actions.shape[1], "seed": seed,

@@ -36,7 +36,8 @@ def train_all(policies: Sequence[str], task: str, profile: str, jobs: int = 2, p
     policies = [p for p in policies if kind_of(POLICIES.get(p)).trainable]  # scripted ones need none
     data = default_demo_dir(task, profile)
     if not (data / "meta.json").exists():  # once, before any job: parallel jobs must not race for it
-        generate_demos(task, prof.demos_for(task), data, image_size=prof.image_size, progress=progress)
+        generate_demos(task, prof.demos_for(task), data, image_size=prof.image_size, progress=progress,
+                       workers=max(jobs, 1))
     timings = {}
     if jobs <= 1 or len(policies) <= 1:
         for name in policies:
@@ -131,7 +132,8 @@ def eta_line(spec: RunSpec, policies: Sequence[str], workers: int, train_jobs: i
     prof = get_profile(spec.profile)
     data = default_demo_dir(spec.task, spec.profile)
     if not (data / "meta.json").exists():
-        generate_demos(spec.task, prof.demos_for(spec.task), data, image_size=prof.image_size, progress=progress)
+        generate_demos(spec.task, prof.demos_for(spec.task), data, image_size=prof.image_size, progress=progress,
+                       workers=max(workers, train_jobs))
     windows = sum(e["length"] for e in json.loads((data / "meta.json").read_text())["episodes"])
     to_train = {}
     for name in policies:

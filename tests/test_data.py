@@ -90,14 +90,14 @@ def test_normalizer_maps_constant_dims_to_zero_and_back():
 
 
 def test_the_same_demos_regenerated_hash_the_same(tmp_path):
-    """Two recordings of the same demos (different wall times) have one dataset hash, so a
-    checkpoint trained on either is the same file."""
+    """Two recordings of the same demos (different wall times, the second in two worker
+    processes) have one dataset hash, so a checkpoint trained on either is the same file."""
     import json
 
     from robustbench_sf.data import dataset_hash
     from robustbench_sf.demos import generate_demos
     a = generate_demos("pick_cube", 2, tmp_path / "a", image_size=32, progress=False)["path"]
-    b = generate_demos("pick_cube", 2, tmp_path / "b", image_size=32, progress=False)["path"]
+    b = generate_demos("pick_cube", 2, tmp_path / "b", image_size=32, progress=False, workers=2)["path"]
     assert json.loads((tmp_path / "a" / "meta.json").read_text())["seconds"] != \
         json.loads((tmp_path / "b" / "meta.json").read_text())["seconds"]
     assert dataset_hash(a) == dataset_hash(b)

@@ -70,12 +70,13 @@ def demos(
     image_size: Optional[int] = typer.Option(None, help="Camera side in pixels [default: the task's]."),
     train_jitter: Optional[float] = typer.Option(None, help="Placement jitter half-width (m) "
                                                  "[default: the task's, 0.08]."),
+    workers: int = typer.Option(1, help="Processes recording episodes side by side (the dataset is the same)."),
 ) -> None:
     """Record scripted-expert demonstrations (successful episodes only) to a dataset directory."""
     from robustbench_sf.demos import generate_demos
 
     out = out or Path("data/demos") / task
-    s = generate_demos(task, n, out, seed=seed, image_size=image_size, train_jitter=train_jitter)
+    s = generate_demos(task, n, out, seed=seed, image_size=image_size, train_jitter=train_jitter, workers=workers)
     console.print(f"wrote {s['kept']} episodes ({s['steps']} steps, {s['discarded']} discarded) to "
                   f"[bold]{s['path']}[/bold]: {s['bytes'] / 1e6:.1f} MB in {s['seconds']:.1f} s")
 
