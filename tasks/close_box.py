@@ -1,9 +1,10 @@
 """close_box: shut a hinged box lid that starts open just past upright (~96 degrees).
 
-The box stands in one of three lanes across the table (left, centre, right, 15 cm apart, drawn
-per episode), its hinge on the robot side; the lid only shuts when pushed over from the hinge
-side, and a push in the wrong lane misses the 16 cm lid. So where to push has to be read from the
-image: a fixed motion closes about a third of the boxes (``benchmarks/blind_motion.py``).
+The box stands at one of six spots (two rows, 13 cm apart in depth, by three lanes, 15 cm apart
+across the table; drawn per episode), its hinge on the robot side; the lid only shuts when pushed
+over from the hinge side, and a push aimed at another spot misses the 16 cm lid (or, aimed at
+the far row, sometimes tips a near-row lid). So where to push has to be read from the image: a
+fixed motion closes about a fifth of the boxes (``benchmarks/blind_motion.py``).
 
 Success: hinge angle below 0.1 rad (5.7 deg): the lid's free edge is then within 1.6 cm of the
 rim, i.e. visibly shut, while the lid resting on the walls reads ~0 rad (contact margins).
@@ -14,8 +15,10 @@ Version history (records say which version made them; versions are never pooled)
    the whole contact-rich arc down.
 3: three lanes with the hinge on the robot side, instead of one spot with the hinge turned to the
    robot, the left or the right. Learned policies closed robot-side lids (FM-DiT 91 %) but not the
-   sideways ones (13-22 %), and the blind control learned the robot-side motion (77 % of those):
-   docs/results/close_box_sighted_ceiling.md.
+   sideways ones (13-22 %), and the blind control learned the robot-side motion (77 % of those).
+4: two rows by the three lanes. On three lanes FM-DiT closed 60/60 lids but its blind control
+   31/60: every centre-lane lid and a few side ones (a blind policy's best is the likeliest spot).
+   docs/results/close_box_sighted_ceiling.md has every step.
 """
 from __future__ import annotations
 
@@ -42,6 +45,10 @@ class CloseBoxConfig(TaskConfig):
     """Box-centre y offsets (m) from ``nominal_xy``, one drawn per episode with equal probability:
     far enough apart that a push aimed at one lane misses a lid in another, hand included (13 cm
     apart was not: the expert's centre-lane motion closed some side-lane lids; 15 cm closes none)."""
+    rows: tuple[float, ...] = (-0.06, 0.07)
+    """Box-centre x offsets (m) from ``nominal_xy`` (a row nearer the robot and one farther), one
+    drawn per episode with equal probability, independently of the lane (-0.07 put the box
+    against the arm's start: the expert failed 2 of 12 such scenes; -0.06: 0 of 30)."""
     workspace: tuple[float, float, float, float] = (0.0, 0.19, -0.19, 0.19)
     """Box centre range (m); nearer the robot the open lid would start against the gripper."""
     displace_step: int = 16
@@ -65,7 +72,7 @@ class CloseBoxConfig(TaskConfig):
 @TASKS.register("close_box")
 class CloseBox(Task):
     name = "close_box"
-    version = 3
+    version = 4
     config_cls = CloseBoxConfig
     target_object = "box"
     hinge_joint = "box_hinge"
@@ -76,16 +83,17 @@ class CloseBox(Task):
                                 obj_type="all", duplicate_collision_geoms=True)]
 
     def reset_scene(self, env, rng):
-        lanes = self.config.lanes
-        lane = int(rng.integers(len(lanes)))
-        xy = jittered(self.config.nominal_xy, self.config.train_jitter, rng) + np.array([0.0, lanes[lane]])
+        lanes, rows = self.config.lanes, self.config.rows
+        lane, row = int(rng.integers(len(lanes))), int(rng.integers(len(rows)))
+        xy = jittered(self.config.nominal_xy, self.config.train_jitter, rng) + np.array([rows[row], lanes[lane]])
         angle = float(self.config.open_angle + rng.uniform(-self.config.open_jitter, self.config.open_jitter))
         sides = self.config.hinge_sides
         yaw = float(sides[rng.integers(len(sides))] + rng.uniform(-self.config.yaw_jitter, self.config.yaw_jitter))
         quat = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
         env.set_object_pose("box", np.array([xy[0], xy[1], env.rest_height("box")]), quat)
         env.set_joint_qpos(self.hinge_joint, angle)
-        return {"box_xy": xy.tolist(), "lane": lane, "lid_angle": angle, "box_yaw": yaw}
+        return {"box_xy": xy.tolist(), "lane": lane, "row": row, "spot": row * len(lanes) + lane,
+                "lid_angle": angle, "box_yaw": yaw}
 
     def lid_angle(self, env) -> float:
         return env.joint_qpos(self.hinge_joint)
