@@ -23,6 +23,9 @@ def table(
     ci: bool = typer.Option(False, help="Show Wilson 95% intervals and episode counts."),
     per_seed: bool = typer.Option(False, help="Also print the per-seed success rates."),
     compare: Optional[str] = typer.Option(None, help="A,B: McNemar's exact test between two policies."),
+    costs: bool = typer.Option(False, help="Also print what each condition costs each policy: its paired change "
+                               "from the protocol's default condition on the same scene keys (Newcombe's "
+                               "interval, McNemar's exact p)."),
     improvement: Optional[str] = typer.Option(None, help="A,B: add a row with A's success minus B's (md)."),
     episodes: Optional[int] = typer.Option(None, help="Expected episodes per cell (marks incomplete ones)."),
     results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
@@ -58,7 +61,7 @@ def table(
         if not task and fmt != "json":
             console.print(heading, markup=False, highlight=False)
         text = _one_table(frame, chosen, name, kind, fmt, ci, per_seed, compare, improvement, episodes,
-                          str(conditions_file) if conditions_file else None, results)
+                          str(conditions_file) if conditions_file else None, results, costs)
         texts.append(text if task or fmt == "json" else f"{heading}\n\n{text}")
     if fmt == "json":  # one JSON document on stdout: the table, or a list of them without --task
         doc = texts[0] if task else "[\n" + ",\n".join(texts) + "\n]"
@@ -70,7 +73,7 @@ def table(
 
 def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, per_seed: bool,
                compare: Optional[str], improvement: Optional[str], episodes: Optional[int],
-               conditions_file: Optional[str] = None, results: Optional[Path] = None) -> str:
+               conditions_file: Optional[str] = None, results: Optional[Path] = None, costs: bool = False) -> str:
     """Print one task's table (+ footer, per-seed rates, McNemar) and return its text."""
     from robustbench_sf.protocol import get_layout
     from robustbench_sf.tables import (build_table, latency_markdown, latency_table, paired_comparison, to_csv,
@@ -123,6 +126,11 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
             console.print(f"{r['condition']}: {names[0]} {100 * r['a']:.0f}% vs {names[1]} {100 * r['b']:.0f}% on "
                           f"{r['pairs']} paired episodes; discordant {r['only_a']}/{r['only_b']}, "
                           f"McNemar exact p = {r['p']:.3g}", markup=False)
+    if costs:
+        from robustbench_sf.report import effect_lines
+        lines = effect_lines(frame, task)
+        console.print("\n".join(lines[:1] + lines[4:]) if lines else "no condition to pair against the default one",
+                      markup=False, highlight=False)
     return text
 
 
