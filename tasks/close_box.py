@@ -2,9 +2,9 @@
 
 The box stands at one of six spots (two rows, 13 cm apart in depth, by three lanes, 15 cm apart
 across the table; drawn per episode), its hinge on the robot side; the lid only shuts when pushed
-over from the hinge side, and a push aimed at another spot misses the 16 cm lid (or, aimed at
-the far row, sometimes tips a near-row lid). So where to push has to be read from the image: a
-fixed motion closes about a fifth of the boxes (``benchmarks/blind_motion.py``).
+over from the hinge side and swept all the way down (hinge friction holds it wherever it is
+left), and a sweep aimed at another spot misses the 16 cm lid. So where to push has to be read
+from the image: a fixed motion closes about a sixth of the boxes (``benchmarks/blind_motion.py``).
 
 Success: hinge angle below 0.1 rad (5.7 deg): the lid's free edge is then within 1.6 cm of the
 rim, i.e. visibly shut, while the lid resting on the walls reads ~0 rad (contact margins).
@@ -18,6 +18,9 @@ Version history (records say which version made them; versions are never pooled)
    sideways ones (13-22 %), and the blind control learned the robot-side motion (77 % of those).
 4: two rows by the three lanes. On three lanes FM-DiT closed 60/60 lids but its blind control
    31/60: every centre-lane lid and a few side ones (a blind policy's best is the likeliest spot).
+5: the hinge friction of version 1 again (0.10 N m). On version 4 FM-DiT closed 53/60 and its
+   blind control 29/60: a lid that falls shut once tipped is tipped by a blind policy's sweep at
+   the wrong spot too (near-centre lids by the far-centre motion, 6 of 10).
    docs/results/close_box_sighted_ceiling.md has every step.
 """
 from __future__ import annotations
@@ -55,8 +58,8 @@ class CloseBoxConfig(TaskConfig):
     """The expert first touches a robot-side lid at step 22 (``benchmarks/expert_conditions.py``)."""
     open_angle: float = 1.68
     """Initial lid angle (rad); ~96 deg, just past upright: pressing down on the box does not shut
-    it, only a push on the lid's outer face from the hinge side does. The hinge's friction holds the
-    lid open here; pushed below ~83 deg it falls shut."""
+    it, only a push on the lid's outer face from the hinge side does. Hinge friction holds the lid
+    at any angle (it never falls shut by itself)."""
     open_jitter: float = 0.05
     """Half-width (rad) of the uniform jitter of the initial lid angle."""
     success_angle: float = 0.10
@@ -72,7 +75,7 @@ class CloseBoxConfig(TaskConfig):
 @TASKS.register("close_box")
 class CloseBox(Task):
     name = "close_box"
-    version = 4
+    version = 5
     config_cls = CloseBoxConfig
     target_object = "box"
     hinge_joint = "box_hinge"
@@ -119,7 +122,7 @@ class CloseBox(Task):
 
 class CloseBoxExpert(Expert):
     """Come in above the hinge, then sweep the closed gripper down along an arc that rides on the
-    lid's outer face (the lid falls shut ahead of it once tipped past ~83 deg), and press it shut."""
+    lid's outer face, pushing it all the way down (hinge friction holds it wherever it is left)."""
 
     radius = 0.13  #: m, arc radius about the hinge where the fingertips touch the lid
     speed = 0.02  #: m per control step (0.4 m/s at 20 Hz)
