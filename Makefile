@@ -22,11 +22,12 @@ setup: $(BIN)/sfbench
 
 demo: setup
 	$(BIN)/sfbench reproduce --task close_box --profile quick --policy fm_dit --policy fm_dit_blind \
-	    -c level0 -c level2 --episodes 7 --train-jobs 2 --workers 2
+	    -c level0 -c level2 --episodes 10 --train-jobs 2 --workers 2
+	$(BIN)/sfbench table --task close_box --ci --compare fm_dit,fm_dit_blind --costs
 
 test: setup
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2 --dist loadfile
 
 bench: setup
 	$(BIN)/python benchmarks/env_throughput.py

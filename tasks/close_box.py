@@ -1,27 +1,24 @@
 """close_box: shut a hinged box lid that starts open just past upright (~96 degrees).
 
-The box stands at one of six spots (two rows, 13 cm apart in depth, by three lanes, 15 cm apart
-across the table; drawn per episode), its hinge on the robot side; the lid only shuts when pushed
-over from the hinge side and swept all the way down (hinge friction holds it wherever it is
-left), and a sweep aimed at another spot misses the 16 cm lid. So where to push has to be read
-from the image: a fixed motion closes about a sixth of the boxes (``benchmarks/blind_motion.py``).
+The box stands in one of three lanes across the table (left, centre, right, 15 cm apart, drawn
+per episode), its hinge on the robot side; the lid only shuts when pushed over from the hinge
+side, and a push in the wrong lane misses the 16 cm lid. So where to push has to be read from the
+image: a fixed motion closes the centre lane's boxes and no other (``benchmarks/blind_motion.py``).
 
 Success: hinge angle below 0.1 rad (5.7 deg): the lid's free edge is then within 1.6 cm of the
 rim, i.e. visibly shut, while the lid resting on the walls reads ~0 rad (contact margins).
 
-Version history (records say which version made them; versions are never pooled):
+Version history (records say which version made them; versions are never pooled). This is
+version 3; docs/results/close_box_sighted_ceiling.md has what each one measured.
 2: the hinge's friction is 0.01 N m (was 0.10): the lid stays open past upright, but once tipped
    below ~83 deg it falls shut under its own weight, so a policy has to tip the lid over, not ride
    the whole contact-rich arc down.
 3: three lanes with the hinge on the robot side, instead of one spot with the hinge turned to the
    robot, the left or the right. Learned policies closed robot-side lids (FM-DiT 91 %) but not the
    sideways ones (13-22 %), and the blind control learned the robot-side motion (77 % of those).
-4: two rows by the three lanes. On three lanes FM-DiT closed 60/60 lids but its blind control
-   31/60: every centre-lane lid and a few side ones (a blind policy's best is the likeliest spot).
-5: the hinge friction of version 1 again (0.10 N m). On version 4 FM-DiT closed 53/60 and its
-   blind control 29/60: a lid that falls shut once tipped is tipped by a blind policy's sweep at
-   the wrong spot too (near-centre lids by the far-centre motion, 6 of 10).
-   docs/results/close_box_sighted_ceiling.md has every step.
+4, 5 (tried, not kept): six spots (two rows by the three lanes), with version 3's lid (4) or
+   version 1's (5). Quick FM-DiT against its blind control: 88 vs 48 % (4), 62 vs 37 % (5),
+   against version 3's 100 vs 52 %.
 """
 from __future__ import annotations
 
@@ -48,18 +45,14 @@ class CloseBoxConfig(TaskConfig):
     """Box-centre y offsets (m) from ``nominal_xy``, one drawn per episode with equal probability:
     far enough apart that a push aimed at one lane misses a lid in another, hand included (13 cm
     apart was not: the expert's centre-lane motion closed some side-lane lids; 15 cm closes none)."""
-    rows: tuple[float, ...] = (-0.06, 0.07)
-    """Box-centre x offsets (m) from ``nominal_xy`` (a row nearer the robot and one farther), one
-    drawn per episode with equal probability, independently of the lane (-0.07 put the box
-    against the arm's start: the expert failed 2 of 12 such scenes; -0.06: 0 of 30)."""
     workspace: tuple[float, float, float, float] = (0.0, 0.19, -0.19, 0.19)
     """Box centre range (m); nearer the robot the open lid would start against the gripper."""
     displace_step: int = 16
     """The expert first touches a robot-side lid at step 22 (``benchmarks/expert_conditions.py``)."""
     open_angle: float = 1.68
     """Initial lid angle (rad); ~96 deg, just past upright: pressing down on the box does not shut
-    it, only a push on the lid's outer face from the hinge side does. Hinge friction holds the lid
-    at any angle (it never falls shut by itself)."""
+    it, only a push on the lid's outer face from the hinge side does. The hinge's friction holds the
+    lid open here; pushed below ~83 deg it falls shut."""
     open_jitter: float = 0.05
     """Half-width (rad) of the uniform jitter of the initial lid angle."""
     success_angle: float = 0.10
@@ -75,7 +68,7 @@ class CloseBoxConfig(TaskConfig):
 @TASKS.register("close_box")
 class CloseBox(Task):
     name = "close_box"
-    version = 5
+    version = 3
     config_cls = CloseBoxConfig
     target_object = "box"
     hinge_joint = "box_hinge"
@@ -86,17 +79,16 @@ class CloseBox(Task):
                                 obj_type="all", duplicate_collision_geoms=True)]
 
     def reset_scene(self, env, rng):
-        lanes, rows = self.config.lanes, self.config.rows
-        lane, row = int(rng.integers(len(lanes))), int(rng.integers(len(rows)))
-        xy = jittered(self.config.nominal_xy, self.config.train_jitter, rng) + np.array([rows[row], lanes[lane]])
+        lanes = self.config.lanes
+        lane = int(rng.integers(len(lanes)))
+        xy = jittered(self.config.nominal_xy, self.config.train_jitter, rng) + np.array([0.0, lanes[lane]])
         angle = float(self.config.open_angle + rng.uniform(-self.config.open_jitter, self.config.open_jitter))
         sides = self.config.hinge_sides
         yaw = float(sides[rng.integers(len(sides))] + rng.uniform(-self.config.yaw_jitter, self.config.yaw_jitter))
         quat = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
         env.set_object_pose("box", np.array([xy[0], xy[1], env.rest_height("box")]), quat)
         env.set_joint_qpos(self.hinge_joint, angle)
-        return {"box_xy": xy.tolist(), "lane": lane, "row": row, "spot": row * len(lanes) + lane,
-                "lid_angle": angle, "box_yaw": yaw}
+        return {"box_xy": xy.tolist(), "lane": lane, "lid_angle": angle, "box_yaw": yaw}
 
     def lid_angle(self, env) -> float:
         return env.joint_qpos(self.hinge_joint)
@@ -122,7 +114,7 @@ class CloseBox(Task):
 
 class CloseBoxExpert(Expert):
     """Come in above the hinge, then sweep the closed gripper down along an arc that rides on the
-    lid's outer face, pushing it all the way down (hinge friction holds it wherever it is left)."""
+    lid's outer face (the lid falls shut ahead of it once tipped past ~83 deg), and press it shut."""
 
     radius = 0.13  #: m, arc radius about the hinge where the fingertips touch the lid
     speed = 0.02  #: m per control step (0.4 m/s at 20 Hz)
