@@ -1,7 +1,7 @@
-# Quick start:  make demo   (set up, then a ~20-minute question on 2 cores: does FM-DiT look, and what
+# Quick start:  make demo   (set up, then a ~12-minute question on 2 cores: does FM-DiT look, and what
 #                            does a visual shift cost it? close_box, quick profile: 50 expert demos ->
 #                            FM-DiT and its blind control trained side by side -> level0 / level2,
-#                            21 paired episodes each -> tables with Wilson intervals)
+#                            30 paired episodes each -> tables with Wilson intervals, McNemar, costs)
 #               make test   (set up, then run the test suite)
 PY ?= python3
 VENV ?= .venv
