@@ -3,7 +3,7 @@
     python benchmarks/blind_motion.py [--episodes 30] [--tasks close_box,pick_cube,push_cube]
 
 The fixed motion is the scripted expert's action sequence on the task's nominal scene (no jitter,
-the first hinge side, the centre lane, the far row): the best a policy that never reads the image could do if it
+the first hinge side, the centre lane): the best a policy that never reads the image could do if it
 memorised the average demonstration. A task where this succeeds often does not measure vision. Prints success per task.
 """
 from __future__ import annotations
@@ -28,8 +28,6 @@ def nominal_motion(task: str) -> np.ndarray:
         pinned["hinge_sides"] = (0.0,)
     if any(f.name == "lanes" for f in dataclasses.fields(base.config)):
         pinned["lanes"] = (0.0,)
-    if any(f.name == "rows" for f in dataclasses.fields(base.config)):
-        pinned["rows"] = (base.config.rows[-1],)
     env = make_task(task, **pinned).make_env()
     out = expert_episode(env, EpisodeStreams(0, task, "level0", 0), record=True, tail=0)
     env.close()

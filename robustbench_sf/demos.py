@@ -88,9 +88,6 @@ _WORKER_ENV: tuple | None = None
 
 
 def _demo_worker(task_name: str, overrides: dict) -> None:
-    import torch
-
-    torch.set_num_threads(1)
     global _WORKER_ENV
     _WORKER_ENV = (task_name, make_task(task_name, **overrides).make_env())
 

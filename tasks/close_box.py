@@ -59,7 +59,7 @@ class CloseBoxConfig(TaskConfig):
     """Lid counts as closed below this hinge angle (rad)."""
     hinge_sides: tuple[float, ...] = (0.0,)
     """Box yaws (rad) drawn with equal probability per episode: 0 = hinge on the robot side,
-    +-pi/2 = hinge on the left/right side (version 2 drew all three; the arm cannot reach round
+    +-pi/2 = hinge on the left/right side (versions 1 and 2 drew all three; the arm cannot reach round
     a hinge facing away)."""
     yaw_jitter: float = 0.25
     """Half-width (rad) of the uniform jitter added to the drawn yaw."""

@@ -108,7 +108,6 @@ def test_on_a_real_head_an_aborting_and_a_hanging_policy_at_the_default_batch_ar
     two limits of the hanging one (its block, then its poisoned episode alone)."""
     import time
 
-    sys.path.insert(0, os.path.dirname(__file__))
     from faulty_policies import poisoned
     from robustbench_sf.seeding import EpisodeStreams
 
