@@ -1,7 +1,12 @@
 """A fixed small run whose records must not change when the code is reorganised.
 
-``python tests/record_identity.py tests/data/record_identity.json`` writes the expected values
-(done once, before a refactor); ``tests/test_record_identity.py`` re-runs the same keys and compares.
+``python tests/record_identity.py tests/data/record_identity.json`` adds this machine's records to the
+expected values (done before a refactor, once per CPU model); ``tests/test_record_identity.py``
+re-runs the same keys and compares: every field on a machine the file knows, the key's fields
+(``CROSS_CPU``) on any other. A contact-rich expert episode's length and actions move with the last
+float bits of the CPU (push_cube ``pos``: 130 steps on an Intel Xeon, 174 on an AMD EPYC), so
+records are a function of their key per platform; pairing across platforms rests on the rounded
+scene fingerprint.
 The expert (privileged, float-driven) and the random policy (its noise stream) on push_cube and
 pick_cube, under conditions that exercise every perturbation kind, at the test profile.
 """
@@ -18,6 +23,7 @@ RUNS = (  # (task, conditions, policies): every perturbation kind, the expert an
     ("pick_cube", ("level0",), ("expert",)),
 )
 FIELDS = ("success", "steps", "definition", "scene_fingerprint", "actions_digest")
+CROSS_CPU = ("success", "definition", "scene_fingerprint")  # the same on every platform measured
 
 
 def machine() -> str:
@@ -47,7 +53,9 @@ def records(results: Path) -> dict:
 if __name__ == "__main__":
     import tempfile
 
+    out = Path(sys.argv[1])
+    doc = json.loads(out.read_text()) if out.exists() else {"machines": {}}
     with tempfile.TemporaryDirectory() as tmp:
-        doc = {"machine": machine(), "records": records(Path(tmp) / "runs")}
-    Path(sys.argv[1]).write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
-    print(f"{len(doc['records'])} records -> {sys.argv[1]}")
+        doc["machines"][machine()] = got = records(Path(tmp) / "runs")
+    out.write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
+    print(f"{len(got)} records of {machine()} -> {out} ({len(doc['machines'])} machines)")

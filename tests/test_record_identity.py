@@ -1,19 +1,27 @@
 """Records of a fixed small run equal the ones written before the code was reorganised
-(``tests/record_identity.py`` made ``tests/data/record_identity.json``): a refactor that changes
-what an episode does, or how it is keyed, fails here."""
+(``tests/record_identity.py`` made ``tests/data/record_identity.json``, once per CPU model): a
+refactor that changes what an episode does, or how it is keyed, fails here."""
 import json
 from pathlib import Path
 
-from record_identity import machine, records
+from record_identity import CROSS_CPU, machine, records
 
-EXPECTED = json.loads((Path(__file__).parent / "data" / "record_identity.json").read_text())
+EXPECTED = json.loads((Path(__file__).parent / "data" / "record_identity.json").read_text())["machines"]
 
 
 def test_the_fixed_run_gives_the_records_made_before_the_refactor(tmp_path):
     got = records(tmp_path / "runs")
-    want = EXPECTED["records"]
+    here = machine()
+    want = EXPECTED.get(here) or next(iter(EXPECTED.values()))
     assert sorted(got) == sorted(want)
-    same_machine = machine() == EXPECTED["machine"]  # exact action digests: same CPU and MuJoCo build
-    for key, rec in want.items():
-        fields = rec if same_machine else {k: v for k, v in rec.items() if k != "actions_digest"}
+    for key, rec in want.items():  # every field on a known machine; the key's fields on another
+        fields = rec if here in EXPECTED else {k: v for k, v in rec.items() if k in CROSS_CPU}
         assert {k: got[key][k] for k in fields} == fields, key
+
+
+def test_the_machines_on_file_agree_on_what_is_the_same_across_cpus():
+    first, *others = EXPECTED.values()
+    for other in others:
+        assert sorted(other) == sorted(first)
+        for key in first:
+            assert {k: other[key][k] for k in CROSS_CPU} == {k: first[key][k] for k in CROSS_CPU}, key
