@@ -11,11 +11,11 @@ EXPECTED = json.loads((Path(__file__).parent / "data" / "record_identity.json").
 
 def test_the_fixed_run_gives_the_records_made_before_the_refactor(tmp_path):
     got = records(tmp_path / "runs")
-    here = machine()
-    want = EXPECTED.get(here) or next(iter(EXPECTED.values()))
+    known = machine() in EXPECTED  # every field on a known machine; the key's fields on another
+    want = EXPECTED[machine()] if known else next(iter(EXPECTED.values()))
     assert sorted(got) == sorted(want)
-    for key, rec in want.items():  # every field on a known machine; the key's fields on another
-        fields = rec if here in EXPECTED else {k: v for k, v in rec.items() if k in CROSS_CPU}
+    for key, rec in want.items():
+        fields = rec if known else {k: v for k, v in rec.items() if k in CROSS_CPU}
         assert {k: got[key][k] for k in fields} == fields, key
 
 
