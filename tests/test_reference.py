@@ -121,6 +121,20 @@ def test_the_shipped_reference_store_regenerates_every_shipped_page_byte_for_byt
     print(f"regenerated {len(tasks)} task pages in {elapsed:.1f} s")
 
 
+def _table_lines(text: str) -> list[str]:
+    return [ln for ln in text.splitlines() if ln.startswith("|")]
+
+
+def test_the_readme_headline_is_the_generated_summary_table():
+    """The README's headline block holds summary.md's table as generated, not numbers typed in."""
+    readme = (ROOT / "README.md").read_text()
+    start, end = "<!-- headline:", "<!-- /headline -->"
+    assert start in readme and end in readme
+    block = readme.split(start, 1)[1].split(end, 1)[0]
+    summary = (ROOT / "docs" / "results" / "summary.md").read_text()
+    assert _table_lines(block) == _table_lines(summary)
+
+
 def test_records_of_a_task_not_installed_here_do_not_stop_another_tasks_table(store, tmp_path):
     mixed = _copy_with_one_record_edited(store, tmp_path / "mixed", "task", "someone_elses_task", "foreign.parquet")
     res = CliRunner().invoke(app, ["table", "--task", "pick_cube", "--results", str(mixed)])
