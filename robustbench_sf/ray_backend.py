@@ -27,6 +27,31 @@ class _Alarm(BaseException):
     plugin loader takes it for an ordinary error; ``ray_block`` turns it into ``BlockTimeout``."""
 
 
+CLIENT_CONNECT_TRIES = 3
+"""How often a ``ray://`` (Ray Client) connection is tried: Ray's client proxier intermittently
+loses the per-client server it forks (ray-project/ray#63202, open in Ray 2.61: "Initialization
+failure from server ... ZombieProcess"); a fresh connection gets a fresh server."""
+
+
+def connect(ray, address: str | None, workers: int, tries: int = CLIENT_CONNECT_TRIES, wait_s: float = 2.0) -> None:
+    """``ray.init`` for the run. No address: a fresh local instance with ``workers`` CPUs, even when
+    a `ray start` cluster runs on this machine (address=None would attach to it and refuse
+    num_cpus). A ``ray://`` address is retried ``tries`` times on a refused initialisation."""
+    import time
+
+    client = bool(address) and address.startswith("ray://")
+    for attempt in range(1, tries + 1 if client else 2):
+        try:
+            ray.init(address=address or "local", num_cpus=None if address else workers, include_dashboard=False,
+                     log_to_driver=False, configure_logging=False)
+            return
+        except ConnectionAbortedError as err:
+            if not client or attempt >= tries:
+                raise SfbenchError(f"Ray Client at {address} refused the connection {attempt} times: "
+                                   f"{str(err).strip().splitlines()[-1]}") from err
+            time.sleep(wait_s)
+
+
 def run_ray(spec: RunSpec, work: list, workers: int, address: str | None, store: ResultsStore, tally: dict,
             bar, timeout: float = 0.0) -> int:
     """Run the admitted ``work`` as Ray tasks, at most one per CPU in flight. Containment as on the
@@ -39,10 +64,7 @@ def run_ray(spec: RunSpec, work: list, workers: int, address: str | None, store:
         raise SfbenchError("--backend ray needs Ray: pip install 'sfbench[ray]'") from None
     started = not ray.is_initialized()
     if started:
-        # no --address: a fresh local instance with --workers CPUs, even when a `ray start` cluster
-        # runs on this machine (address=None would attach to it and refuse num_cpus)
-        ray.init(address=address or "local", num_cpus=None if address else workers, include_dashboard=False,
-                 log_to_driver=False, configure_logging=False)
+        connect(ray, address, workers)
     remote = ray.remote(num_cpus=1, max_retries=0)(ray_block)
     shipped = {}  # checkpoint path -> (its content hash, the bytes in Ray's object store)
     for block, _ in work:

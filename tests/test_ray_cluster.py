@@ -130,3 +130,33 @@ def test_on_a_real_head_an_aborting_and_a_hanging_policy_at_the_default_batch_ar
         assert set(faulted["episode"]) == bad, list(mine["failure"])
         assert faulted["failure"].str.contains(reason).all(), list(faulted["failure"])
     assert elapsed < limit * (1 + len(bad)) + 150, elapsed
+
+
+class FlakyRay:
+    """Stands in for the ``ray`` module: its first ``refusals`` inits fail as Ray Client's proxier
+    does when it loses the server it forked (ray-project/ray#63202)."""
+
+    def __init__(self, refusals: int):
+        self.refusals, self.calls = refusals, []
+
+    def init(self, **kwargs):
+        self.calls.append(kwargs["address"])
+        if len(self.calls) <= self.refusals:
+            raise ConnectionAbortedError("Initialization failure from server:\npsutil.ZombieProcess: zombie (pid=1)")
+
+
+def test_a_ray_client_connection_is_retried_when_the_server_refuses_it_and_reported_when_it_keeps_refusing():
+    from robustbench_sf.errors import SfbenchError
+    from robustbench_sf.ray_backend import connect
+
+    flaky = FlakyRay(refusals=2)
+    connect(flaky, "ray://127.0.0.1:1", workers=2, tries=3, wait_s=0)
+    assert flaky.calls == ["ray://127.0.0.1:1"] * 3
+    stubborn = FlakyRay(refusals=3)
+    with pytest.raises(SfbenchError, match="refused the connection 3 times: psutil.ZombieProcess"):
+        connect(stubborn, "ray://127.0.0.1:1", workers=2, tries=3, wait_s=0)
+    assert len(stubborn.calls) == 3
+    direct = FlakyRay(refusals=1)  # a GCS address (not Ray Client) is tried once
+    with pytest.raises(SfbenchError):
+        connect(direct, "127.0.0.1:6379", workers=2, tries=3, wait_s=0)
+    assert direct.calls == ["127.0.0.1:6379"]
