@@ -1,7 +1,8 @@
 """THE training loop: every trainable thing (policies, SlotFlow's CFM stage) goes through ``fit``.
 
 AdamW + linear warm-up then cosine decay + EMA weights (``Recipe``), gradient clipping, one JSON
-line per epoch in ``log_path`` (epoch, step, mean losses, lr, samples/s), and after every epoch two
+line per epoch in ``log_path`` (epoch, step, mean losses, lr, samples/s, and the machine and source
+that ran the epoch: ``provenance``), and after every epoch two
 atomic writes: the caller's deliverable (``save(epoch, losses, ema)``) and ``state_path`` (raw
 weights, EMA, optimiser moments, counters). A killed run resumes at its last finished epoch, drops
 the log lines of the epochs it redoes, and ends bit for bit where an uninterrupted run would.
@@ -135,6 +136,9 @@ def fit(model: torch.nn.Module, params: Iterable[torch.nn.Parameter], *, epochs:
     if start > 0 and log_path.exists():  # drop log lines of epochs that will be redone
         keep = [ln for ln in log_path.read_text().splitlines() if json.loads(ln)["epoch"] < start]
         log_path.write_text("".join(ln + "\n" for ln in keep))
+    from robustbench_sf.provenance import machine, source_identity
+
+    made_by = {"machine": {k: v for k, v in machine().items() if k != "platform"}, "source": source_identity()}
     bar = progress_bar(progress, speed=True)
     job = bar.add_task(description, total=epochs * steps_per_epoch, completed=start * steps_per_epoch,
                        info="") if bar else None
@@ -161,7 +165,8 @@ def fit(model: torch.nn.Module, params: Iterable[torch.nn.Parameter], *, epochs:
             rate = steps_per_epoch * batch_size / epoch_s
             with log_path.open("a") as f:
                 f.write(json.dumps({"epoch": epoch, "step": (epoch + 1) * steps_per_epoch, **last,
-                                    "lr": sched.get_last_lr()[0], "samples_per_s": rate, "epoch_s": epoch_s}) + "\n")
+                                    "lr": sched.get_last_lr()[0], "samples_per_s": rate, "epoch_s": epoch_s,
+                                    **made_by}) + "\n")
             save(epoch, last, ema)
             tensors, meta = state_tensors(model, ema, opt)
             meta.update(epoch=epoch + 1, epochs_planned=epochs, sched_step=sched.last_epoch, ema_step=ema.step)

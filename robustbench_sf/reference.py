@@ -24,19 +24,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from robustbench_sf.errors import SfbenchError
+from robustbench_sf.provenance import cpu_model
 
 from robustbench_sf.manifest import MANIFEST, MANIFEST_FORMAT, manifest_choices, read_manifest  # noqa: F401
-
-
-def cpu_model() -> str:
-    """This machine's CPU model name (Linux /proc/cpuinfo), else ``platform.processor()``."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def _checkpoint_index(dirs: list[Path]) -> dict[str, Path]:
@@ -71,18 +61,32 @@ def _training_info(path: Path | None) -> dict:
                 break
     log = path.with_name(path.stem + ".log.jsonl")
     if log.is_file():  # the policy stage's epochs (a policy's own stage before it, e.g. CFM, not counted)
-        seconds, step = 0.0, 0
+        seconds, step, spans = 0.0, 0, []
         batch = float((train.get("recipe") or {}).get("batch_size") or 0)
         for line in log.read_text().splitlines():
             try:
                 row = json.loads(line)
+                spans = _add_span(spans, row)
                 # logs before epoch_s was written: steps x batch / samples per second
                 seconds += float(row.get("epoch_s") or (row["step"] - step) * batch / row["samples_per_s"])
                 step = row["step"]
             except (ValueError, KeyError, TypeError, ZeroDivisionError, AttributeError):
                 continue
         info["training_wall_s"] = round(seconds, 1) if seconds else None
+        info["trained_on"] = spans if any(sp["cpu"] for sp in spans) else None  # older logs: not recorded
     return info
+
+
+def _add_span(spans: list[dict], row: dict) -> list[dict]:
+    """Extend the run of epochs made on one machine from one source (a log line's ``machine`` and
+    ``source``, ``robustbench_sf.provenance``), or start a new one: a resumed training can span two."""
+    made = {"cpu": (row.get("machine") or {}).get("cpu"), "threads": (row.get("machine") or {}).get("threads"),
+            **{k: (row.get("source") or {}).get(k) for k in ("commit", "clean", "code_hash")}}
+    if spans and {k: v for k, v in spans[-1].items() if k != "epochs"} == made:
+        spans[-1]["epochs"][1] = int(row["epoch"]) + 1
+    else:
+        spans.append({**made, "epochs": [int(row["epoch"]) + 1, int(row["epoch"]) + 1]})
+    return spans
 
 
 def compact(results: str | Path, out: str | Path, tasks: list[str] | None = None,
@@ -150,13 +154,28 @@ def _atomic_text(text: str, path: Path) -> None:
         tmp.unlink(missing_ok=True)
 
 
+def trained_on(spans: list[dict] | None) -> str:
+    """'AMD EPYC, 1 thread, 47d8f89' per run of epochs (with the epochs when there are several);
+    '-' for a checkpoint whose training log predates this record."""
+    if not spans:
+        return "-"
+    def one(sp: dict) -> str:
+        source = (sp["commit"] or "")[:7] + ("" if sp["clean"] is not False else "+edits") if sp["commit"] \
+            else f"code {sp['code_hash']}"
+        threads = f"{sp['threads']} thread{'s' if sp['threads'] != 1 else ''}"
+        return f"{sp['cpu'] or '?'}, {threads}, {source}"
+    if len(spans) == 1:
+        return one(spans[0])
+    return "; ".join(f"epochs {sp['epochs'][0]}-{sp['epochs'][1]}: {one(sp)}" for sp in spans)
+
+
 def provenance_lines(manifest: dict | None, task: str) -> list[str]:
     """A results page's 'what made each row' section, from the manifest (empty without one)."""
     entry = (manifest or {}).get("tasks", {}).get(task)
     if not entry:
         return []
     lines = ["## What made each row", "", "| policy | checkpoint | profile | demos (n, px, hash) | epochs "
-             "| training wall | checkpoint size |", "|---|---|---|---|---|---|---|"]
+             "| training wall | checkpoint size | trained on |", "|---|---|---|---|---|---|---|---|"]
     for pol, info in sorted(entry["policies"].items()):
         demos = info.get("demos") or {}
         wall = info.get("training_wall_s")
@@ -164,7 +183,7 @@ def provenance_lines(manifest: dict | None, task: str) -> list[str]:
         lines.append(f"| {pol} | {info['checkpoint']} | {info.get('profile') or '-'} | "
                      f"{demos.get('count') or '-'}, {demos.get('image_size') or '-'}, {demos.get('hash') or '-'} | "
                      f"{info.get('epochs') or '-'} | {f'{wall / 60:.0f} min' if wall else '-'} | "
-                     f"{f'{size / 1e6:.1f} MB' if size else '-'} |")
+                     f"{f'{size / 1e6:.1f} MB' if size else '-'} | {trained_on(info.get('trained_on'))} |")
     versions = entry.get("record_versions") or []
     if versions:
         v = versions[0]

@@ -205,7 +205,8 @@ def plot_losses(log_path: str | Path, png: str | Path) -> Path:
     import matplotlib.pyplot as plt
 
     rows = [json.loads(ln) for ln in Path(log_path).read_text().splitlines()]
-    keys = [k for k in rows[0] if k not in ("epoch", "step", "lr", "samples_per_s")]
+    keys = [k for k, v in rows[0].items()  # the loss terms: not counters, rates, times or provenance
+            if k not in ("epoch", "step", "lr", "samples_per_s", "epoch_s") and isinstance(v, (int, float))]
     fig, ax = plt.subplots(figsize=(6, 4))
     for k in keys:
         ax.plot([r["epoch"] + 1 for r in rows], [r[k] for r in rows], label=k)

@@ -1,0 +1,117 @@
+"""What made a checkpoint or a row: this machine (CPU model, threads) and this code (the commit
+when the package is a git checkout, and always a content hash of the installed source).
+
+The code hash is the same for an editable checkout and a wheel built from it: it covers every file
+of sfbench's packages (``*.py`` and the package data, not ``__pycache__``), named by package, so
+``source_identity()["code_hash"]`` in a training log can be matched against any commit
+(``code_hash_of_commit``) even when the code ran from a non-editable install that knows no commit.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import platform
+import subprocess
+from functools import lru_cache
+from pathlib import Path
+
+PACKAGE_DIRS = {"robustbench_sf": "robustbench_sf", "robustbench_sf.tasks": "tasks",
+                "robustbench_sf.perturbations": "perturbations", "robustbench_sf.policies": "policies",
+                "robustbench_sf.protocols": "protocols"}
+"""Each installed package -> its directory in the repository (pyproject's package-dir). A package's
+sub-packages that are not named here (policies.nn, ...) are hashed as part of it."""
+
+
+def cpu_model() -> str:
+    """This machine's CPU model name (Linux /proc/cpuinfo), else ``platform.processor()``."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def machine() -> dict:
+    """{"cpu": model name, "threads": torch's intra-op threads, "platform": ...} of this process."""
+    import torch
+
+    return {"cpu": cpu_model(), "threads": torch.get_num_threads(), "platform": platform.platform()}
+
+
+def _files(root: Path, own: set[Path]) -> list[Path]:
+    """Every file under ``root`` except caches and what lies in another named package's directory."""
+    out = []
+    for path in sorted(root.rglob("*")):
+        parts = path.relative_to(root).parts
+        inside_other = any(root.joinpath(*parts[:i]) in own for i in range(1, len(parts)))
+        if path.is_file() and "__pycache__" not in parts and path.suffix != ".pyc" and not inside_other:
+            out.append(path)
+    return out
+
+
+def _digest(named: dict[str, bytes]) -> str:
+    h = hashlib.blake2b(digest_size=8)
+    for name in sorted(named):
+        h.update(name.encode() + b"\0" + hashlib.blake2b(named[name], digest_size=16).digest())
+    return h.hexdigest()
+
+
+@lru_cache(maxsize=1)
+def code_hash() -> str:
+    """16-hex content hash of the sfbench source this process imports (see the module docstring)."""
+    roots = {}
+    for package in PACKAGE_DIRS:
+        spec = importlib.util.find_spec(package)
+        roots[package] = Path(list(spec.submodule_search_locations)[0]).resolve()
+    own = set(roots.values())
+    named = {}
+    for package, root in roots.items():
+        for path in _files(root, own):
+            named[f"{package}/{path.relative_to(root).as_posix()}"] = path.read_bytes()
+    return _digest(named)
+
+
+def code_hash_of_commit(repo: str | Path, commit: str) -> str:
+    """``code_hash`` of the source at ``commit`` of the git repository ``repo`` (no checkout)."""
+    def git(*args, feed: bytes | None = None) -> bytes:
+        return subprocess.run(["git", "-C", str(repo), *args], input=feed, check=True, capture_output=True,
+                              timeout=60).stdout
+
+    blobs = {}  # name by package -> blob id
+    for package, folder in PACKAGE_DIRS.items():
+        others = [d for p, d in PACKAGE_DIRS.items() if p != package and d.startswith(folder + "/")]
+        for line in git("ls-tree", "-r", commit, "--", folder).decode().splitlines():
+            meta, path = line.split("\t", 1)
+            rel = path[len(folder) + 1:]
+            if "__pycache__" in rel.split("/") or rel.endswith(".pyc") or any(path.startswith(o + "/") for o in others):
+                continue
+            blobs[f"{package}/{rel}"] = meta.split()[2]
+    out, named = git("cat-file", "--batch", feed="".join(b + "\n" for b in blobs.values()).encode()), {}
+    at = 0
+    for name in blobs:  # each answer: "<id> blob <size>\n<bytes>\n", in the order asked
+        header_end = out.index(b"\n", at)
+        size = int(out[at:header_end].split()[2])
+        named[name] = out[header_end + 1:header_end + 1 + size]
+        at = header_end + 1 + size + 1
+    return _digest(named)
+
+
+@lru_cache(maxsize=1)
+def source_identity() -> dict:
+    """{"commit", "clean", "code_hash"}: ``commit`` is HEAD of the git work tree the imported package
+    lies in (an editable install, or a venv inside a checkout), ``clean`` whether the imported source
+    is exactly that commit's (same code hash); outside any checkout (a wheel) both are None and the
+    code hash alone identifies the source."""
+    here = Path(importlib.util.find_spec("robustbench_sf").origin).resolve().parent
+    commit, clean = None, None
+    try:
+        top, head = subprocess.run(["git", "-C", str(here), "rev-parse", "--show-toplevel", "HEAD"], check=True,
+                                   capture_output=True, text=True, timeout=10).stdout.split()
+        if (Path(top) / "pyproject.toml").is_file():
+            commit = head
+            clean = code_hash_of_commit(top, head) == code_hash()
+    except (OSError, ValueError, subprocess.SubprocessError):
+        pass
+    return {"commit": commit, "clean": clean, "code_hash": code_hash()}
