@@ -18,3 +18,15 @@ def envs():
 
 def rng(seed: int = 0) -> np.random.Generator:
     return np.random.default_rng(seed)
+
+
+SLOW_FIRST = ["test_faults.py", "test_cli.py", "test_runner.py", "test_ray_cluster.py", "test_claims.py",
+              "test_batched_eval.py", "test_plugins.py", "test_sequential.py", "test_reference.py",
+              "test_slotflow.py", "test_protocol.py", "test_determinism.py", "test_remote.py"]
+"""Test files that took longest (``--durations``; 20-400 s each on 2 cores), started first: with
+``-n 2 --dist loadfile`` a long file started last is the suite's tail on one core."""
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {name: i for i, name in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(SLOW_FIRST)))  # stable: file order kept otherwise
