@@ -159,9 +159,12 @@ def trained_on(spans: list[dict] | None) -> str:
     '-' for a checkpoint whose training log predates this record."""
     if not spans:
         return "-"
+
     def one(sp: dict) -> str:
-        source = (sp["commit"] or "")[:7] + ("" if sp["clean"] is not False else "+edits") if sp["commit"] \
-            else f"code {sp['code_hash']}"
+        if sp["commit"]:
+            source = sp["commit"][:7] + ("+edits" if sp["clean"] is False else "")
+        else:
+            source = f"code {sp['code_hash']}"
         threads = f"{sp['threads']} thread{'s' if sp['threads'] != 1 else ''}"
         return f"{sp['cpu'] or '?'}, {threads}, {source}"
     if len(spans) == 1:
