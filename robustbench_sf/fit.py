@@ -138,7 +138,7 @@ def fit(model: torch.nn.Module, params: Iterable[torch.nn.Parameter], *, epochs:
         log_path.write_text("".join(ln + "\n" for ln in keep))
     from robustbench_sf.provenance import machine, source_identity
 
-    made_by = {"machine": {k: v for k, v in machine().items() if k != "platform"}, "source": source_identity()}
+    made_by = {"machine": machine(), "source": source_identity()}
     bar = progress_bar(progress, speed=True)
     job = bar.add_task(description, total=epochs * steps_per_epoch, completed=start * steps_per_epoch,
                        info="") if bar else None

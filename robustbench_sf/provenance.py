@@ -34,10 +34,10 @@ def cpu_model() -> str:
 
 
 def machine() -> dict:
-    """{"cpu": model name, "threads": torch's intra-op threads, "platform": ...} of this process."""
+    """{"cpu": model name, "threads": torch's intra-op threads} of this process."""
     import torch
 
-    return {"cpu": cpu_model(), "threads": torch.get_num_threads(), "platform": platform.platform()}
+    return {"cpu": cpu_model(), "threads": torch.get_num_threads()}
 
 
 def _files(root: Path, own: set[Path]) -> list[Path]:
