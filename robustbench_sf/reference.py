@@ -123,6 +123,8 @@ def compact(results: str | Path, out: str | Path, tasks: list[str] | None = None
                 info = {k: v for k, v in prior[pol].items() if k not in ("checkpoint", "episodes")}  # kept
             else:
                 info = _training_info(index.get(ckpt)) if ckpt != "none" else {}
+                if (prior.get(pol) or {}).get("checkpoint") == ckpt and prior[pol].get("declared"):
+                    info["declared"] = prior[pol]["declared"]  # a declaration holds for its checkpoint only
             entry["policies"][pol] = {"checkpoint": ckpt, "episodes": int(len(g)), **info}
         entry["machine"] = {"cpu": cpu_model(), "platform": platform.platform(), "python": platform.python_version(),
                             "note": "the machine that compacted the store"}
@@ -152,6 +154,42 @@ def _atomic_text(text: str, path: Path) -> None:
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def declare(out: str | Path, task: str, policies: list[str], commit: str, cpu: str | None,
+            threads: int | None, evidence: str) -> dict:
+    """Record in ``out``'s manifest what made rows whose training log predates the log's machine
+    and source fields: ``declared`` = {commit, cpu, threads, evidence} per (task, policy), kept
+    by later compactions while the row's checkpoint stays the same. A logged ``trained_on`` always
+    wins over a declaration on the pages. Returns the manifest."""
+    manifest = read_manifest(out)
+    if manifest is None:
+        raise SfbenchError(f"{out} has no {MANIFEST}: compact a store into it first")
+    entry = manifest["tasks"].get(task)
+    if entry is None:
+        raise SfbenchError(f"{out} has no task '{task}' (it has {', '.join(sorted(manifest['tasks'])) or 'none'})")
+    unknown = [p for p in policies if p not in entry["policies"]]
+    if unknown or not policies:
+        raise SfbenchError(f"{out}: task '{task}' has no row {', '.join(unknown) or '(none named)'} "
+                           f"(it has {', '.join(sorted(entry['policies']))})")
+    if not (7 <= len(commit) <= 40 and all(c in "0123456789abcdef" for c in commit)):
+        raise SfbenchError(f"--commit must be a git commit id (7-40 hex digits), not '{commit}'")
+    if not evidence.strip():
+        raise SfbenchError("--evidence must say how the commit and CPU are known (e.g. the landing commit)")
+    for pol in policies:
+        entry["policies"][pol]["declared"] = {"commit": commit, "cpu": cpu, "threads": threads,
+                                              "evidence": evidence.strip()}
+    _atomic_text(json.dumps(manifest, indent=1, sort_keys=True, default=str) + "\n", Path(out) / MANIFEST)
+    return manifest
+
+
+def made_by(info: dict) -> str:
+    """A row's 'trained on' cell: the training log's spans, else its declaration marked as such."""
+    if info.get("trained_on") or not info.get("declared"):
+        return trained_on(info.get("trained_on"))
+    d = info["declared"]
+    threads = f", {d['threads']} thread{'s' if d['threads'] != 1 else ''}" if d.get("threads") else ""
+    return f"{d.get('cpu') or 'CPU not recorded'}{threads}, {d['commit'][:7]} (declared, not logged)"
 
 
 def trained_on(spans: list[dict] | None) -> str:
@@ -186,7 +224,13 @@ def provenance_lines(manifest: dict | None, task: str) -> list[str]:
         lines.append(f"| {pol} | {info['checkpoint']} | {info.get('profile') or '-'} | "
                      f"{demos.get('count') or '-'}, {demos.get('image_size') or '-'}, {demos.get('hash') or '-'} | "
                      f"{info.get('epochs') or '-'} | {f'{wall / 60:.0f} min' if wall else '-'} | "
-                     f"{f'{size / 1e6:.1f} MB' if size else '-'} | {trained_on(info.get('trained_on'))} |")
+                     f"{f'{size / 1e6:.1f} MB' if size else '-'} | {made_by(info)} |")
+    declared = [(pol, info["declared"]) for pol, info in sorted(entry["policies"].items())
+                if info.get("declared") and not info.get("trained_on")]
+    if declared:
+        lines += ["", "Rows trained before the training log named its machine and commit carry a declaration "
+                  "(`sfbench store declare`), with how it is known:", ""]
+        lines += [f"- {pol}: {d['evidence']}" for pol, d in declared]
     versions = entry.get("record_versions") or []
     if versions:
         v = versions[0]

@@ -174,3 +174,34 @@ def test_the_shipped_sweep_page_regenerates_from_the_shipped_sweep_store(tmp_pat
     assert table(Path(f"{out}.md").read_text()) == table(page.read_text())
     assert len(table(page.read_text())) == 5  # header, rule, and the three policies
     assert Path(f"{out}.png").read_bytes() == page.with_suffix(".png").read_bytes()
+
+
+def test_a_declared_provenance_is_shown_marked_kept_by_recompaction_and_dropped_with_its_checkpoint(store, tmp_path):
+    ref = tmp_path / "ref"
+    compact(store, ref)
+    bad = CliRunner().invoke(app, ["store", "declare", "--out", str(ref), "--task", "pick_cube", "--policy", "mine",
+                                   "--commit", "47d8f89", "--evidence", "x"])
+    assert bad.exit_code == 2 and "has no row mine" in bad.output and len(bad.output.strip().splitlines()) == 1
+    bad = CliRunner().invoke(app, ["store", "declare", "--out", str(ref), "--task", "pick_cube", "--policy", "random",
+                                   "--commit", "HEAD", "--evidence", "x"])
+    assert bad.exit_code == 2 and "git commit id" in bad.output
+    res = CliRunner().invoke(app, ["store", "declare", "--out", str(ref), "--task", "pick_cube", "--policy", "random",
+                                   "--commit", "47d8f89", "--cpu", "AMD EPYC", "--threads", "1",
+                                   "--evidence", "landed by commit 0000000 from that commit's worktree"])
+    assert res.exit_code == 0, res.output
+
+    def page():
+        CliRunner().invoke(app, ["report", "--results", str(ref), "--out", str(tmp_path / "pages")])
+        return (tmp_path / "pages" / "pick_cube.md").read_text()
+    text = page()
+    assert "| AMD EPYC, 1 thread, 47d8f89 (declared, not logged) |" in text
+    assert "- random: landed by commit 0000000 from that commit's worktree" in text
+    assert "expert" in text and text.count("(declared, not logged)") == 1
+    compact(store, ref)  # same checkpoint: the declaration stays
+    assert read_manifest(ref)["tasks"]["pick_cube"]["policies"]["random"]["declared"]["commit"] == "47d8f89"
+    manifest = json.loads((ref / "manifest.json").read_text())  # the row's checkpoint changes: it goes
+    manifest["tasks"]["pick_cube"]["policies"]["random"]["checkpoint"] = "0123456789abcdef"
+    (ref / "manifest.json").write_text(json.dumps(manifest))
+    compact(store, ref)
+    assert "declared" not in read_manifest(ref)["tasks"]["pick_cube"]["policies"]["random"]
+    assert "(declared" not in page()

@@ -1,4 +1,5 @@
-"""`sfbench store ...`: compact a per-episode results store into the shipped reference layout."""
+"""`sfbench store ...`: compact a per-episode results store into the shipped reference layout, and
+declare what made rows trained before the training log recorded it."""
 from __future__ import annotations
 
 import time
@@ -36,3 +37,24 @@ def compact_cmd(
             console.print(f"{name}: {entry['episodes']} episodes, {len(entry['policies'])} policies -> "
                           f"{out / (name + '.parquet')}", markup=False, highlight=False)
     console.print(f"wrote {out / 'manifest.json'} in {time.perf_counter() - t0:.1f} s", markup=False, highlight=False)
+
+
+@store_app.command("declare")
+@user_errors
+def declare_cmd(
+    task: str = typer.Option(..., help="Task of the rows."),
+    policy: List[str] = typer.Option(..., "--policy", help="Rows (policies) the declaration is for (repeatable)."),
+    commit: str = typer.Option(..., help="The commit whose code trained the checkpoints (7-40 hex digits)."),
+    evidence: str = typer.Option(..., help="How the commit and CPU are known (shown on the page)."),
+    cpu: Optional[str] = typer.Option(None, help="CPU model that trained them [default: not recorded]."),
+    threads: Optional[int] = typer.Option(None, help="Torch threads the training used."),
+    out: Path = typer.Option(Path("results/reference"), help="Compacted store whose manifest is written."),
+) -> None:
+    """Say what made rows whose training log predates its machine and commit fields. The pages
+    mark these rows 'declared, not logged'; a later compaction keeps the declaration while the
+    row's checkpoint is the same."""
+    from robustbench_sf.reference import declare
+
+    declare(out, task, policy, commit, cpu, threads, evidence)
+    console.print(f"{task}: declared {', '.join(policy)} trained at {commit[:7]} on {cpu or 'a CPU not recorded'} "
+                  f"-> {out / 'manifest.json'}", markup=False, highlight=False)
