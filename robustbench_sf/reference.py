@@ -56,8 +56,11 @@ def _training_info(path: Path | None) -> dict:
         rel = Path(str(train["dataset"]))  # directory above checkpoints/TASK/ by default
         for data_meta in (rel / "meta.json", path.parents[2] / rel / "meta.json"):
             if data_meta.is_file():
-                episodes = json.loads(data_meta.read_text()).get("episodes")
+                data = json.loads(data_meta.read_text())
+                episodes = data.get("episodes")
                 info["demos"]["count"] = len(episodes) if isinstance(episodes, (list, dict)) else None
+                if isinstance(data.get("recorded_on"), str):  # demos recorded before it was written: absent
+                    info["demos"]["recorded_on"] = data["recorded_on"]
                 break
     log = path.with_name(path.stem + ".log.jsonl")
     if log.is_file():  # the policy stage's epochs (a policy's own stage before it, e.g. CFM, not counted)
@@ -221,8 +224,10 @@ def provenance_lines(manifest: dict | None, task: str) -> list[str]:
         demos = info.get("demos") or {}
         wall = info.get("training_wall_s")
         size = info.get("checkpoint_bytes")
+        where = f" (recorded on {demos['recorded_on']})" if demos.get("recorded_on") else ""
         lines.append(f"| {pol} | {info['checkpoint']} | {info.get('profile') or '-'} | "
-                     f"{demos.get('count') or '-'}, {demos.get('image_size') or '-'}, {demos.get('hash') or '-'} | "
+                     f"{demos.get('count') or '-'}, {demos.get('image_size') or '-'}, {demos.get('hash') or '-'}"
+                     f"{where} | "
                      f"{info.get('epochs') or '-'} | {f'{wall / 60:.0f} min' if wall else '-'} | "
                      f"{f'{size / 1e6:.1f} MB' if size else '-'} | {made_by(info)} |")
     declared = [(pol, info["declared"]) for pol, info in sorted(entry["policies"].items())

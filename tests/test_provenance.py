@@ -52,3 +52,22 @@ def test_a_training_log_and_the_manifest_say_which_machine_and_source_made_the_c
     (tmp_path / "fm.log.jsonl").write_text("\n".join(
         json.dumps({k: v for k, v in r.items() if k not in ("machine", "source")}) for r in rows))
     assert _training_info(out)["trained_on"] is None and trained_on(None) == "-"
+
+
+def test_the_demos_recording_cpu_is_in_the_manifest_and_not_in_the_demo_hash(tmp_path):
+    """Pixels rendered on another CPU model differ, so the manifest says where a row's demos were
+    recorded; the hash stays a function of what was recorded (``recorded_on`` is not hashed)."""
+    from robustbench_sf.data import dataset_hash, write_dataset
+    from test_data import synthetic_episode
+
+    eps = [synthetic_episode(40, size=32, seed=s) for s in range(3)]
+    a = write_dataset(tmp_path / "a", eps, {"task": "pick_cube", "image_size": 32, "recorded_on": "Some CPU"})
+    b = write_dataset(tmp_path / "b", eps, {"task": "pick_cube", "image_size": 32, "recorded_on": "Other CPU"})
+    assert dataset_hash(a) == dataset_hash(b)
+    out = train_policy("fm_dit", "pick_cube", "test", epochs=1, out=tmp_path / "fm.safetensors", data=a,
+                       progress=False)
+    assert _training_info(out)["demos"] == {"hash": dataset_hash(a), "image_size": 32, "count": 3,
+                                            "recorded_on": "Some CPU"}
+    meta = json.loads((a / "meta.json").read_text())
+    (a / "meta.json").write_text(json.dumps({k: v for k, v in meta.items() if k != "recorded_on"}))
+    assert "recorded_on" not in _training_info(out)["demos"]  # demos from before the field: not claimed
