@@ -161,10 +161,10 @@ VOLATILE_META = ("seconds", "recorded_on")
 """meta.json fields that say how long the recording took and on which CPU, not what was recorded:
 left out of the hash (the wall time made every regeneration of the same demos, and every checkpoint
 trained on them, hash differently: found when a retrained SlotFlow acted identically on all 60
-reference episodes). ``recorded_on`` is said because a recording is byte-reproducible on one CPU
-model but not promised across models (the demos behind shipped push_cube rows, recorded on an
-earlier machine, regenerate here with another hash): a checkpoint is rebuilt from its demo files or
-from demos recorded on the CPU model named."""
+reference episodes). ``recorded_on`` ({cpu, renderer}) is said because a recording is
+byte-reproducible on one machine but not promised across machines (the demos behind shipped
+push_cube rows, recorded by the same commit on an earlier "AMD EPYC", regenerate here with another
+hash): a checkpoint is rebuilt from its demo files or where ``recorded_on`` says."""
 
 
 def dataset_hash(path: str | Path) -> str:

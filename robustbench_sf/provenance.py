@@ -33,6 +33,28 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+def gl_renderer() -> str | None:
+    """The OpenGL renderer that draws camera images in this environment (MUJOCO_GL), e.g.
+    'llvmpipe (LLVM 15.0.6, 256 bits), Mesa 22.3.6': a software renderer's pixels depend on it and
+    on the CPU's vector width. None where no GL context can be made. Makes (and frees) its own
+    1 x 1 context: call it when no simulator is rendering in this thread."""
+    try:
+        import mujoco
+        from OpenGL import GL
+
+        ctx = mujoco.GLContext(1, 1)
+        try:
+            ctx.make_current()
+            name = GL.glGetString(GL.GL_RENDERER).decode()
+            version = GL.glGetString(GL.GL_VERSION).decode()
+        finally:
+            ctx.free()
+    except Exception:  # noqa: BLE001 - no display, no EGL: the field is then unknown, not an error
+        return None
+    mesa = version.split("Mesa ", 1)[1].split()[0] if "Mesa " in version else None
+    return f"{name}, Mesa {mesa}" if mesa else name
+
+
 def machine() -> dict:
     """{"cpu": model name, "threads": torch's intra-op threads} of this process."""
     import torch

@@ -59,8 +59,10 @@ def _training_info(path: Path | None) -> dict:
                 data = json.loads(data_meta.read_text())
                 episodes = data.get("episodes")
                 info["demos"]["count"] = len(episodes) if isinstance(episodes, (list, dict)) else None
-                if isinstance(data.get("recorded_on"), str):  # demos recorded before it was written: absent
-                    info["demos"]["recorded_on"] = data["recorded_on"]
+                where = data.get("recorded_on")  # {cpu, renderer}; absent for demos recorded before it was
+                if isinstance(where, dict):  # written
+                    info["demos"]["recorded_on"] = ", ".join(str(where[k]) for k in ("cpu", "renderer")
+                                                             if where.get(k))
                 break
     log = path.with_name(path.stem + ".log.jsonl")
     if log.is_file():  # the policy stage's epochs (a policy's own stage before it, e.g. CFM, not counted)

@@ -102,4 +102,4 @@ def test_the_same_demos_regenerated_hash_the_same(tmp_path):
         json.loads((tmp_path / "b" / "meta.json").read_text())["seconds"]
     assert dataset_hash(a) == dataset_hash(b)
     from robustbench_sf.provenance import cpu_model  # the recording CPU is said, and not hashed
-    assert json.loads((tmp_path / "a" / "meta.json").read_text())["recorded_on"] == cpu_model()
+    assert json.loads((tmp_path / "a" / "meta.json").read_text())["recorded_on"]["cpu"] == cpu_model()

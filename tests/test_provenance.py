@@ -61,13 +61,20 @@ def test_the_demos_recording_cpu_is_in_the_manifest_and_not_in_the_demo_hash(tmp
     from test_data import synthetic_episode
 
     eps = [synthetic_episode(40, size=32, seed=s) for s in range(3)]
-    a = write_dataset(tmp_path / "a", eps, {"task": "pick_cube", "image_size": 32, "recorded_on": "Some CPU"})
-    b = write_dataset(tmp_path / "b", eps, {"task": "pick_cube", "image_size": 32, "recorded_on": "Other CPU"})
+    here = {"cpu": "Some CPU", "renderer": "llvmpipe (LLVM 15.0.6, 256 bits), Mesa 22.3.6"}
+    a = write_dataset(tmp_path / "a", eps, {"task": "pick_cube", "image_size": 32, "recorded_on": here})
+    b = write_dataset(tmp_path / "b", eps, {"task": "pick_cube", "image_size": 32,
+                                            "recorded_on": {"cpu": "Other CPU", "renderer": None}})
     assert dataset_hash(a) == dataset_hash(b)
     out = train_policy("fm_dit", "pick_cube", "test", epochs=1, out=tmp_path / "fm.safetensors", data=a,
                        progress=False)
     assert _training_info(out)["demos"] == {"hash": dataset_hash(a), "image_size": 32, "count": 3,
-                                            "recorded_on": "Some CPU"}
+                                            "recorded_on": "Some CPU, llvmpipe (LLVM 15.0.6, 256 bits), Mesa 22.3.6"}
+    # the page's demos cell names it
+    from robustbench_sf.reference import provenance_lines
+    manifest = {"tasks": {"pick_cube": {"policies": {"fm_dit": {"checkpoint": "c", **_training_info(out)}}}}}
+    assert "(recorded on Some CPU, llvmpipe (LLVM 15.0.6, 256 bits), Mesa 22.3.6)" in "\n".join(
+        provenance_lines(manifest, "pick_cube"))
     meta = json.loads((a / "meta.json").read_text())
     (a / "meta.json").write_text(json.dumps({k: v for k, v in meta.items() if k != "recorded_on"}))
     assert "recorded_on" not in _training_info(out)["demos"]  # demos from before the field: not claimed
