@@ -143,7 +143,8 @@ def _write_dataset(path: Path, tmp: Path, episodes: Iterable[Episode], meta: dic
     if offset and len(cols.get("sim_state", [])) == offset:  # every episode has them
         arrays["sim_state"] = pa.array(cols["sim_state"], pa.list_(pa.float64()))
     pq.write_table(pa.table(arrays), tmp / "steps.parquet", compression="zstd")
-    meta = {**meta, "format_version": FORMAT_VERSION, "episodes": table, "n_steps": offset}
+    meta = {**meta, "format_version": FORMAT_VERSION, "episodes": table, "n_steps": offset,
+            "digests": column_digests(tmp)}
     (tmp / "meta.json").write_text(json.dumps(meta, indent=1))
     if path.exists():
         _remove_dataset(path)
@@ -157,14 +158,42 @@ def _remove_dataset(path: Path) -> None:
     path.rmdir()
 
 
-VOLATILE_META = ("seconds", "recorded_on")
+VOLATILE_META = ("seconds", "recorded_on", "digests")
 """meta.json fields that say how long the recording took and on which CPU, not what was recorded:
 left out of the hash (the wall time made every regeneration of the same demos, and every checkpoint
 trained on them, hash differently: found when a retrained SlotFlow acted identically on all 60
 reference episodes). ``recorded_on`` ({cpu, renderer}) is said because a recording is
 byte-reproducible on one machine but not promised across machines (the demos behind shipped
 push_cube rows, recorded by the same commit on an earlier "AMD EPYC", regenerate here with another
-hash): a checkpoint is rebuilt from its demo files or where ``recorded_on`` says."""
+hash): a checkpoint is rebuilt from its demo files or where ``recorded_on`` says. ``digests``
+(``column_digests``) are derived from the steps, which the hash covers already."""
+
+
+def column_digests(path: str | Path) -> dict[str, str]:
+    """{column: 16-hex blake2b of its values}, of a dataset's steps: images as decoded RGB pixels
+    (not PNG bytes), masks as stored (packed bits), numbers as little-endian. Unlike the
+    dataset hash (of the parquet file's bytes) it does not depend on the encoder (pyarrow, zlib,
+    Pillow versions), and it says which part of two demo sets differs."""
+    table = pq.read_table(Path(path) / "steps.parquet")
+    out = {}
+    for name in table.column_names:
+        h = hashlib.blake2b(digest_size=8)
+        col = table.column(name)
+        if name == "image":
+            for png in col.to_pylist():
+                h.update(np.ascontiguousarray(decode_png(png)).tobytes())
+        elif pa.types.is_list(col.type):
+            lists = col.combine_chunks()
+            values = np.asarray(lists.flatten())
+            h.update(np.asarray(lists.value_lengths(), "<i4").tobytes())
+            h.update(values.astype(values.dtype.newbyteorder("<")).tobytes())
+        elif pa.types.is_binary(col.type):
+            for b in col.to_pylist():
+                h.update(len(b).to_bytes(4, "little") + b)
+        else:
+            h.update(np.asarray(col.to_numpy()).astype("<i4").tobytes())
+        out[name] = h.hexdigest()
+    return out
 
 
 def dataset_hash(path: str | Path) -> str:

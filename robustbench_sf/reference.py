@@ -63,6 +63,8 @@ def _training_info(path: Path | None) -> dict:
                 if isinstance(where, dict):  # written
                     info["demos"]["recorded_on"] = ", ".join(str(where[k]) for k in ("cpu", "renderer")
                                                              if where.get(k))
+                if isinstance(data.get("digests"), dict):  # per column: which part of two demo sets differs
+                    info["demos"]["digests"] = data["digests"]
                 break
     log = path.with_name(path.stem + ".log.jsonl")
     if log.is_file():  # the policy stage's epochs (a policy's own stage before it, e.g. CFM, not counted)

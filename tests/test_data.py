@@ -1,5 +1,8 @@
+import io
+
 import numpy as np
 import pytest
+from PIL import Image
 
 from robustbench_sf.data import DemoDataset, Episode, hold_action, write_dataset
 from robustbench_sf.demos import generate_demos
@@ -103,3 +106,37 @@ def test_the_same_demos_regenerated_hash_the_same(tmp_path):
     assert dataset_hash(a) == dataset_hash(b)
     from robustbench_sf.provenance import cpu_model  # the recording CPU is said, and not hashed
     assert json.loads((tmp_path / "a" / "meta.json").read_text())["recorded_on"]["cpu"] == cpu_model()
+
+
+def test_column_digests_name_the_part_of_a_demo_set_that_differs_and_ignore_the_encoder(tmp_path):
+    """The dataset hash is of the files' bytes; the column digests are of the values: a re-encoded
+    PNG (another zlib level) changes the hash but no digest, one changed pixel changes the image
+    digest only."""
+    import json
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from robustbench_sf.data import column_digests, dataset_hash, decode_png, write_dataset
+    path = write_dataset(tmp_path / "a", [synthetic_episode(12, 16, s) for s in range(2)], {"task": "pick_cube"})
+    meta = json.loads((path / "meta.json").read_text())
+    assert meta["digests"] == column_digests(path) and set(meta["digests"]) >= {"state", "action", "image"}
+    before, digests = dataset_hash(path), column_digests(path)
+
+    def rewrite_images(change):
+        table = pq.read_table(path / "steps.parquet")
+        images = []
+        for i, png in enumerate(table.column("image").to_pylist()):
+            img = decode_png(png).copy()
+            change(i, img)
+            buf = io.BytesIO()
+            Image.fromarray(img).save(buf, format="PNG", compress_level=9)
+            images.append(buf.getvalue())
+        table = table.set_column(table.column_names.index("image"), "image", pa.array(images, pa.binary()))
+        pq.write_table(table, path / "steps.parquet", compression="zstd")
+
+    rewrite_images(lambda i, img: None)  # same pixels, other PNG bytes
+    assert dataset_hash(path) != before and column_digests(path) == digests
+    rewrite_images(lambda i, img: img.__setitem__((0, 0, 0), img[0, 0, 0] ^ 1) if i == 3 else None)
+    changed = {k for k, v in column_digests(path).items() if v != digests[k]}
+    assert changed == {"image"}

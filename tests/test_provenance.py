@@ -68,8 +68,10 @@ def test_the_demos_recording_cpu_is_in_the_manifest_and_not_in_the_demo_hash(tmp
     assert dataset_hash(a) == dataset_hash(b)
     out = train_policy("fm_dit", "pick_cube", "test", epochs=1, out=tmp_path / "fm.safetensors", data=a,
                        progress=False)
+    from robustbench_sf.data import column_digests
     assert _training_info(out)["demos"] == {"hash": dataset_hash(a), "image_size": 32, "count": 3,
-                                            "recorded_on": "Some CPU, llvmpipe (LLVM 15.0.6, 256 bits), Mesa 22.3.6"}
+                                            "recorded_on": "Some CPU, llvmpipe (LLVM 15.0.6, 256 bits), Mesa 22.3.6",
+                                            "digests": column_digests(a)}
     # the page's demos cell names it
     from robustbench_sf.reference import provenance_lines
     manifest = {"tasks": {"pick_cube": {"policies": {"fm_dit": {"checkpoint": "c", **_training_info(out)}}}}}
