@@ -156,6 +156,15 @@ def current_definitions(frame, extra_file: str | Path | None = None) -> dict[tup
     return {(t, c): definition_id(table[c], t) for t, c in pairs if c in table and t in installed}
 
 
+class SharedAttr(dict):
+    """A frame attribute that pandas passes on by reference: every pandas operation deep-copies
+    ``DataFrame.attrs`` into its result, and for the configs of 22 rows that was about a third of
+    ``sfbench report``'s time (7.5 M ``deepcopy`` calls). Treated as read-only."""
+
+    def __deepcopy__(self, memo):
+        return self
+
+
 def read_current(results: str | Path, extra_file: str | Path | None = None, checkpoints: dict | None = None,
                  **filters):
     """The results store's records with one condition definition and one checkpoint per cell
@@ -177,6 +186,6 @@ def read_current(results: str | Path, extra_file: str | Path | None = None, chec
             if isinstance(info.get("config"), dict):
                 configs[str(info.get("checkpoint"))] = info["config"]
     configs.update(store.noted_configs())
-    frame.attrs["configs"] = {key: configs[c] for key, c in chosen["checkpoints"].items() if c in configs}
+    frame.attrs["configs"] = SharedAttr({key: configs[c] for key, c in chosen["checkpoints"].items() if c in configs})
     """(task, policy) -> the config of the row's checkpoint (its steps and traits come from it)."""
     return frame, chosen
