@@ -18,9 +18,9 @@ from robustbench_sf.episode import PerturbedEpisode
 from robustbench_sf.protocol import default_condition
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.progress import progress_bar
+from robustbench_sf.provenance import cpu_model, gl_renderer
 from robustbench_sf.registry import PERTURBATIONS, TASKS
 from robustbench_sf.seeding import EpisodeStreams
-from robustbench_sf.provenance import cpu_model, gl_renderer
 from robustbench_sf.versions import software_versions
 
 DEMO_TAIL_STEPS = 5

@@ -35,9 +35,9 @@ def cpu_model() -> str:
 
 def gl_renderer() -> str | None:
     """The OpenGL renderer that draws camera images in this environment (MUJOCO_GL), e.g.
-    'llvmpipe (LLVM 15.0.6, 256 bits), Mesa 22.3.6': a software renderer's pixels depend on it and
-    on the CPU's vector width. None where no GL context can be made. Makes (and frees) its own
-    1 x 1 context: call it when no simulator is rendering in this thread."""
+    'llvmpipe (LLVM 15.0.6, 256 bits), Mesa 22.3.6': said beside a demo set, since the pixels are
+    the renderer's. None where no GL context can be made. Makes (and frees) its own 1 x 1
+    context: call it when no simulator is rendering in this thread."""
     try:
         import mujoco
         from OpenGL import GL
