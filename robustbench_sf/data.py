@@ -162,11 +162,11 @@ VOLATILE_META = ("seconds", "recorded_on", "digests")
 """meta.json fields that say how long the recording took and on which CPU, not what was recorded:
 left out of the hash (the wall time made every regeneration of the same demos, and every checkpoint
 trained on them, hash differently: found when a retrained SlotFlow acted identically on all 60
-reference episodes). ``recorded_on`` ({cpu, renderer}) is said because a recording is
-byte-reproducible on one machine but not promised across machines (the demos behind shipped
-push_cube rows, recorded by the same commit on an earlier "AMD EPYC", regenerate here with another
-hash): a checkpoint is rebuilt from its demo files or where ``recorded_on`` says. ``digests``
-(``column_digests``) are derived from the steps, which the hash covers already."""
+reference episodes). ``recorded_on`` ({cpu, blas, renderer}) is said because the expert's
+trajectories follow numpy's OpenBLAS kernels (``provenance.blas_core``): push_cube's demos hash
+5a92c331 here (Cooperlake kernels) and aa439390 under ``OPENBLAS_CORETYPE=Haswell``, as on the
+machine that recorded the shipped rows' demos. ``digests`` (``column_digests``) are derived from
+the steps, which the hash covers already."""
 
 
 def column_digests(path: str | Path) -> dict[str, str]:

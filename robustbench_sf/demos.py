@@ -18,7 +18,7 @@ from robustbench_sf.episode import PerturbedEpisode
 from robustbench_sf.protocol import default_condition
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.progress import progress_bar
-from robustbench_sf.provenance import cpu_model, gl_renderer
+from robustbench_sf.provenance import blas_core, cpu_model, gl_renderer
 from robustbench_sf.registry import PERTURBATIONS, TASKS
 from robustbench_sf.seeding import EpisodeStreams
 from robustbench_sf.versions import software_versions
@@ -182,8 +182,8 @@ def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image
     meta = {"task": task_name, "task_config": task.config.__dict__, "image_size": task.config.image_size,
             "state_dim": kept[0].states.shape[1], "action_dim": kept[0].actions.shape[1], "seed": seed,
             "n_kept": len(kept), "n_discarded": discarded,
-            "seconds": round(elapsed, 2), "recorded_on": {"cpu": cpu_model(), "renderer": gl_renderer()},
-            "versions": software_versions()}
+            "seconds": round(elapsed, 2), "versions": software_versions(),
+            "recorded_on": {"cpu": cpu_model(), "blas": blas_core(), "renderer": gl_renderer()}}
     path = write_dataset(out, kept, meta)
     size = sum(f.stat().st_size for f in Path(path).iterdir())
     return {"path": str(path), "kept": len(kept), "discarded": discarded, "steps": sum(map(len, kept)),

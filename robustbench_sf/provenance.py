@@ -33,6 +33,30 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+def blas_core() -> str | None:
+    """The kernel family numpy's bundled OpenBLAS chose for this CPU ('Haswell', 'Zen',
+    'SkylakeX', 'Cooperlake', ...; ``OPENBLAS_CORETYPE`` overrides it), None for another BLAS.
+    An episode's exact actions, and so demo sets and checkpoints, follow it, not the CPU's model
+    name: the same keys gave one digest on an AMD EPYC whose OpenBLAS ran Zen kernels and another
+    on an AMD EPYC and an Intel Xeon that ran AVX-512 ones (and the first again here under
+    ``OPENBLAS_CORETYPE=Haswell``)."""
+    import ctypes
+
+    import numpy
+
+    for lib in sorted(Path(numpy.__file__).parent.parent.glob("numpy.libs/libopenblas*.so*")):
+        try:
+            handle = ctypes.CDLL(str(lib))
+        except OSError:
+            continue
+        for symbol in ("openblas_get_corename64_", "openblas_get_corename"):
+            fn = getattr(handle, symbol, None)
+            if fn is not None:
+                fn.restype = ctypes.c_char_p
+                return fn().decode()
+    return None
+
+
 def gl_renderer() -> str | None:
     """The OpenGL renderer that draws camera images in this environment (MUJOCO_GL), e.g.
     'llvmpipe (LLVM 15.0.6, 256 bits), Mesa 22.3.6': said beside a demo set, since the pixels are

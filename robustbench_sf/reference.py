@@ -61,8 +61,9 @@ def _training_info(path: Path | None) -> dict:
                 info["demos"]["count"] = len(episodes) if isinstance(episodes, (list, dict)) else None
                 where = data.get("recorded_on")  # {cpu, renderer}; absent for demos recorded before it was
                 if isinstance(where, dict):  # written
-                    info["demos"]["recorded_on"] = ", ".join(str(where[k]) for k in ("cpu", "renderer")
-                                                             if where.get(k))
+                    info["demos"]["recorded_on"] = ", ".join(
+                        f"OpenBLAS {where[k]}" if k == "blas" else str(where[k])
+                        for k in ("cpu", "blas", "renderer") if where.get(k))
                 if isinstance(data.get("digests"), dict):  # per column: which part of two demo sets differs
                     info["demos"]["digests"] = data["digests"]
                 break

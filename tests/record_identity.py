@@ -1,7 +1,8 @@
 """A fixed small run whose records must not change when the code is reorganised.
 
 ``python tests/record_identity.py tests/data/record_identity.json`` adds this machine's records to the
-expected values (done before a refactor, once per CPU model); ``tests/test_record_identity.py``
+expected values (done before a refactor, once per OpenBLAS kernel family: ``OPENBLAS_CORETYPE=Zen``
+adds another on the same machine); ``tests/test_record_identity.py``
 re-runs the same keys and compares: every field on a machine the file knows, the key's fields
 (``CROSS_CPU``) on any other. A contact-rich expert episode's length and actions move with the last
 float bits of the CPU (push_cube ``pos``: 130 steps on an Intel Xeon, 174 on an AMD EPYC), so
@@ -27,11 +28,13 @@ CROSS_CPU = ("success", "definition", "scene_fingerprint")  # the same on every 
 
 
 def machine() -> str:
-    """What the exact action digests depend on (the rounded scene fingerprints do not)."""
-    cpu = next((ln.split(":", 1)[1].strip() for ln in Path("/proc/cpuinfo").read_text().splitlines()
-                if ln.startswith("model name")), platform.processor()) if Path("/proc/cpuinfo").exists() else ""
+    """What the exact action digests depend on (the rounded scene fingerprints do not): numpy's
+    OpenBLAS kernels, not the CPU's model name (two "AMD EPYC" machines differed; one of them and
+    an Intel Xeon agreed)."""
     import mujoco
-    return f"{platform.machine()} {cpu} mujoco {mujoco.__version__}"
+
+    from robustbench_sf.provenance import blas_core
+    return f"{platform.machine()} openblas {blas_core()} mujoco {mujoco.__version__}"
 
 
 def records(results: Path) -> dict:

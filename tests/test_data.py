@@ -104,8 +104,9 @@ def test_the_same_demos_regenerated_hash_the_same(tmp_path):
     assert json.loads((tmp_path / "a" / "meta.json").read_text())["seconds"] != \
         json.loads((tmp_path / "b" / "meta.json").read_text())["seconds"]
     assert dataset_hash(a) == dataset_hash(b)
-    from robustbench_sf.provenance import cpu_model  # the recording CPU is said, and not hashed
-    assert json.loads((tmp_path / "a" / "meta.json").read_text())["recorded_on"]["cpu"] == cpu_model()
+    from robustbench_sf.provenance import blas_core, cpu_model  # where it was recorded: said, not hashed
+    where = json.loads((tmp_path / "a" / "meta.json").read_text())["recorded_on"]
+    assert where["cpu"] == cpu_model() and where["blas"] == blas_core()
 
 
 def test_column_digests_name_the_part_of_a_demo_set_that_differs_and_ignore_the_encoder(tmp_path):
