@@ -182,16 +182,16 @@ def column_digests(path: str | Path) -> dict[str, str]:
         if name == "image":
             for png in col.to_pylist():
                 h.update(np.ascontiguousarray(decode_png(png)).tobytes())
-        elif pa.types.is_list(col.type):
-            lists = col.combine_chunks()
-            values = np.asarray(lists.flatten())
-            h.update(np.asarray(lists.value_lengths(), "<i4").tobytes())
-            h.update(values.astype(values.dtype.newbyteorder("<")).tobytes())
         elif pa.types.is_binary(col.type):
             for b in col.to_pylist():
                 h.update(len(b).to_bytes(4, "little") + b)
-        else:
-            h.update(np.asarray(col.to_numpy()).astype("<i4").tobytes())
+        else:  # numbers, or lists of numbers (their lengths first)
+            if pa.types.is_list(col.type):
+                col = col.combine_chunks()
+                h.update(np.asarray(col.value_lengths(), "<i4").tobytes())
+                col = col.flatten()
+            values = np.asarray(col)
+            h.update(values.astype(values.dtype.newbyteorder("<")).tobytes())
         out[name] = h.hexdigest()
     return out
 

@@ -59,8 +59,8 @@ def _training_info(path: Path | None) -> dict:
                 data = json.loads(data_meta.read_text())
                 episodes = data.get("episodes")
                 info["demos"]["count"] = len(episodes) if isinstance(episodes, (list, dict)) else None
-                where = data.get("recorded_on")  # {cpu, renderer}; absent for demos recorded before it was
-                if isinstance(where, dict):  # written
+                where = data.get("recorded_on")  # {cpu, blas, renderer}; absent for older demo sets
+                if isinstance(where, dict):
                     info["demos"]["recorded_on"] = ", ".join(
                         f"OpenBLAS {where[k]}" if k == "blas" else str(where[k])
                         for k in ("cpu", "blas", "renderer") if where.get(k))
