@@ -73,8 +73,8 @@ def summary_line(summary: dict) -> str:
 def against_reference_markdown(ref: pd.DataFrame, matched: pd.DataFrame, task: str, new: list[str]) -> str:
     """Each new policy against every reference row (blind control included), per condition, on the
     matched scene keys: both rates, discordant pairs, the paired difference new - reference with
-    Newcombe's 95 % interval, McNemar's exact p."""
-    from robustbench_sf.tables import paired_comparison, row_label
+    Tango's 95 % score interval, McNemar's exact p."""
+    from robustbench_sf.tables import paired_comparison, points_interval, row_label
 
     both = pd.concat([ref[ref["task"] == task], matched[matched["task"] == task]], ignore_index=True)
     lines = ["| new | reference row | condition | pairs | new | ref | new-only | ref-only | new - ref [95 %] | p |",
@@ -84,6 +84,6 @@ def against_reference_markdown(ref: pd.DataFrame, matched: pd.DataFrame, task: s
             for r in paired_comparison(both, task, pol, other):
                 d = r["diff"]
                 lines.append(f"| {pol} | {row_label(other)} | {r['condition']} | {r['pairs']} | {100 * r['a']:.0f} % | "
-                             f"{100 * r['b']:.0f} % | {r['only_a']} | {r['only_b']} | {100 * d['diff']:+.0f} "
-                             f"[{100 * d['lo']:+.0f}, {100 * d['hi']:+.0f}] | {r['p']:.3g} |")
+                             f"{100 * r['b']:.0f} % | {r['only_a']} | {r['only_b']} | "
+                             f"{points_interval(d)} | {r['p']:.3g} |")
     return "\n".join(lines)

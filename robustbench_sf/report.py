@@ -15,7 +15,7 @@ import pandas as pd
 
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.protocol import condition_labels, current, get_layout
-from robustbench_sf.tables import build_table, paired_comparison, row_label, to_markdown
+from robustbench_sf.tables import build_table, paired_comparison, points_interval, row_label, to_markdown
 
 SATURATED = 0.95
 """A column where every sighted policy reaches this success rate cannot rank them."""
@@ -65,10 +65,6 @@ def necessity_lines(frame: pd.DataFrame, task: str) -> list[str]:
     return lines
 
 
-def _pct_interval(d: dict) -> str:
-    return f"{100 * d['diff']:+.0f} [{100 * d['lo']:+.0f}, {100 * d['hi']:+.0f}]"
-
-
 def _condition_order(conditions) -> list[str]:
     order = list(condition_labels())
     return sorted(conditions, key=lambda c: (order.index(c) if c in order else len(order), c))
@@ -76,28 +72,30 @@ def _condition_order(conditions) -> list[str]:
 
 def comparison_lines(frame: pd.DataFrame, task: str, a: str, b: str) -> list[str]:
     """``a`` against ``b`` per condition on the same episodes: both rates, the discordant pairs,
-    the paired difference with Newcombe's interval, McNemar's exact p and Holm's p across the
-    conditions of the comparison."""
+    the paired difference with Tango's interval, McNemar's exact and mid-p values and Holm's p (on the
+    exact p) across the conditions of the comparison."""
     from robustbench_sf.stats import holm
 
     present = set(frame[frame["task"] == task]["policy"])
     if not {a, b} <= present:
         return []
     lines = [f"`{a}` vs `{b}` on the same episodes: discordant pairs a-only/b-only, the paired difference "
-             "a - b in points with Newcombe's 95 % interval, McNemar's exact p and Holm's p over the conditions:", "",
-             "| condition | pairs | " + f"{a} | {b} | a-only | b-only | a - b [95 %] | p | Holm p |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "a - b in points with Tango's 95 % score interval, McNemar's exact p, its mid-p and Holm's p "
+             "(exact, over the conditions):", "",
+             "| condition | pairs | " + f"{a} | {b} | a-only | b-only | a - b [95 %] | p | mid-p | Holm p |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     order = _condition_order({r["condition"] for r in paired_comparison(frame, task, a, b)})
     rows = sorted(paired_comparison(frame, task, a, b), key=lambda r: order.index(r["condition"]))
     for r, adj in zip(rows, holm([r["p"] for r in rows])):
         lines.append(f"| {r['condition']} | {r['pairs']} | {100 * r['a']:.0f} % | {100 * r['b']:.0f} % | "
-                     f"{r['only_a']} | {r['only_b']} | {_pct_interval(r['diff'])} | {r['p']:.3g} | {adj:.3g} |")
+                     f"{r['only_a']} | {r['only_b']} | {points_interval(r['diff'])} | {r['p']:.3g} | "
+                     f"{r['mid_p']:.3g} | {adj:.3g} |")
     return lines + [""]
 
 
 def effect_lines(frame: pd.DataFrame, task: str, control: str | None = None) -> list[str]:
     """What each condition costs each policy: its change from ``control`` on the same scene keys
-    (paired difference with Newcombe's interval, McNemar's exact p, Holm's p across that policy's
+    (paired difference with Tango's interval, McNemar's exact p and mid-p, Holm's p across that policy's
     conditions)."""
     from robustbench_sf.stats import holm
 
@@ -106,23 +104,24 @@ def effect_lines(frame: pd.DataFrame, task: str, control: str | None = None) -> 
     if control not in set(frame["condition"]):
         return []
     lines = [f"## What each condition costs (paired, against {control})", "",
-             f"Change in success from {control} on the same scene keys, in points, with Newcombe's 95 % interval for "
-             "paired proportions; McNemar's exact p, and Holm's p across one policy's conditions. Under common random "
-             "numbers the policy's noise is the same in both episodes of a pair, so the change is what the condition "
-             "does.", "", "| policy | condition | pairs | change [95 %] | p | Holm p |", "|---|---|---|---|---|---|"]
+             f"Change in success from {control} on the same scene keys, in points, with Tango's 95 % score interval "
+             "for paired proportions; McNemar's exact p, its mid-p, and Holm's p (exact) across one policy's "
+             "conditions. Under common random numbers the policy's noise is the same in both episodes of a pair, so "
+             "the change is what the condition does.", "",
+             "| policy | condition | pairs | change [95 %] | p | mid-p | Holm p |", "|---|---|---|---|---|---|---|"]
     for pol in sorted(frame["policy"].unique()):
         rows = paired_effects(frame, task, pol, control)
         order = _condition_order([r["condition"] for r in rows])
         rows.sort(key=lambda r: order.index(r["condition"]))
         for r, adj in zip(rows, holm([r["p"] for r in rows])):
-            lines.append(f"| {row_label(pol)} | {r['condition']} | {r['pairs']} | {_pct_interval(r['diff'])} | "
-                         f"{r['p']:.3g} | {adj:.3g} |")
+            lines.append(f"| {row_label(pol)} | {r['condition']} | {r['pairs']} | {points_interval(r['diff'])} | "
+                         f"{r['p']:.3g} | {r['mid_p']:.3g} | {adj:.3g} |")
     return lines + [""]
 
 
 def paired_effects(frame: pd.DataFrame, task: str, policy: str, control: str | None = None) -> list[dict]:
     """Per condition other than ``control`` (default: the protocol's): ``policy``'s paired change from it."""
-    from robustbench_sf.stats import mcnemar_exact, paired_difference
+    from robustbench_sf.stats import mcnemar_exact, mcnemar_mid_p, paired_difference
 
     control = control or current().default_condition
     rows = frame[(frame["task"] == task) & (frame["policy"] == policy)]
@@ -137,7 +136,8 @@ def paired_effects(frame: pd.DataFrame, task: str, policy: str, control: str | N
         counts = dict(both=int((c & b).sum()), only_a=int((c & ~b).sum()), only_b=int((~c & b).sum()),
                       neither=int((~c & ~b).sum()))
         out.append({"condition": cond, "pairs": len(joined), "diff": paired_difference(**counts),
-                    "p": mcnemar_exact(counts["only_a"], counts["only_b"]), **counts})
+                    "p": mcnemar_exact(counts["only_a"], counts["only_b"]),
+                    "mid_p": mcnemar_mid_p(counts["only_a"], counts["only_b"]), **counts})
     return out
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 from robustbench_sf.errors import SfbenchError
-from robustbench_sf.stats import mcnemar_exact, paired_difference, wilson
+from robustbench_sf.stats import mcnemar_exact, mcnemar_mid_p, paired_difference, wilson
 from robustbench_sf.protocol import all_layouts, condition_labels, default_kind, get_layout
 from robustbench_sf.table_layouts import LATENCY, SUCCESS, TableLayout
 
@@ -257,7 +257,7 @@ def improvement_markdown(table: dict, a: str, b: str) -> str:
     if missing:
         raise SfbenchError(f"--improvement: no records of {', '.join(missing)} in this table")
     extra = len(table.get("traits", []))
-    diffs = [f"{100 * (x.rate - y.rate):+.0f}" if x.n and y.n else "-" for x, y in zip(rows[a], rows[b])]
+    diffs = [signed_points(x.rate - y.rate) if x.n and y.n else "-" for x, y in zip(rows[a], rows[b])]
     return f"| Improvement ({a} - {b}) | | " + "| " * extra + " | ".join(diffs) + " |"
 
 
@@ -284,8 +284,21 @@ def to_json(table: dict) -> str:
                       indent=1)
 
 
+def signed_points(fraction: float) -> str:
+    """A difference in points with its sign, rounded to a whole point; zero is printed "0", never
+    "-0" or "+0"."""
+    value = int(round(100 * fraction))
+    return f"{value:+d}" if value else "0"
+
+
+def points_interval(d: dict) -> str:
+    """``paired_difference``'s result as "+12 [+3, +21]" (points)."""
+    return f"{signed_points(d['diff'])} [{signed_points(d['lo'])}, {signed_points(d['hi'])}]"
+
+
 def paired_comparison(frame: pd.DataFrame, task: str, a: str, b: str) -> list[dict]:
-    """Per condition: McNemar's exact test on the episode keys both policies ran."""
+    """Per condition, on the episode keys both policies ran: both rates, the discordant counts,
+    McNemar's exact and mid-p values and the paired difference (Tango's interval)."""
     key = ["condition", "seed", "episode"]
     fa = frame[(frame["task"] == task) & (frame["policy"] == a)].set_index(key)["success"]
     fb = frame[(frame["task"] == task) & (frame["policy"] == b)].set_index(key)["success"]
@@ -297,5 +310,6 @@ def paired_comparison(frame: pd.DataFrame, task: str, a: str, b: str) -> list[di
         both, neither = int((ga & gb).sum()), int((~ga & ~gb).sum())
         out.append({"condition": cond, "pairs": len(g), "a": float(ga.mean()), "b": float(gb.mean()),
                     "only_a": only_a, "only_b": only_b, "p": mcnemar_exact(only_a, only_b),
+                    "mid_p": mcnemar_mid_p(only_a, only_b),
                     "diff": paired_difference(both, only_a, only_b, neither)})
     return out

@@ -15,13 +15,50 @@ def test_mcnemar_exact():
     assert mcnemar_exact(3, 3) == 1.0
 
 
-def test_newcombe_paired_interval_matches_the_published_example_and_holm_steps_down():
+def test_tango_interval_agrees_with_mcnemar_and_does_not_collapse_without_discordance():
     from robustbench_sf.stats import holm, paired_difference
-    d = paired_difference(36, 12, 2, 0)  # Newcombe (1998), Table II example (a), method 10
-    assert round(d["diff"], 4) == 0.2 and round(d["lo"], 4) == 0.0569 and round(d["hi"], 4) == 0.3404
-    z = paired_difference(0, 0, 0, 10)
-    assert z["diff"] == 0 and round(z["lo"], 4) == -0.2775 and round(z["hi"], 4) == 0.2775
+    from robustbench_sf.tables import points_interval
+
+    z = paired_difference(60, 0, 0, 0)  # every pair concordant: not a point, about +-6 points
+    assert z["diff"] == 0 and -0.1 < z["lo"] < -0.03 and 0.03 < z["hi"] < 0.1
+    assert points_interval(z).startswith("0 [") and "-0]" not in points_interval(z) and "+0" not in points_interval(z)
+    for b, c in ((5, 0), (6, 1), (9, 2), (3, 3), (12, 2), (0, 8)):
+        d = paired_difference(40, b, c, 60 - 40 - b - c)
+        asymptotic = abs(b - c) / (b + c) ** 0.5 > 1.959964  # the score test at delta = 0
+        assert (d["lo"] > 0 or d["hi"] < 0) == asymptotic, (b, c, d)
+        assert d["lo"] <= d["diff"] <= d["hi"]
     assert holm([0.01, 0.04, 0.03, 0.5]) == [0.04, 0.09, 0.09, 0.5]
+
+
+def test_tango_score_statistic_uses_the_restricted_maximum_likelihood():
+    import numpy as np
+    from scipy.optimize import minimize_scalar
+
+    from robustbench_sf.stats import _tango_z
+    b, c, n, delta = 7, 2, 60, 0.2
+    def nll(q):  # multinomial likelihood of (b, c, rest) with p(A only) = q + delta, p(B only) = q
+        return -(b * np.log(q + delta) + c * np.log(q) + (n - b - c) * np.log(1 - 2 * q - delta))
+    q = minimize_scalar(nll, bounds=(1e-9, (1 - delta) / 2 - 1e-9), method="bounded").x
+    expected = (b - c - n * delta) / np.sqrt(n * (2 * q + delta * (1 - delta)))
+    assert float(_tango_z(b, c, n, delta)) == pytest.approx(expected, rel=1e-4)
+
+
+def test_mid_p_is_the_exact_p_less_the_observed_tables_probability():
+    from scipy.stats import binom
+
+    from robustbench_sf.stats import mcnemar_mid_p
+    assert mcnemar_mid_p(0, 0) == 1.0 and mcnemar_mid_p(4, 4) == pytest.approx(1.0)
+    assert mcnemar_mid_p(5, 0) == pytest.approx(mcnemar_exact(5, 0) - binom.pmf(0, 5, 0.5))
+    assert mcnemar_mid_p(5, 0) < 0.05 < mcnemar_exact(5, 0)
+
+
+def test_paired_interval_covers_at_least_93_percent_at_60_pairs_everywhere_on_the_grid():
+    """Exact coverage (enumerating every discordant count) at n = 60, where common random numbers put
+    most comparisons: few discordant pairs, often all one way."""
+    from robustbench_sf.stats import exact_coverage
+    grid = [0.0, 0.01, 0.03, 0.05, 0.1, 0.2, 0.3, 0.45]
+    worst = min((exact_coverage(60, a, b), a, b) for a in grid for b in grid if a + b <= 0.9 and a >= b)
+    assert worst[0] >= 0.93, worst
 
 
 def test_plan_finds_the_smallest_n_with_the_power_and_agrees_with_simulation():

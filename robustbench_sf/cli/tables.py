@@ -24,7 +24,7 @@ def table(
     per_seed: bool = typer.Option(False, help="Also print the per-seed success rates."),
     compare: Optional[str] = typer.Option(None, help="A,B: McNemar's exact test between two policies."),
     costs: bool = typer.Option(False, help="Also print what each condition costs each policy: its paired change "
-                               "from the protocol's default condition on the same scene keys (Newcombe's "
+                               "from the protocol's default condition on the same scene keys (Tango's "
                                "interval, McNemar's exact p)."),
     improvement: Optional[str] = typer.Option(None, help="A,B: add a row with A's success minus B's (md)."),
     episodes: Optional[int] = typer.Option(None, help="Expected episodes per cell (marks incomplete ones)."),
