@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 
 from robustbench_sf.conditions import read_current
-from robustbench_sf.sequential import paired_decision
+from robustbench_sf.sequential import discordant_outcomes, paired_decision
 from robustbench_sf.stats import mcnemar_exact
 
 
@@ -26,11 +26,11 @@ def replay(frame, a: str, b: str, rnd: int, alpha: float) -> list[dict]:
         if both.empty:
             continue
         both["round"] = both["episode"] // rnd
-        both = both.sort_values(["round", "seed", "episode"])
+        both = both.sort_values(["episode", "seed"])  # the e-process's key order; each round is a prefix
         used, decision = len(both), None
         for r in sorted(both["round"].unique()):
             seen = both[both["round"] <= r]
-            decision = paired_decision(int((seen["a"] & ~seen["b"]).sum()), int((~seen["a"] & seen["b"]).sum()), alpha)
+            decision = paired_decision(discordant_outcomes(seen["a"], seen["b"]), alpha)
             if decision:
                 used = len(seen)
                 break

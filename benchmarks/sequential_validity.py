@@ -14,9 +14,7 @@ import argparse
 import math
 
 import numpy as np
-from scipy.special import betaln
-
-from robustbench_sf.sequential import simulate_null
+from robustbench_sf.sequential import discordant_outcomes, log_e_path, simulate_null
 from robustbench_sf.stats import mcnemar_exact
 
 
@@ -34,20 +32,33 @@ def power(p_a: float, p_b: float, r: float = 0.5, n_seq: int = 4000, cap: int = 
           alpha: float = 0.05, seed: int = 0) -> dict:
     rng = np.random.default_rng(seed)
     a, b = paired_outcomes(rng, n_seq, cap, p_a, p_b, r)
-    only_a, only_b = np.cumsum(a & ~b, axis=1), np.cumsum(~a & b, axis=1)
-    decided_at = np.full(n_seq, cap)
-    decided = np.zeros(n_seq, dtype=bool)
-    right = np.zeros(n_seq, dtype=bool)
+    return decide(discordant_outcomes(a, b), cap, look, alpha, p_a > p_b) | {"p_a": p_a, "p_b": p_b}
+
+
+def decide(outcomes: np.ndarray, cap: int, look: int, alpha: float, a_better: bool) -> dict:
+    """The e-process (looks every ``look`` pairs) and fixed-n McNemar on (sequences, cap) outcomes."""
+    path = np.maximum.accumulate(log_e_path(outcomes), axis=1)
+    lead = np.cumsum(outcomes, axis=1)
+    n = len(outcomes)
+    decided_at, decided, right = np.full(n, cap), np.zeros(n, bool), np.zeros(n, bool)
     for t in range(look - 1, cap, look):
-        k, m = only_a[:, t], only_a[:, t] + only_b[:, t]
-        log_e = betaln(0.5 + k, 0.5 + m - k) - betaln(0.5, 0.5) + m * math.log(2.0)
-        new = ~decided & (log_e >= math.log(1 / alpha)) & (2 * k != m)
+        new = ~decided & (path[:, t] >= math.log(1 / alpha))
+        first = np.argmax(path >= math.log(1 / alpha), axis=1)  # where the path crossed: its side
         decided_at[new] = t + 1
-        right[new] = (k[new] > m[new] - k[new]) == (p_a > p_b)
+        right[new] = (lead[new, first[new]] > 0) == a_better
         decided |= new
-    fixed = np.array([mcnemar_exact(int(x), int(y)) <= alpha for x, y in zip(only_a[:, -1], only_b[:, -1])])
-    return {"p_a": p_a, "p_b": p_b, "e_power": float((decided & right).mean()),
-            "e_mean_pairs": float(decided_at.mean()), "fixed_power": float(fixed.mean())}
+    only_a, only_b = (outcomes > 0).sum(1), (outcomes < 0).sum(1)
+    fixed = np.array([mcnemar_exact(int(x), int(y)) <= alpha for x, y in zip(only_a, only_b)])
+    return {"e_power": float((decided & right).mean()), "e_mean_pairs": float(decided_at.mean()),
+            "fixed_power": float(fixed.mean())}
+
+
+def discordance_power(p_a_only: float, p_b_only: float, n_seq: int = 20_000, cap: int = 60, look: int = 10,
+                      alpha: float = 0.05, seed: int = 0) -> dict:
+    """Power when a pair is "A only" with probability ``p_a_only`` and "B only" with ``p_b_only``."""
+    u = np.random.default_rng(seed).random((n_seq, cap))
+    outcomes = np.where(u < p_a_only, 1, np.where(u < p_a_only + p_b_only, -1, 0))
+    return decide(outcomes, cap, look, alpha, p_a_only > p_b_only)
 
 
 def main() -> None:
@@ -68,6 +79,13 @@ def main() -> None:
     for p_a, p_b in ((0.5, 0.5), (0.6, 0.5), (0.7, 0.5), (0.8, 0.5), (0.9, 0.5), (0.65, 0.1), (1.0, 0.6)):
         r = power(p_a, p_b, alpha=args.alpha)
         print(f"| {p_a:.2f} | {p_b:.2f} | {r['e_power']:.2f} | {r['e_mean_pairs']:.1f} | {r['fixed_power']:.2f} |")
+    print("\n### Power by discordance (a pair is A-only / B-only with these probabilities), cap 60, looks every 10\n")
+    print("| A only | B only | difference (points) | e-process power | mean pairs used | fixed-n McNemar power |")
+    print("|---|---|---|---|---|---|")
+    for pa, pb in ((0.25, 0.05), (0.2, 0.0), (0.3, 0.1), (0.4, 0.2), (0.15, 0.05), (0.1, 0.0), (0.05, 0.0)):
+        r = discordance_power(pa, pb, alpha=args.alpha)
+        print(f"| {pa} | {pb} | {100 * (pa - pb):.0f} | {r['e_power']:.2f} | {r['e_mean_pairs']:.1f} | "
+              f"{r['fixed_power']:.2f} |")
 
 
 if __name__ == "__main__":

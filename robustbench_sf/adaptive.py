@@ -16,7 +16,7 @@ import os
 from pathlib import Path
 
 from robustbench_sf.errors import SfbenchError
-from robustbench_sf.sequential import paired_decision, paired_e_value, rate_confidence_sequence
+from robustbench_sf.sequential import discordant_outcomes, paired_decision, paired_e_value, rate_confidence_sequence
 
 
 def parse_pair(text: str) -> tuple[str, str]:
@@ -33,13 +33,16 @@ def _cell(results: str, task: str, condition: str, policies, max_episode: int):
     return frame[frame["episode"] < max_episode]
 
 
-def paired_state(frame, a: str, b: str, alpha: float) -> dict:
-    ka = frame[frame["policy"] == a].set_index(["seed", "episode"])["success"].astype(bool)
-    kb = frame[frame["policy"] == b].set_index(["seed", "episode"])["success"].astype(bool)
-    both = ka.to_frame("a").join(kb.rename("b"), how="inner")
-    only_a, only_b = int((both["a"] & ~both["b"]).sum()), int((~both["a"] & both["b"]).sum())
-    return {"pairs": int(len(both)), "only_a": only_a, "only_b": only_b,
-            "e_value": paired_e_value(only_a, only_b), "decided": paired_decision(only_a, only_b, alpha)}
+def paired_state(frame, a: str, b: str, alpha: float, comparisons: int = 1) -> dict:
+    """The paired e-process of ``a`` against ``b`` on the keys both ran, in key order (episode, then
+    seed: every round of the run adds a prefix of it), held to ``comparisons``/alpha."""
+    ka = frame[frame["policy"] == a].set_index(["episode", "seed"])["success"].astype(bool)
+    kb = frame[frame["policy"] == b].set_index(["episode", "seed"])["success"].astype(bool)
+    both = ka.to_frame("a").join(kb.rename("b"), how="inner").sort_index()
+    outcomes = discordant_outcomes(both["a"], both["b"])
+    return {"pairs": int(len(both)), "only_a": int((outcomes > 0).sum()), "only_b": int((outcomes < 0).sum()),
+            "e_value": paired_e_value(outcomes), "comparisons": comparisons,
+            "decided": paired_decision(outcomes, alpha, comparisons)}
 
 
 def rate_state(frame, policy: str, alpha: float) -> dict:
@@ -71,7 +74,7 @@ def run_adaptive(spec, run_fn, pair: tuple[str, str] | None = None, halfwidth: f
             run_fn(dataclasses.replace(spec, conditions=(cond,), episodes=n), **run_kw)
             frame = _cell(spec.results, spec.task, cond, spec.policies, n)
             if pair:
-                state = paired_state(frame, *pair, alpha)
+                state = paired_state(frame, *pair, alpha, comparisons=len(spec.conditions))
                 if state["decided"]:
                     break
             else:
@@ -119,7 +122,8 @@ def describe(marker: dict) -> str:
     if marker["rule"].startswith("decided:"):
         _, a, b = marker["rule"].split(":")
         s = marker["state"]
-        why = (f"{a if s['decided'] == 'a' else b} is better (e-value {s['e_value']:.1f} >= {1 / marker['alpha']:.0f}; "
+        bar = s.get("comparisons", 1) / marker["alpha"]
+        why = (f"{a if s['decided'] == 'a' else b} is better (e-process crossed {bar:.0f}, now {s['e_value']:.1f}; "
                f"discordant {s['only_a']}/{s['only_b']} of {s['pairs']} pairs)" if marker["stopped"] == "decided"
                else f"undecided at the cap (e-value {s['e_value']:.2f}; discordant {s['only_a']}/{s['only_b']})")
     else:

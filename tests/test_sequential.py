@@ -14,8 +14,23 @@ def test_false_decision_rate_stays_under_alpha_on_10000_null_sequences():
 
 
 def test_the_e_process_decides_a_clear_difference_and_not_a_balanced_one():
-    assert paired_decision(12, 0) == "a" and paired_decision(0, 12) == "b"
-    assert paired_decision(15, 15) is None and paired_e_value(0, 0) == 1.0
+    assert paired_decision([1] * 12) == "a" and paired_decision([-1] * 12) == "b"
+    assert paired_decision([1, -1] * 15) is None and paired_e_value([]) == 1.0
+    assert paired_decision([0] * 40 + [1] * 12) == "a"  # concordant pairs neither bet nor count
+    assert paired_decision([1] * 8) == "a" and paired_decision([1] * 8, comparisons=8) is None  # 35: over 20, not 160
+
+
+def test_the_bet_is_predictable_so_the_e_process_is_a_martingale_under_the_null():
+    """E[E_m] = 1 under H0, checked exactly by enumerating every +-1 sequence of 12 discordant pairs."""
+    import itertools
+
+    import numpy as np
+
+    from robustbench_sf.sequential import log_e_path
+    paths = np.array(list(itertools.product((1, -1), repeat=12)))
+    e = np.exp(log_e_path(paths))
+    assert np.allclose(e.mean(axis=0), 1.0)
+    assert np.all(e[:, 0] == 1.0)  # no information before the first pair: the first bet is 0
     lo, hi = rate_confidence_sequence(30, 60)
     assert lo < 0.5 < hi and hi - lo < 0.45
 
