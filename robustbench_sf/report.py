@@ -174,6 +174,14 @@ def crn_selftest_lines(frame: pd.DataFrame, task: str, control: str | None = Non
     return ["## Self-test: the blind control under visual-only conditions", "", *lines, ""]
 
 
+def report_conditions(frame: pd.DataFrame) -> list[str]:
+    """The conditions of the protocol's report tables that ``frame`` holds, in table order."""
+    out = []
+    for kind, _ in current().report:
+        out += [c for c, _ in get_layout(kind).columns if c in set(frame["condition"]) and c not in out]
+    return out
+
+
 def write_report(frame: pd.DataFrame, task: str, out: str | Path, command: str, chosen: dict | None = None,
                  manifest: dict | None = None) -> Path:
     """Write the page for ``task`` from records ``frame`` (already one checkpoint/definition per
@@ -200,6 +208,8 @@ def write_report(frame: pd.DataFrame, task: str, out: str | Path, command: str, 
         if sat:
             parts += [f"Saturated (every sighted policy >= {100 * SATURATED:.0f} %, so these columns cannot rank "
                       f"the methods): {', '.join(sat)}.", ""]
+    from robustbench_sf.discrimination import discrimination_lines
+    parts += discrimination_lines(frame, task, report_conditions(frame))
     for a, b in proto.comparisons:
         parts += comparison_lines(frame, task, a, b)
     parts += effect_lines(frame, task)
@@ -234,8 +244,10 @@ def summary_table(frame: pd.DataFrame, sighted: str | None = None, blind: str | 
         lo, hi = wilson(int(g.sum()), len(g))
         return f"{100 * g.mean():.0f} [{100 * lo:.0f}-{100 * hi:.0f}] n={len(g)}"
 
+    from robustbench_sf.discrimination import summary_counts
+
     lines = [f"| task | {sighted} {base} | {blind} (control) {base} | paired McNemar p | best sighted {base} "
-             "| image needed? |", "|---|---|---|---|---|---|"]
+             "| image needed? | columns that rank the methods |", "|---|---|---|---|---|---|---|"]
     for task in sorted(frame["task"].unique()):
         lvl0 = frame[(frame["task"] == task) & (frame["condition"] == base)]
         cells, rates = [], {}
@@ -258,5 +270,8 @@ def summary_table(frame: pd.DataFrame, sighted: str | None = None, blind: str | 
             verdict = "yes"
         else:
             verdict = f"yes, but no sighted policy reaches {100 * SIGHTED_MIN:.0f} %"
-        lines.append(f"| {task} | {cells[0]} | {cells[1]} | {p} | {best_cell} | {verdict} |")
+        counts = summary_counts(frame, task, report_conditions(frame[frame["task"] == task]))
+        flagged = ", ".join(f"{counts[f]} {f}" for f in ("floor", "ceiling", "blind level") if counts[f])
+        ranks = f"{counts['ranking']} of {counts['columns']}" + (f" ({flagged})" if flagged else "")
+        lines.append(f"| {task} | {cells[0]} | {cells[1]} | {p} | {best_cell} | {verdict} | {ranks} |")
     return "\n".join(lines)

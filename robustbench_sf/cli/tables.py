@@ -110,6 +110,9 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
               "condition)" if tab["not_shown"] else "")
     footer = err_console if fmt in ("json", "csv") else console
     footer.print(f"checkpoints: {ckpts}{dropped}{batch}{hidden}", markup=False, style="dim", soft_wrap=True)
+    from robustbench_sf.discrimination import flag_lines
+    for line in flag_lines(frame, task, tab["conditions"]):
+        footer.print(line, markup=False, style="dim", soft_wrap=True)
     from robustbench_sf.adaptive import describe, markers
     for marker in markers(results, task) if results else []:
         footer.print("adaptive: " + describe(marker), markup=False, style="dim", soft_wrap=True)
