@@ -14,9 +14,9 @@ import dataclasses
 import numpy as np
 
 import robustbench_sf  # noqa: F401
-from robustbench_sf.demos import expert_episode, make_task
-from robustbench_sf.episode import PerturbedEpisode
-from robustbench_sf.seeding import EpisodeStreams
+from robustbench_sf.rollout.episode import PerturbedEpisode
+from robustbench_sf.rollout.seeding import EpisodeStreams
+from robustbench_sf.train.demos import expert_episode, make_task
 
 
 def nominal_motion(task: str) -> np.ndarray:

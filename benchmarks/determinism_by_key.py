@@ -13,8 +13,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from robustbench_sf.runner import RunSpec, run
-from robustbench_sf.store import ResultsStore
+from robustbench_sf.run.runner import RunSpec, run
+from robustbench_sf.store.results import ResultsStore
 
 SAME = ["seed", "episode", "success", "steps", "failure", "actions_digest", "scene_fingerprint"]
 

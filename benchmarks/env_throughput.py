@@ -12,8 +12,9 @@ import argparse
 import statistics
 import time
 
-import robustbench_sf  # noqa: F401  (MUJOCO_GL=egl)
 import numpy as np
+
+import robustbench_sf  # noqa: F401  (MUJOCO_GL=egl)
 
 
 def rate(step, steps: int, repeats: int = 3, warmup: int = 100) -> float:

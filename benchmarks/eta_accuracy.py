@@ -21,11 +21,11 @@ from pathlib import Path
 import torch
 
 import robustbench_sf  # noqa: F401  (MUJOCO_GL=egl)
-from robustbench_sf.checkpoint import save_policy
-from robustbench_sf.estimate import estimate
-from robustbench_sf.profiles import get_profile
+from robustbench_sf.protocol.profiles import get_profile
 from robustbench_sf.registry import POLICIES
-from robustbench_sf.runner import RunSpec, run
+from robustbench_sf.run.runner import RunSpec, run
+from robustbench_sf.tools.estimate import estimate
+from robustbench_sf.train.checkpoint import save_policy
 
 
 def main() -> None:

@@ -19,11 +19,11 @@ import numpy as np
 import torch
 
 import robustbench_sf  # noqa: F401  (MUJOCO_GL=egl)
-from robustbench_sf.demos import make_task
-from robustbench_sf.episode import run_episode, run_episodes
-from robustbench_sf.profiles import get_profile
+from robustbench_sf.protocol.profiles import get_profile
 from robustbench_sf.registry import POLICIES
-from robustbench_sf.seeding import EpisodeStreams
+from robustbench_sf.rollout.episode import run_episode, run_episodes
+from robustbench_sf.rollout.seeding import EpisodeStreams
+from robustbench_sf.train.demos import make_task
 
 DEFAULT_POLICIES = "a2a,vita,fm_dit,ddpm_dit,score_unet,slotflow"
 

@@ -12,10 +12,10 @@ import statistics
 import time
 
 import robustbench_sf  # noqa: F401
-from robustbench_sf.conditions import builtin_conditions
-from robustbench_sf.demos import expert_episode, make_task
-from robustbench_sf.episode import PerturbedEpisode
-from robustbench_sf.seeding import EpisodeStreams
+from robustbench_sf.protocol.conditions import builtin_conditions
+from robustbench_sf.rollout.episode import PerturbedEpisode
+from robustbench_sf.rollout.seeding import EpisodeStreams
+from robustbench_sf.train.demos import expert_episode, make_task
 
 
 def main() -> None:

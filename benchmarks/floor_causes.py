@@ -23,10 +23,10 @@ import statistics
 import numpy as np
 
 import robustbench_sf  # noqa: F401
-from robustbench_sf.demos import expert_episode, make_task
-from robustbench_sf.episode import PerturbedEpisode
 from robustbench_sf.registry import PERTURBATIONS
-from robustbench_sf.seeding import EpisodeStreams
+from robustbench_sf.rollout.episode import PerturbedEpisode
+from robustbench_sf.rollout.seeding import EpisodeStreams
+from robustbench_sf.train.demos import expert_episode, make_task
 
 SEED = 42
 

@@ -11,10 +11,10 @@ import tempfile
 import time
 
 import robustbench_sf  # noqa: F401
-from robustbench_sf.demos import make_task
-from robustbench_sf.block import run_job
-from robustbench_sf.runner import Job, RunSpec
-from robustbench_sf.seeding import EpisodeStreams
+from robustbench_sf.rollout.seeding import EpisodeStreams
+from robustbench_sf.run.block import run_job
+from robustbench_sf.run.runner import Job, RunSpec
+from robustbench_sf.train.demos import make_task
 
 
 def bare(env, task: str, i: int) -> int:

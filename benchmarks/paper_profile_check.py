@@ -16,11 +16,11 @@ import time
 from pathlib import Path
 
 import robustbench_sf  # noqa: F401  (MUJOCO_GL=egl)
-from robustbench_sf.demos import generate_demos
-from robustbench_sf.profiles import get_profile
-from robustbench_sf.runner import RunSpec, run
-from robustbench_sf.store import ResultsStore
-from robustbench_sf.training import train_policy
+from robustbench_sf.protocol.profiles import get_profile
+from robustbench_sf.run.runner import RunSpec, run
+from robustbench_sf.store.results import ResultsStore
+from robustbench_sf.train.demos import generate_demos
+from robustbench_sf.train.training import train_policy
 
 
 def main() -> None:

@@ -19,8 +19,8 @@ from __future__ import annotations
 import pandas as pd
 
 import robustbench_sf  # noqa: F401
-from robustbench_sf.stats import mcnemar_exact, wilson
-from robustbench_sf.store import ResultsStore
+from robustbench_sf.analysis.stats import mcnemar_exact, wilson
+from robustbench_sf.store.results import ResultsStore
 
 BARS = [("+-2 cm demos", "a2a", "results/runs_pos150", "a2a"),
         ("+-2 cm demos", "slotflow", "results/runs_pos150", "slotflow"),

@@ -13,7 +13,7 @@ import argparse
 
 import pandas as pd
 
-from robustbench_sf.store import ResultsStore
+from robustbench_sf.store.results import ResultsStore
 
 
 def main() -> None:

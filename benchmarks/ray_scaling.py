@@ -9,7 +9,7 @@ import tempfile
 import time
 
 import robustbench_sf  # noqa: F401
-from robustbench_sf.runner import RunSpec, run
+from robustbench_sf.run.runner import RunSpec, run
 
 
 def main() -> None:

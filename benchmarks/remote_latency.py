@@ -20,11 +20,11 @@ import numpy as np
 import torch
 
 import robustbench_sf  # noqa: F401
-from robustbench_sf.checkpoint import load_policy, save_policy
-from robustbench_sf.latency import random_window
 from robustbench_sf.policies.remote import RemotePolicy
-from robustbench_sf.profiles import get_profile
+from robustbench_sf.protocol.profiles import get_profile
 from robustbench_sf.registry import POLICIES
+from robustbench_sf.tools.latency import random_window
+from robustbench_sf.train.checkpoint import load_policy, save_policy
 
 
 def timed(policy, w, repeats: int) -> np.ndarray:

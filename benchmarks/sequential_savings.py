@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import argparse
 
-from robustbench_sf.conditions import read_current
-from robustbench_sf.sequential import discordant_outcomes, paired_decision
-from robustbench_sf.stats import mcnemar_exact
+from robustbench_sf.analysis.sequential import discordant_outcomes, paired_decision
+from robustbench_sf.analysis.stats import mcnemar_exact
+from robustbench_sf.protocol.conditions import read_current
 
 
 def replay(frame, a: str, b: str, rnd: int, alpha: float) -> list[dict]:

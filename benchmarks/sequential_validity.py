@@ -14,8 +14,9 @@ import argparse
 import math
 
 import numpy as np
-from robustbench_sf.sequential import discordant_outcomes, log_e_path, simulate_null
-from robustbench_sf.stats import mcnemar_exact
+
+from robustbench_sf.analysis.sequential import discordant_outcomes, log_e_path, simulate_null
+from robustbench_sf.analysis.stats import mcnemar_exact
 
 
 def paired_outcomes(rng, n_seq: int, pairs: int, p_a: float, p_b: float, r: float):

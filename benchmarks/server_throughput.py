@@ -24,14 +24,14 @@ import numpy as np
 import torch
 
 import robustbench_sf  # noqa: F401
-from robustbench_sf.checkpoint import save_policy
-from robustbench_sf.profiles import get_profile
+from robustbench_sf.protocol.profiles import get_profile
 from robustbench_sf.registry import POLICIES
+from robustbench_sf.train.checkpoint import save_policy
 
 
 def client(address: str, size: int, seconds: float, out) -> None:
-    from robustbench_sf.latency import random_window
     from robustbench_sf.policies.remote import RemotePolicy
+    from robustbench_sf.tools.latency import random_window
 
     policy = RemotePolicy(address)
     rng = np.random.default_rng(os.getpid())

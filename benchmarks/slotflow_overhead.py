@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 import robustbench_sf  # noqa: F401
-from robustbench_sf.profiles import get_profile
+from robustbench_sf.protocol.profiles import get_profile
 from robustbench_sf.registry import POLICIES
 
 

@@ -16,8 +16,8 @@ import json
 
 import numpy as np
 
-from robustbench_sf.stats import wilson
-from robustbench_sf.store import ResultsStore, select_current
+from robustbench_sf.analysis.stats import wilson
+from robustbench_sf.store.results import ResultsStore, select_current
 
 
 def value_at(params: str, path: str) -> float:

@@ -19,10 +19,10 @@ import numpy as np
 import torch
 
 import robustbench_sf  # noqa: F401
-from robustbench_sf.ema import EMA
-from robustbench_sf.estimate import random_training_windows
-from robustbench_sf.profiles import get_profile
+from robustbench_sf.protocol.profiles import get_profile
 from robustbench_sf.registry import POLICIES
+from robustbench_sf.tools.estimate import random_training_windows
+from robustbench_sf.train.ema import EMA
 
 DEFAULT_POLICIES = "a2a,vita,fm_dit,ddpm_dit,score_unet"
 
@@ -65,7 +65,7 @@ def main() -> None:
           + (f" {'real data':>9s}" if args.data else ""))
     loader = None
     if args.data:
-        from robustbench_sf.data import DemoDataset
+        from robustbench_sf.train.data import DemoDataset
         cache: dict = {}
         rng = np.random.default_rng(0)
 

@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from robustbench_sf.remote import PolicyServer
+from robustbench_sf.run.remote import PolicyServer
 
 
 class LeRobotAdapter:

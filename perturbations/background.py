@@ -3,7 +3,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-
 from robustbench_sf.perturbations.base import Perturbation
 from robustbench_sf.perturbations.textures import draw_params, make_texture
 from robustbench_sf.registry import PERTURBATIONS

@@ -1,6 +1,6 @@
 """``--policy remote --address HOST:PORT``: a policy served by another process (``sfbench serve``,
-or ``robustbench_sf.remote.PolicyServer`` in a few lines of any Python environment; the protocol
-is in ``robustbench_sf.remote``). Records are keyed by the name and checkpoint id the server
+or ``robustbench_sf.run.remote.PolicyServer`` in a few lines of any Python environment; the protocol
+is in ``robustbench_sf.run.remote``). Records are keyed by the name and checkpoint id the server
 declares; a dead or hung server fails the episodes it should have answered, as recorded faults."""
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import numpy as np
 
 from robustbench_sf.api import Policy
 from robustbench_sf.registry import POLICIES
-from robustbench_sf.remote import PolicyClient, rng_state
+from robustbench_sf.run.remote import PolicyClient, rng_state
 
 
 @POLICIES.register("remote")

@@ -16,12 +16,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from robustbench_sf.api import TrainablePolicy
+from robustbench_sf.api import TrainablePolicy, kind_of
 from robustbench_sf.policies.base import ACTION_DIM, STATE_DIM
 from robustbench_sf.policies.nn.image_aug import random_shift
 from robustbench_sf.policies.nn.normalizer import MinMaxNormalizer
 
-from robustbench_sf.api import kind_of
 BLIND_GREY = 128  #: the uint8 value of every pixel a blind policy sees
 
 
@@ -102,7 +101,7 @@ class TorchPolicy(TrainablePolicy):
         return int(getattr(self.model, "inference_steps", 0))
 
     def pad_action(self, state: np.ndarray) -> np.ndarray:
-        from robustbench_sf.data import hold_action
+        from robustbench_sf.api import hold_action
         return hold_action(state, self.action_norm.center)
 
     def to_batch(self, windows: dict) -> dict[str, torch.Tensor]:

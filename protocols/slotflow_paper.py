@@ -2,9 +2,9 @@
 ``sfbench.protocols`` entry point like any plugin's: its eight conditions, its tables with their
 rows, the per-policy settings of its profiles, the comparisons its report makes and its latency
 baseline. Nothing in the core names any of it."""
-from robustbench_sf.conditions import Condition
-from robustbench_sf.protocol import Protocol
-from robustbench_sf.table_layouts import TableLayout
+from robustbench_sf.protocol.conditions import Condition
+from robustbench_sf.protocol.definition import Protocol
+from robustbench_sf.protocol.table_layouts import TableLayout
 
 CONDITIONS = {c.name: c for c in [  # levels 1-3 progressively add the shifts
     Condition("level0", "in-distribution: nominal placement with training jitter", ()),

@@ -25,7 +25,7 @@ Perturbation hooks return the parameters they drew (JSON-able dict), recorded wi
 Task plugins subclass ``robustbench_sf.tasks.base.Task`` (it needs the simulator, so it is not
 imported here; ``Task`` below is the contract it meets, checked for every registered task in
 tests/test_contracts.py); the normaliser and EMA the core's training loop uses live in
-``robustbench_sf.normalizer`` and ``robustbench_sf.ema``.
+``robustbench_sf.train.normalizer`` and ``robustbench_sf.train.ema``.
 """
 from __future__ import annotations
 
@@ -42,6 +42,20 @@ STATE_DIM = 7
 EEF_NOMINAL_FRAME = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 """The nominal end-effector frame (columns: the site's x, y, z axes in world coordinates: gripper
 pointing straight down, fingers opening along world y); states' rotation vectors are relative to it."""
+
+
+GRIPPER_OPEN = -1.0
+"""The gripper command (-1..1) of an open gripper."""
+
+
+def hold_action(state: np.ndarray, action_center: np.ndarray | None = None) -> np.ndarray:
+    """(7,) float32 history padding for an episode starting at ``state`` (7,): the eef position,
+    and rotation + gripper from ``action_center`` (the mid-range of the training actions, so the
+    padding lies inside the training distribution); without it, the measured rotation and an open
+    gripper (scripted policies)."""
+    if action_center is None:
+        return np.concatenate([state[:6], [GRIPPER_OPEN]]).astype(np.float32)
+    return np.concatenate([state[:3], np.asarray(action_center)[3:7]]).astype(np.float32)
 
 
 class Policy(ABC):
@@ -84,7 +98,6 @@ class Policy(ABC):
         """(7,) action that fills the executed-action history at episode start, from the first
         ``state`` (7,). Default: hold the measured pose, gripper open. Trained policies pad with
         their training actions' mid-range (what their demos were padded with)."""
-        from robustbench_sf.data import hold_action
         return hold_action(state)
 
     @abstractmethod
@@ -112,7 +125,7 @@ class TrainablePolicy(Policy):
     model: Any
     """The torch module: ``loss(batch) -> scalar tensor``, ``state_dict()``, ``load_state_dict()``."""
     action_norm: Any
-    """``robustbench_sf.normalizer.MinMaxNormalizer`` of the actions (fitted by the training loop)."""
+    """``robustbench_sf.train.normalizer.MinMaxNormalizer`` of the actions (fitted by the training loop)."""
     state_norm: Any
     """The same for the proprioceptive states."""
     train_meta: dict
@@ -120,7 +133,7 @@ class TrainablePolicy(Policy):
 
     @abstractmethod
     def train_batch(self, windows: dict) -> dict:
-        """A batch of training windows (``robustbench_sf.data``) -> the model's ``loss`` input."""
+        """A batch of training windows (``robustbench_sf.train.data``) -> the model's ``loss`` input."""
 
 
 @runtime_checkable

@@ -165,4 +165,4 @@ def _perturbation_base() -> type:
 TASKS = Registry("task")
 PERTURBATIONS = Registry("perturbation", base=_perturbation_base)
 POLICIES = Registry("policy", group="sfbench.policies", base=_policy_base)
-PROTOCOLS = Registry("protocol", group="sfbench.protocols")  # robustbench_sf.protocol.Protocol objects
+PROTOCOLS = Registry("protocol", group="sfbench.protocols")  # robustbench_sf.protocol.definition.Protocol objects

@@ -12,19 +12,16 @@ the nominal frame (rad), gripper command (-1 open .. +1 closed). Executed by rob
 """
 from __future__ import annotations
 
-
-import robustbench_sf  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
-
-
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+import robustbench_sf  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+from robustbench_sf.api import ACTION_DIM, STATE_DIM  # noqa: E402,F401  (defined once, in the core)
 from robustbench_sf.tasks.base import Task  # noqa: E402
 from robustbench_sf.tasks.render import Camera, apply_fast_visuals  # noqa: E402
 from robustbench_sf.tasks.rotations import to_rel_rotvec, to_world_rotvec  # noqa: E402
 from robustbench_sf.tasks.scene import BACKGROUND_MATERIALS, TABLE_TOP_Z, TableScene  # noqa: E402
 
-from robustbench_sf.api import ACTION_DIM, STATE_DIM  # noqa: E402,F401  (defined once, in the core)
 PRIVILEGED_KEYS = ("target_mask", "object_poses")
 
 #: Panda joint configuration at reset (rad): robosuite's default pose, eef ~0.2 m above the table.

@@ -49,7 +49,7 @@ class SfbenchGymEnv(gym.Env):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode={render_mode!r} is not supported: sfbench renders off-screen "
                              f"(headless EGL); use render_mode='rgb_array' and show the frames yourself")
-        from robustbench_sf.conditions import get_condition
+        from robustbench_sf.protocol.conditions import get_condition
 
         self.task = TASKS.get(task)(**config)
         self.condition = condition
@@ -73,8 +73,8 @@ class SfbenchGymEnv(gym.Env):
         return {"image": obs["image"], "state": obs["state"]}, {k: obs[k] for k in PRIVILEGED_KEYS if k in obs}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        from robustbench_sf.episode import PerturbedEpisode
-        from robustbench_sf.seeding import EpisodeStreams
+        from robustbench_sf.rollout.episode import PerturbedEpisode
+        from robustbench_sf.rollout.seeding import EpisodeStreams
 
         super().reset(seed=seed)
         if self._episode is not None:

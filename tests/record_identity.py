@@ -33,14 +33,14 @@ def machine() -> str:
     an Intel Xeon agreed)."""
     import mujoco
 
-    from robustbench_sf.provenance import blas_core
+    from robustbench_sf.util.provenance import blas_core
     return f"{platform.machine()} openblas {blas_core()} mujoco {mujoco.__version__}"
 
 
 def records(results: Path) -> dict:
     """key -> {field: value} for the fixed run, made in ``results``."""
-    from robustbench_sf.runner import RunSpec, run
-    from robustbench_sf.store import ResultsStore
+    from robustbench_sf.run.runner import RunSpec, run
+    from robustbench_sf.store.results import ResultsStore
 
     out = {}
     for task, conditions, policies in RUNS:

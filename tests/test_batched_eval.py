@@ -6,13 +6,13 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
-
-from robustbench_sf.episode import run_episodes
-from robustbench_sf.policies.base import RandomPolicy
-from robustbench_sf.runner import RunSpec, blocks, plan, run
-from robustbench_sf.seeding import EpisodeStreams
-from robustbench_sf.store import ResultsStore
 from test_policies import TRAINABLE, tiny, windows
+
+from robustbench_sf.policies.base import RandomPolicy
+from robustbench_sf.rollout.episode import run_episodes
+from robustbench_sf.rollout.seeding import EpisodeStreams
+from robustbench_sf.run.runner import RunSpec, blocks, plan, run
+from robustbench_sf.store.results import ResultsStore
 
 DETERMINISTIC = ["condition", "policy", "checkpoint", "seed", "episode", "success", "steps", "failure", "params",
                  "batch"]
@@ -51,9 +51,9 @@ def test_blocks_are_fixed_by_episode_index_and_rerun_whole(checkpoint):
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
     """An untrained fm_dit (a batching policy) at the test profile's sizes, pinned to pick_cube."""
-    from robustbench_sf.checkpoint import save_policy
-    from robustbench_sf.profiles import get_profile
+    from robustbench_sf.protocol.profiles import get_profile
     from robustbench_sf.registry import POLICIES
+    from robustbench_sf.train.checkpoint import save_policy
     cls = POLICIES.get("fm_dit")
     torch.manual_seed(0)
     path = tmp_path_factory.mktemp("ckpt") / "fm.safetensors"

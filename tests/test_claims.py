@@ -1,19 +1,18 @@
 """Concurrent runs on one results store split the work through episode claims
-(robustbench_sf.claims); stale claims (dead process, expired) are taken over."""
+(robustbench_sf.store.claims); stale claims (dead process, expired) are taken over."""
 import json
 import os
 import subprocess
 import sys
 import time
-
-import pytest
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
-from robustbench_sf.claims import HOST, Claims
-from robustbench_sf.runner import RunSpec, plan, run
-from robustbench_sf.store import ResultsStore
+from robustbench_sf.run.runner import RunSpec, plan, run
+from robustbench_sf.store.claims import HOST, Claims
+from robustbench_sf.store.results import ResultsStore
 
 TESTS = Path(__file__).parent
 DETERMINISTIC = ["condition", "policy", "seed", "episode", "success", "steps", "failure", "params"]
@@ -104,7 +103,7 @@ def test_a_claim_file_with_odd_json_is_no_claim_once_a_minute_old(tmp_path, text
 
 
 def test_without_an_episode_timeout_another_hosts_claim_still_expires(tmp_path):
-    from robustbench_sf.runner import STALE_WITHOUT_TIMEOUT_S
+    from robustbench_sf.run.runner import STALE_WITHOUT_TIMEOUT_S
     store = ResultsStore(tmp_path)
     a, _ = keys(tmp_path)
     far = write_claim(Claims(store), a, host="another-machine")

@@ -122,9 +122,9 @@ def test_reproduce_test_profile_end_to_end(tmp_path, monkeypatch):
     # a checkpoint trained with another config is retrained by train(); the estimate says so too
     from dataclasses import replace
 
-    import robustbench_sf.protocol as protocol_mod
-    import robustbench_sf.reproduce as reproduce_mod
-    from robustbench_sf.runner import RunSpec
+    import robustbench_sf.protocol.definition as protocol_mod
+    import robustbench_sf.tools.reproduce as reproduce_mod
+    from robustbench_sf.run.runner import RunSpec
     proto = protocol_mod.current()
     test = {**proto.overrides["test"], "a2a": {**proto.overrides["test"]["a2a"], "latent_dim": 48}}
     changed = replace(proto, overrides={**proto.overrides, "test": test})
@@ -137,7 +137,7 @@ def test_reproduce_test_profile_end_to_end(tmp_path, monkeypatch):
 def test_reproduce_defaults_are_the_protocol():
     """The six methods and one blind control; --all-tasks means the three tasks sfbench ships."""
     from robustbench_sf.registry import TASKS
-    from robustbench_sf.training import protocol_policies
+    from robustbench_sf.train.training import protocol_policies
     assert protocol_policies()[:7] == ["a2a", "a2a_blind", "ddpm_dit", "fm_dit", "score_unet", "slotflow", "vita"]
     assert "fm_dit_blind" not in protocol_policies()
     assert TASKS.builtin_names() == ["close_box", "pick_cube", "push_cube"]

@@ -1,7 +1,7 @@
 import pytest
 
-from robustbench_sf.conditions import builtin_conditions, get_condition, load_toml
 from robustbench_sf.errors import SfbenchError
+from robustbench_sf.protocol.conditions import builtin_conditions, get_condition, load_toml
 
 PAPER = ["level0", "level1", "level2", "level3", "pos", "displace_5cm", "displace_10cm", "displace_15cm"]
 

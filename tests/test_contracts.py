@@ -25,23 +25,23 @@ def imported_modules(path: Path) -> set[str]:
 
 
 def test_the_core_imports_no_task_policy_or_perturbation_module():
-    core_files = [p for p in CORE.glob("*.py")]  # the core's own files, not the mapped plugin folders
+    core_files = list(CORE.rglob("*.py"))  # the core's own files, not the mapped plugin folders
     assert len(core_files) > 20
-    offenders = {p.name: sorted(m for m in imported_modules(p) if m.startswith(PLUGIN_PACKAGES))
+    offenders = {str(p.relative_to(CORE)): sorted(m for m in imported_modules(p) if m.startswith(PLUGIN_PACKAGES))
                  for p in core_files}
     assert not {k: v for k, v in offenders.items() if v}, offenders
 
 
 def test_dimensions_are_defined_once():
-    import robustbench_sf.episode as episode
     import robustbench_sf.policies.base as policies_base
+    import robustbench_sf.rollout.episode as episode
     import robustbench_sf.tasks.env as env
     assert episode.ACTION_DIM is ACTION_DIM and env.ACTION_DIM is ACTION_DIM and env.STATE_DIM is STATE_DIM
     assert policies_base.Policy is Policy
 
 
 def test_every_registered_policy_honours_the_contract():
-    from robustbench_sf.profiles import get_profile
+    from robustbench_sf.protocol.profiles import get_profile
     prof = get_profile("test")
     rng = np.random.default_rng(0)
     for name, cls in POLICIES.items():
@@ -54,7 +54,7 @@ def test_every_registered_policy_honours_the_contract():
             continue
         if cls.remote:  # the adapter, talking to a served scripted policy
             from robustbench_sf.policies.base import RandomPolicy
-            from robustbench_sf.remote import PolicyServer
+            from robustbench_sf.run.remote import PolicyServer
             policy = cls(PolicyServer(RandomPolicy()).start().address)
         else:
             policy = cls(**prof.policy_overrides(cls)) if cls.trainable else cls()

@@ -4,8 +4,8 @@ condition, table and protocol name reaches it through a registry, and the import
 import ast
 from pathlib import Path
 
-from robustbench_sf.conditions import builtin_conditions
-from robustbench_sf.protocol import builtin_layouts, current, protocols
+from robustbench_sf.protocol.conditions import builtin_conditions
+from robustbench_sf.protocol.definition import builtin_layouts, current, protocols
 from robustbench_sf.registry import PERTURBATIONS, POLICIES, TASKS
 
 CORE = Path(__file__).resolve().parents[1] / "robustbench_sf"
@@ -27,8 +27,8 @@ def _docstrings(tree) -> set[int]:
 
 
 ALLOWED = {  # words of the core's own vocabulary that a plugin happens to share
-    ("robustbench_sf/protocol.py", "expert"): "the [protocol] key that names a protocol's expert policy",
-    ("robustbench_sf/table_layouts.py", "latency"): "a table measure (TableLayout.measure)",
+    ("robustbench_sf/protocol/definition.py", "expert"): "the [protocol] key that names a protocol's expert policy",
+    ("robustbench_sf/protocol/table_layouts.py", "latency"): "a table measure (TableLayout.measure)",
 }
 
 
@@ -87,5 +87,49 @@ def test_the_core_import_graph_has_no_cycle():
     assert cycle == [], "import cycles: " + "; ".join(" -> ".join(c) for c in cycle[:5])
 
 
+LAYERS = ("util", "store", "protocol", "rollout", "train", "analysis", "run", "tools", "cli")
+"""The core's subpackages, lowest first: a module may import its own layer, any lower one, and the
+foundation every plugin imports (``api``, ``registry``, ``errors``), never a layer above its own."""
+FOUNDATION = ("api", "registry", "errors")
+
+
+def _layer(module: str) -> int | None:
+    """Index of ``module``'s layer (-1 for the foundation), None outside the core's layers."""
+    parts = module.split(".")
+    if len(parts) < 2 or parts[0] != "robustbench_sf":
+        return None
+    if parts[1] in FOUNDATION:
+        return -1
+    return LAYERS.index(parts[1]) if parts[1] in LAYERS else None
+
+
+def test_every_core_module_sits_in_a_layer_and_imports_no_layer_above_its_own():
+    top = sorted(p.stem for p in CORE.glob("*.py") if p.stem not in ("__init__", "__main__"))
+    assert top == sorted(FOUNDATION), f"modules at the core's top level outside the foundation: {top}"
+    assert sorted(p.name for p in CORE.iterdir() if p.is_dir() and (p / "__init__.py").exists()) == sorted(LAYERS)
+    upward = []
+    for path in sorted(CORE.rglob("*.py")):
+        parts = path.relative_to(CORE.parent).with_suffix("").parts
+        module = ".".join(parts)
+        own = _layer(module)
+        if own is None:
+            continue
+        for dep in _imports(path, module):
+            theirs = _layer(dep)
+            if theirs is not None and theirs > own:
+                upward.append(f"{module} ({LAYERS[own] if own >= 0 else 'foundation'}) imports {dep}")
+    assert upward == [], "imports up the layers:\n" + "\n".join(sorted(set(upward)))
+
+
 def test_the_default_protocol_is_the_one_sfbench_ships():
     assert protocols().builtin_names() == [current().name]
+
+
+def test_every_core_module_is_in_the_layout_doc():
+    """docs/layout.md names every module of the core (its file name under its subpackage)."""
+    doc = (CORE.parent / "docs" / "layout.md").read_text()
+    missing = [str(p.relative_to(CORE)) for p in sorted(CORE.rglob("*.py"))
+               if p.stem not in ("__init__", "__main__") and p.parent.name != "cli" and p.name not in doc]
+    assert missing == [], f"modules docs/layout.md does not name: {missing}"
+    for layer in LAYERS:
+        assert f"  {layer}/" in doc, layer

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from robustbench_sf.data import DemoDataset, Episode, hold_action, write_dataset
-from robustbench_sf.demos import generate_demos
 from robustbench_sf.errors import SfbenchError
+from robustbench_sf.train.data import DemoDataset, Episode, hold_action, write_dataset
+from robustbench_sf.train.demos import generate_demos
 
 
 def synthetic_episode(length: int, size: int = 16, seed: int = 0) -> Episode:
@@ -97,14 +97,14 @@ def test_the_same_demos_regenerated_hash_the_same(tmp_path):
     processes) have one dataset hash, so a checkpoint trained on either is the same file."""
     import json
 
-    from robustbench_sf.data import dataset_hash
-    from robustbench_sf.demos import generate_demos
+    from robustbench_sf.train.data import dataset_hash
+    from robustbench_sf.train.demos import generate_demos
     a = generate_demos("pick_cube", 2, tmp_path / "a", image_size=32, progress=False)["path"]
     b = generate_demos("pick_cube", 2, tmp_path / "b", image_size=32, progress=False, workers=2)["path"]
     assert json.loads((tmp_path / "a" / "meta.json").read_text())["seconds"] != \
         json.loads((tmp_path / "b" / "meta.json").read_text())["seconds"]
     assert dataset_hash(a) == dataset_hash(b)
-    from robustbench_sf.provenance import blas_core, cpu_model  # where it was recorded: said, not hashed
+    from robustbench_sf.util.provenance import blas_core, cpu_model  # where it was recorded: said, not hashed
     where = json.loads((tmp_path / "a" / "meta.json").read_text())["recorded_on"]
     assert where["cpu"] == cpu_model() and where["blas"] == blas_core()
 
@@ -118,7 +118,7 @@ def test_column_digests_name_the_part_of_a_demo_set_that_differs_and_ignore_the_
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from robustbench_sf.data import column_digests, dataset_hash, decode_png, write_dataset
+    from robustbench_sf.train.data import column_digests, dataset_hash, decode_png, write_dataset
     path = write_dataset(tmp_path / "a", [synthetic_episode(12, 16, s) for s in range(2)], {"task": "pick_cube"})
     meta = json.loads((path / "meta.json").read_text())
     assert meta["digests"] == column_digests(path) and set(meta["digests"]) >= {"state", "action", "image"}

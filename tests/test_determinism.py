@@ -5,15 +5,15 @@ numbers)."""
 import numpy as np
 import pandas as pd
 import pytest
-
-from robustbench_sf.checkpoint import load_policy
-from robustbench_sf.demos import make_task
-from robustbench_sf.episode import run_episode, run_episodes
-from robustbench_sf.runner import RunSpec, run
-from robustbench_sf.seeding import EpisodeStreams
-from robustbench_sf.store import ResultsStore
-from robustbench_sf.training import train_policy
 from test_training import demo_dir  # noqa: F401  (fixture: a synthetic pick_cube dataset at 32 px)
+
+from robustbench_sf.rollout.episode import run_episode, run_episodes
+from robustbench_sf.rollout.seeding import EpisodeStreams
+from robustbench_sf.run.runner import RunSpec, run
+from robustbench_sf.store.results import ResultsStore
+from robustbench_sf.train.checkpoint import load_policy
+from robustbench_sf.train.demos import make_task
+from robustbench_sf.train.training import train_policy
 
 SAME = ["policy", "checkpoint", "seed", "episode", "success", "success_end", "steps", "failure", "params",
         "scene_fingerprint", "actions_digest"]

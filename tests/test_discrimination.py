@@ -2,7 +2,7 @@
 from the records, on synthetic columns whose answer is known."""
 import pandas as pd
 
-from robustbench_sf.discrimination import column, flag_lines
+from robustbench_sf.analysis.discrimination import column, flag_lines
 
 
 def _records(condition: str, rates: dict, n: int = 60) -> pd.DataFrame:

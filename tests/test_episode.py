@@ -4,8 +4,8 @@ import pytest
 
 from robustbench_sf.perturbations.displacement import Displacement
 from robustbench_sf.policies.base import ExpertPolicy, Policy
-from robustbench_sf.episode import run_episode
-from robustbench_sf.seeding import EpisodeStreams
+from robustbench_sf.rollout.episode import run_episode
+from robustbench_sf.rollout.seeding import EpisodeStreams
 
 
 class Spy(Policy):

@@ -6,11 +6,11 @@ import sys
 import h5py
 import numpy as np
 import pytest
+from test_training import demo_dir  # noqa: F401  (fixture: a synthetic pick_cube dataset at 32 px)
 from typer.testing import CliRunner
 
 from robustbench_sf.cli import app
-from robustbench_sf.data import DemoDataset
-from test_training import demo_dir  # noqa: F401  (fixture: a synthetic pick_cube dataset at 32 px)
+from robustbench_sf.train.data import DemoDataset
 
 
 def test_robomimic_export_round_trips_every_episode(demo_dir, tmp_path):  # noqa: F811
@@ -52,7 +52,7 @@ def test_lerobot_export_has_the_v3_layout_and_reads_back(tmp_path):
     import imageio.v2 as imageio
     import pandas as pd
 
-    from robustbench_sf.demos import generate_demos
+    from robustbench_sf.train.demos import generate_demos
     demos = generate_demos("pick_cube", 2, tmp_path / "demos", image_size=32, progress=False)["path"]
     out = tmp_path / "lerobot"
     res = CliRunner().invoke(app, ["export", "--data", demos, "--out", str(out), "--format", "lerobot"])

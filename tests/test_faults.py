@@ -5,8 +5,8 @@ import pandas as pd
 import pytest
 
 from robustbench_sf.errors import SfbenchError
-from robustbench_sf.runner import RunSpec, run
-from robustbench_sf.store import ResultsStore
+from robustbench_sf.run.runner import RunSpec, run
+from robustbench_sf.store.results import ResultsStore
 
 DETERMINISTIC = ["condition", "policy", "seed", "episode", "success", "steps", "failure", "params"]
 
@@ -102,6 +102,7 @@ def test_a_results_store_that_is_a_file_is_refused_up_front(tmp_path):
 
 def test_cli_exits_3_on_faults_and_tables_count_them(tmp_path):
     from typer.testing import CliRunner
+
     from robustbench_sf.cli import EXIT_FAULTS, app
     cli = CliRunner()
     args = ["run", "--task", "pick_cube", "--profile", "test", "--seeds", "42", "--episodes", "2", "--results",
@@ -127,9 +128,9 @@ def test_at_the_default_batch_only_the_bad_episodes_fault_and_within_the_limit(t
     import time
 
     import numpy as np
-
     from faulty_policies import poisoned
-    from robustbench_sf.seeding import EpisodeStreams
+
+    from robustbench_sf.rollout.seeding import EpisodeStreams
 
     eps = 4
     bad_eps = {i for i in range(eps) if poisoned(EpisodeStreams(42, "pick_cube", "level0", i).policy())}
@@ -190,9 +191,10 @@ def test_on_ray_a_crash_or_hang_at_the_default_batch_is_the_same_recorded_fault(
     import os
 
     pytest.importorskip("ray")  # Ray's default auth, as the other in-process Ray tests (one setting per process)
-    import robustbench_sf.ray_backend as ray_backend
     from faulty_policies import poisoned
-    from robustbench_sf.seeding import EpisodeStreams
+
+    import robustbench_sf.run.ray_backend as ray_backend
+    from robustbench_sf.rollout.seeding import EpisodeStreams
 
     monkeypatch.setattr(ray_backend, "RAY_STARTUP_S", 120.0)
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([os.path.dirname(__file__), os.getcwd()]))

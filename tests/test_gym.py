@@ -17,11 +17,11 @@ def test_gym_make_reset_step():
 
 
 def test_a_condition_at_make_time_gives_the_runners_episode():
-    from robustbench_sf.conditions import get_condition
-    from robustbench_sf.demos import make_task
-    from robustbench_sf.episode import run_episode
     from robustbench_sf.policies.base import RandomPolicy
-    from robustbench_sf.seeding import EpisodeStreams
+    from robustbench_sf.protocol.conditions import get_condition
+    from robustbench_sf.rollout.episode import run_episode
+    from robustbench_sf.rollout.seeding import EpisodeStreams
+    from robustbench_sf.train.demos import make_task
 
     env = gymnasium.make("sfbench/PickCube-v0", image_size=32, condition="level2")
     obs, info = env.reset(seed=42, options={"episode": 3})
@@ -81,6 +81,7 @@ def test_async_vector_env_works_with_defaults_and_fails_fast_after_rendering_in_
 
 def test_gymnasium_check_env_passes_on_every_registered_task():
     from gymnasium.utils.env_checker import check_env
+
     from robustbench_sf.registry import TASKS
     from robustbench_sf.tasks.gym_env import gym_id
     for name in TASKS.names():

@@ -24,9 +24,9 @@ def one_line_error(args, message, exit_code=2):
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
     """A real (untrained) fm_dit checkpoint at the test profile's sizes."""
-    from robustbench_sf.checkpoint import save_policy
-    from robustbench_sf.profiles import get_profile
+    from robustbench_sf.protocol.profiles import get_profile
     from robustbench_sf.registry import POLICIES
+    from robustbench_sf.train.checkpoint import save_policy
     cls = POLICIES.get("fm_dit")
     path = tmp_path_factory.mktemp("ckpt") / "fm.safetensors"
     save_policy(cls(**get_profile("test").policy_overrides(cls)), path, train_meta={"task": "pick_cube"})
@@ -64,7 +64,8 @@ def test_hostile_checkpoint_headers_are_one_line(checkpoint, tmp_path, edit, mes
 
 def test_a_policy_name_in_a_header_is_never_imported(checkpoint, tmp_path):
     import sys
-    from robustbench_sf.checkpoint import load_policy
+
+    from robustbench_sf.train.checkpoint import load_policy
     path = edited(checkpoint, tmp_path, lambda m: json.dumps({**m, "policy": "this:s"}))
     sys.modules.pop("this", None)
     with pytest.raises(SfbenchError, match="unknown policy 'this:s'"):
@@ -74,8 +75,9 @@ def test_a_policy_name_in_a_header_is_never_imported(checkpoint, tmp_path):
 
 def test_policy_names_in_records_are_never_imported(tmp_path):
     import sys
-    from robustbench_sf.conditions import definition_id, get_condition
-    from robustbench_sf.store import EpisodeKey, ResultsStore
+
+    from robustbench_sf.protocol.conditions import definition_id, get_condition
+    from robustbench_sf.store.results import EpisodeKey, ResultsStore
     d = definition_id(get_condition("level0"), "pick_cube")
     ResultsStore(tmp_path).write(EpisodeKey("pick_cube", "level0", d, "antigravity:fly", "h", 42, 0),
                                  {"success": True})
@@ -167,8 +169,8 @@ def test_train_data_without_meta_is_an_error_not_a_regeneration(tmp_path):
 
 
 def test_corrupt_demo_datasets_are_one_line(tmp_path):
-    from robustbench_sf.data import DemoDataset
-    from robustbench_sf.demos import generate_demos
+    from robustbench_sf.train.data import DemoDataset
+    from robustbench_sf.train.demos import generate_demos
     good = tmp_path / "good"
     generate_demos("pick_cube", 1, good, image_size=32, progress=False)
     import pyarrow as pa
@@ -202,7 +204,8 @@ def test_corrupt_demo_datasets_are_one_line(tmp_path):
 
 def test_a_full_disk_is_one_line_and_leaves_no_temp_file(tmp_path, monkeypatch):
     import pyarrow.parquet as pq
-    from robustbench_sf.store import EpisodeKey, ResultsStore
+
+    from robustbench_sf.store.results import EpisodeKey, ResultsStore
 
     def full(*a, **k):
         raise OSError(errno.ENOSPC, "No space left on device")
@@ -215,10 +218,11 @@ def test_a_full_disk_is_one_line_and_leaves_no_temp_file(tmp_path, monkeypatch):
 
 def test_a_perturbation_without_a_name_and_a_privileged_policy_without_bind_are_one_line(tmp_path, monkeypatch):
     from dataclasses import dataclass
+
     from robustbench_sf.perturbations.base import Perturbation
     from robustbench_sf.policies.base import RandomPolicy
     from robustbench_sf.registry import POLICIES
-    from robustbench_sf.runner import RunSpec, run
+    from robustbench_sf.run.runner import RunSpec, run
 
     @dataclass(frozen=True)
     class Nameless(Perturbation):
@@ -236,7 +240,7 @@ def test_a_perturbation_without_a_name_and_a_privileged_policy_without_bind_are_
 
 
 def test_module_path_policies_are_keyed_by_their_name_and_may_not_take_a_registered_one(tmp_path, monkeypatch):
-    from robustbench_sf.runner import RunSpec, run
+    from robustbench_sf.run.runner import RunSpec, run
     (tmp_path / "mypols.py").write_text(
         "from robustbench_sf.policies.base import RandomPolicy\n"
         "class Mine(RandomPolicy):\n    name = 'mine'\n"
@@ -245,7 +249,7 @@ def test_module_path_policies_are_keyed_by_their_name_and_may_not_take_a_registe
     out = tmp_path / "runs"
     run(RunSpec("pick_cube", ("level0",), ("mypols:Mine",), (42,), 1, "test", results=str(out)), progress=False,
         isolate=False)
-    from robustbench_sf.store import ResultsStore
+    from robustbench_sf.store.results import ResultsStore
     assert set(ResultsStore(out).read()["policy"]) == {"mine"}
     with pytest.raises(SfbenchError, match="calls itself 'expert', the name of a registered policy"):
         run(RunSpec("pick_cube", ("level0",), ("mypols:Impostor",), (42,), 1, "test", results=str(out)),
@@ -254,8 +258,8 @@ def test_module_path_policies_are_keyed_by_their_name_and_may_not_take_a_registe
 
 def test_a_full_disk_while_saving_a_checkpoint_or_a_dataset_is_one_line_and_keeps_the_old_file(tmp_path,
                                                                                                monkeypatch):
-    import robustbench_sf.checkpoint as ckpt
-    import robustbench_sf.data as data
+    import robustbench_sf.train.checkpoint as ckpt
+    import robustbench_sf.train.data as data
     old = tmp_path / "c.safetensors"
     old.write_bytes(b"old checkpoint")
 
@@ -330,7 +334,7 @@ def test_a_port_in_use_is_one_line():
 @pytest.fixture(scope="module")
 def small_store(tmp_path_factory):
     """Two real random-policy episodes on pick_cube (test profile)."""
-    from robustbench_sf.runner import RunSpec, run
+    from robustbench_sf.run.runner import RunSpec, run
     root = tmp_path_factory.mktemp("store") / "runs"
     run(RunSpec("pick_cube", ("level0",), ("random",), (42,), 2, "test", results=str(root)), workers=1,
         progress=False, isolate=False)
@@ -399,7 +403,7 @@ def test_bad_output_paths_are_one_line_before_any_work(small_store, tmp_path, mo
     ("horizon", 0, "horizon must be a positive integer"),
 ])
 def test_a_task_config_of_the_wrong_shape_is_one_line_when_built(field, value, message):
-    from robustbench_sf.demos import make_task
+    from robustbench_sf.train.demos import make_task
     with pytest.raises(SfbenchError, match=message.replace("(", "\\(").replace(")", "\\)")):
         make_task("pick_cube", **{field: value})
 

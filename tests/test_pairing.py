@@ -8,11 +8,11 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
+from robustbench_sf.analysis.reference import compact
 from robustbench_sf.cli import app
-from robustbench_sf.demos import make_perturbations  # noqa: F401  (perturbation registry loaded)
-from robustbench_sf.reference import compact
-from robustbench_sf.runner import RunSpec, run
+from robustbench_sf.run.runner import RunSpec, run
 from robustbench_sf.tasks.env import SfEnv
+from robustbench_sf.train.demos import make_perturbations  # noqa: F401  (perturbation registry loaded)
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "results" / "reference"
@@ -71,11 +71,11 @@ def test_a_policy_already_in_the_reference_is_not_a_new_row(reference):
 @pytest.mark.skipif(not (SHIPPED / "manifest.json").exists(), reason="no shipped reference store yet")
 def test_the_expert_reproduces_the_shipped_scene_fingerprints_on_this_machine():
     """What CI's machine is: a second machine. A few shipped keys of every task and condition."""
-    from robustbench_sf.conditions import get_condition
-    from robustbench_sf.demos import make_task
-    from robustbench_sf.episode import Rollout
     from robustbench_sf.policies.base import ExpertPolicy
-    from robustbench_sf.seeding import EpisodeStreams
+    from robustbench_sf.protocol.conditions import get_condition
+    from robustbench_sf.rollout.episode import Rollout
+    from robustbench_sf.rollout.seeding import EpisodeStreams
+    from robustbench_sf.train.demos import make_task
 
     tasks = json.loads((SHIPPED / "manifest.json").read_text())["tasks"]
     checked = 0

@@ -1,16 +1,16 @@
 """Each perturbation changes what it claims and leaves the rest alone; draws follow the episode key."""
 import numpy as np
 import pytest
-
 from conftest import TASK_NAMES
+
 from robustbench_sf.perturbations.background import Background
 from robustbench_sf.perturbations.displacement import Displacement
 from robustbench_sf.perturbations.init_joints import InitJoints, arm_in_contact
 from robustbench_sf.perturbations.lighting import Lighting
 from robustbench_sf.perturbations.translation import Translation
-from robustbench_sf.conditions import get_condition
-from robustbench_sf.episode import PerturbedEpisode
-from robustbench_sf.seeding import EpisodeStreams
+from robustbench_sf.protocol.conditions import get_condition
+from robustbench_sf.rollout.episode import PerturbedEpisode
+from robustbench_sf.rollout.seeding import EpisodeStreams
 
 
 def run_start(env, perturbations, index=0, condition="test", task=None):
@@ -93,7 +93,7 @@ def test_displacement_fires_before_the_decisive_contact_so_the_expert_must_repla
     """At the task's own trigger step the expert has not touched the target yet, and on the same
     scenes the displaced episodes take the expert longer (it re-plans): a jump after the decisive
     contact (close_box's lid at step 40 used to be) would change nothing."""
-    from robustbench_sf.demos import expert_episode
+    from robustbench_sf.train.demos import expert_episode
 
     env = envs[name]
     cond = get_condition("displace_10cm")

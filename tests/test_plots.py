@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import torch
 
-from robustbench_sf.plots import _n_label, plot_success
+from robustbench_sf.analysis.plots import _n_label, plot_success
 
 
 def test_success_plot_legend_names_the_episode_counts(tmp_path, monkeypatch):

@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 import torch
 
-from robustbench_sf.policies.nn.normalizer import MinMaxNormalizer
-from robustbench_sf.checkpoint import load_policy, save_policy
 from robustbench_sf.errors import SfbenchError
+from robustbench_sf.policies.nn.normalizer import MinMaxNormalizer
 from robustbench_sf.registry import POLICIES
+from robustbench_sf.train.checkpoint import load_policy, save_policy
 
 TRAINABLE = ["a2a", "vita", "fm_dit", "ddpm_dit", "score_unet", "slotflow"]
 TINY = {"feat_dim": 16, "cond_dim": 64, "latent_dim": 64, "dit_dim": 64, "dit_depth": 2, "unet_dims": (32, 64),
@@ -93,9 +93,11 @@ def test_loading_errors_are_clear(tmp_path):
         load_policy(tmp_path / "absent.safetensors")
     # same policy, different width: a shape mismatch names the tensor
     wide = tiny("fm_dit", dit_dim=128)
-    from robustbench_sf.checkpoint import read_meta
     import json
+
     from safetensors.torch import save_file
+
+    from robustbench_sf.train.checkpoint import read_meta
     meta = read_meta(path)
     save_file(wide.model.state_dict(), str(tmp_path / "bad.safetensors"), metadata={"sfbench": json.dumps(meta)})
     with pytest.raises(SfbenchError, match="has shape"):

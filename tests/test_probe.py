@@ -1,12 +1,12 @@
 """sfbench probe: a blind policy provably ignores the image; a sighted one does not."""
 import pytest
+from test_training import demo_dir  # noqa: F401  (fixture: a synthetic pick_cube dataset at 32 px)
 from typer.testing import CliRunner
 
-from robustbench_sf.checkpoint import load_policy
 from robustbench_sf.cli import app
-from robustbench_sf.probe import held_out_windows, probe
-from robustbench_sf.training import train_policy
-from test_training import demo_dir  # noqa: F401  (fixture: a synthetic pick_cube dataset at 32 px)
+from robustbench_sf.tools.probe import held_out_windows, probe
+from robustbench_sf.train.checkpoint import load_policy
+from robustbench_sf.train.training import train_policy
 
 
 @pytest.fixture(scope="module")

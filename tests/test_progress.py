@@ -1,7 +1,7 @@
 """Progress in a log file is lines, not a garbled redraw."""
 import io
 
-from robustbench_sf.progress import LogProgress
+from robustbench_sf.util.progress import LogProgress
 
 
 def test_log_progress_prints_plain_lines_with_count_percent_and_eta():

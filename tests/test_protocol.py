@@ -8,7 +8,7 @@ from typer.testing import CliRunner
 
 from robustbench_sf.cli import app
 from robustbench_sf.errors import SfbenchError
-from robustbench_sf.protocol import current, load_toml
+from robustbench_sf.protocol.definition import current, load_toml
 from robustbench_sf.registry import POLICIES
 
 LAB = """

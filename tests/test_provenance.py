@@ -6,11 +6,11 @@ import subprocess
 from pathlib import Path
 
 import pytest
-
-from robustbench_sf.provenance import PACKAGE_DIRS, code_hash, code_hash_of_commit, cpu_model, source_identity
-from robustbench_sf.reference import _training_info, trained_on
-from robustbench_sf.training import train_policy
 from test_training import demo_dir  # noqa: F401  (the module's five synthetic demos)
+
+from robustbench_sf.analysis.reference import _training_info, trained_on
+from robustbench_sf.train.training import train_policy
+from robustbench_sf.util.provenance import PACKAGE_DIRS, code_hash, code_hash_of_commit, cpu_model, source_identity
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -57,8 +57,9 @@ def test_a_training_log_and_the_manifest_say_which_machine_and_source_made_the_c
 def test_the_demos_recording_cpu_is_in_the_manifest_and_not_in_the_demo_hash(tmp_path):
     """Pixels rendered on another CPU model differ, so the manifest says where a row's demos were
     recorded; the hash stays a function of what was recorded (``recorded_on`` is not hashed)."""
-    from robustbench_sf.data import dataset_hash, write_dataset
     from test_data import synthetic_episode
+
+    from robustbench_sf.train.data import dataset_hash, write_dataset
 
     eps = [synthetic_episode(40, size=32, seed=s) for s in range(3)]
     here = {"cpu": "Some CPU", "renderer": "llvmpipe (LLVM 15.0.6, 256 bits), Mesa 22.3.6"}
@@ -68,12 +69,12 @@ def test_the_demos_recording_cpu_is_in_the_manifest_and_not_in_the_demo_hash(tmp
     assert dataset_hash(a) == dataset_hash(b)
     out = train_policy("fm_dit", "pick_cube", "test", epochs=1, out=tmp_path / "fm.safetensors", data=a,
                        progress=False)
-    from robustbench_sf.data import column_digests
+    from robustbench_sf.train.data import column_digests
     assert _training_info(out)["demos"] == {"hash": dataset_hash(a), "image_size": 32, "count": 3,
                                             "recorded_on": "Some CPU, llvmpipe (LLVM 15.0.6, 256 bits), Mesa 22.3.6",
                                             "digests": column_digests(a)}
     # the page's demos cell names it
-    from robustbench_sf.reference import provenance_lines
+    from robustbench_sf.analysis.reference import provenance_lines
     manifest = {"tasks": {"pick_cube": {"policies": {"fm_dit": {"checkpoint": "c", **_training_info(out)}}}}}
     assert "(recorded on Some CPU, llvmpipe (LLVM 15.0.6, 256 bits), Mesa 22.3.6)" in "\n".join(
         provenance_lines(manifest, "pick_cube"))

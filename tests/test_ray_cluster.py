@@ -10,7 +10,7 @@ import sys
 import pandas as pd
 import pytest
 
-from robustbench_sf.store import ResultsStore
+from robustbench_sf.store.results import ResultsStore
 
 DETERMINISTIC = ["condition", "policy", "seed", "episode", "success", "steps", "failure", "params"]
 RAY_CLI = [sys.executable, "-c", "import sys; from ray.scripts.scripts import main; sys.exit(main())"]
@@ -109,7 +109,8 @@ def test_on_a_real_head_an_aborting_and_a_hanging_policy_at_the_default_batch_ar
     import time
 
     from faulty_policies import poisoned
-    from robustbench_sf.seeding import EpisodeStreams
+
+    from robustbench_sf.rollout.seeding import EpisodeStreams
 
     address, _, env = ray_head
     limit, eps = 30, 3
@@ -147,7 +148,7 @@ class FlakyRay:
 
 def test_a_ray_client_connection_is_retried_when_the_server_refuses_it_and_reported_when_it_keeps_refusing():
     from robustbench_sf.errors import SfbenchError
-    from robustbench_sf.ray_backend import connect
+    from robustbench_sf.run.ray_backend import connect
 
     flaky = FlakyRay(refusals=2)
     connect(flaky, "ray://127.0.0.1:1", workers=2, tries=3, wait_s=0)

@@ -14,12 +14,12 @@ import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
+from robustbench_sf.analysis.reference import compact, read_manifest
+from robustbench_sf.analysis.tables import build_table, to_markdown
 from robustbench_sf.cli import app
-from robustbench_sf.conditions import read_current
-from robustbench_sf.reference import compact, read_manifest
-from robustbench_sf.runner import RunSpec, run
-from robustbench_sf.store import ResultsStore
-from robustbench_sf.tables import build_table, to_markdown
+from robustbench_sf.protocol.conditions import read_current
+from robustbench_sf.run.runner import RunSpec, run
+from robustbench_sf.store.results import ResultsStore
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "results" / "reference"

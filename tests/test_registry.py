@@ -39,6 +39,6 @@ def test_builtins_come_from_entry_points():
 
 
 def test_trainable_policies_come_from_the_registry():
-    from robustbench_sf.training import trainable_policies
+    from robustbench_sf.train.training import trainable_policies
     assert set(trainable_policies()) >= {"a2a", "vita", "fm_dit", "ddpm_dit", "score_unet"}
     assert "expert" not in trainable_policies() and "random" not in trainable_policies()

@@ -11,18 +11,18 @@ import torch
 
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.policies.base import RandomPolicy
-from robustbench_sf.remote import PolicyServer, recv, send
-from robustbench_sf.runner import RunSpec, run
-from robustbench_sf.store import ResultsStore
+from robustbench_sf.run.remote import PolicyServer, recv, send
+from robustbench_sf.run.runner import RunSpec, run
+from robustbench_sf.store.results import ResultsStore
 
 DETERMINISTIC = ["policy", "checkpoint", "seed", "episode", "success", "steps", "failure", "params"]
 
 
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
-    from robustbench_sf.checkpoint import save_policy
-    from robustbench_sf.profiles import get_profile
+    from robustbench_sf.protocol.profiles import get_profile
     from robustbench_sf.registry import POLICIES
+    from robustbench_sf.train.checkpoint import save_policy
     cls = POLICIES.get("fm_dit")  # draws sampling noise from the episode's stream: the rng must round-trip
     torch.manual_seed(0)
     path = tmp_path_factory.mktemp("ckpt") / "fm.safetensors"
@@ -139,7 +139,7 @@ def _drip_server(delay: float):
 
 
 def test_a_server_that_drips_bytes_hits_the_handshake_deadline():
-    from robustbench_sf.remote import PolicyClient
+    from robustbench_sf.run.remote import PolicyClient
     sock = _drip_server(0.3)
     t0 = time.monotonic()
     with pytest.raises(TimeoutError, match="did not answer 'hello' within 1 s"):
@@ -160,7 +160,7 @@ class Slow(RandomPolicy):
 
 
 def test_after_a_timeout_the_client_reconnects_and_never_takes_a_late_reply():
-    from robustbench_sf.remote import PolicyClient, rng_state
+    from robustbench_sf.run.remote import PolicyClient, rng_state
     server = PolicyServer(Slow()).start()
     client = PolicyClient(server.address, timeout=0.5)
     client.hello()
@@ -203,8 +203,8 @@ def test_concurrent_requests_to_a_batching_policy_are_one_forward_pass_and_the_s
     """Four clients at once: the server answers them with act_batch, each exactly as act alone."""
     import threading
 
-    from robustbench_sf.checkpoint import load_policy
     from robustbench_sf.policies.remote import RemotePolicy
+    from robustbench_sf.train.checkpoint import load_policy
     policy = load_policy(checkpoint)
     server = PolicyServer(policy, max_wait_s=0.2).start()
     rng = np.random.default_rng(0)

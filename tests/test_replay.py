@@ -4,10 +4,10 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from robustbench_sf.data import DemoDataset
-from robustbench_sf.demos import generate_demos
 from robustbench_sf.errors import SfbenchError
-from robustbench_sf.replay import replay_dataset
+from robustbench_sf.train.data import DemoDataset
+from robustbench_sf.train.demos import generate_demos
+from robustbench_sf.train.replay import replay_dataset
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +54,7 @@ def test_replay_refuses_physical_conditions_and_demos_without_states(demos, tmp_
 def test_robomimic_export_carries_the_simulator_states(demos, tmp_path):
     import h5py
 
-    from robustbench_sf.export import export
+    from robustbench_sf.train.export import export
     out = export(demos, tmp_path / "d.hdf5", "robomimic")
     ds = DemoDataset(demos)
     with h5py.File(out, "r") as f:

@@ -3,12 +3,12 @@ steps come from the checkpoint header's config, noted beside the records (or in 
 manifest), even when the class later changes or is gone."""
 from typer.testing import CliRunner
 
-from robustbench_sf.checkpoint import save_policy
 from robustbench_sf.cli import app
-from robustbench_sf.profiles import get_profile
+from robustbench_sf.protocol.profiles import get_profile
 from robustbench_sf.registry import POLICIES
-from robustbench_sf.runner import RunSpec, run
-from robustbench_sf.store import ResultsStore
+from robustbench_sf.run.runner import RunSpec, run
+from robustbench_sf.store.results import ResultsStore
+from robustbench_sf.train.checkpoint import save_policy
 
 
 def test_a_rows_steps_come_from_its_checkpoint_not_from_the_class(tmp_path, monkeypatch):

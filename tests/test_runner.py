@@ -8,10 +8,10 @@ import time
 import pandas as pd
 import pytest
 
+from robustbench_sf.analysis.tables import build_table, paired_comparison, to_latex, to_markdown
 from robustbench_sf.errors import SfbenchError
-from robustbench_sf.runner import RunSpec, run
-from robustbench_sf.store import ResultsStore
-from robustbench_sf.tables import build_table, paired_comparison, to_latex, to_markdown
+from robustbench_sf.run.runner import RunSpec, run
+from robustbench_sf.store.results import ResultsStore
 
 DETERMINISTIC = ["task", "condition", "definition", "policy", "checkpoint", "seed", "episode", "success", "success_end",
                  "steps",
@@ -81,7 +81,7 @@ def test_bad_specs_fail_before_running(tmp_path):
 
 def fake_records(tmp_path):
     store = ResultsStore(tmp_path)
-    from robustbench_sf.store import EpisodeKey
+    from robustbench_sf.store.results import EpisodeKey
     for policy, rates in {"a2a": {"level0": 1.0, "level1": 0.5}, "fm_dit": {"level0": 0.75, "level1": 0.0}}.items():
         for cond, rate in rates.items():
             for seed in (42, 43):
@@ -111,7 +111,7 @@ def test_tables_come_from_records(tmp_path):
 
 
 def test_latex_marks_nothing_best_in_a_saturated_column(tmp_path):
-    from robustbench_sf.store import EpisodeKey
+    from robustbench_sf.store.results import EpisodeKey
     store = ResultsStore(tmp_path)
     for policy in ("a2a", "fm_dit", "vita"):
         for i in range(4):
@@ -125,8 +125,8 @@ def test_latex_marks_nothing_best_in_a_saturated_column(tmp_path):
 
 
 def test_latency_table_from_records(tmp_path):
-    from robustbench_sf.store import EpisodeKey
-    from robustbench_sf.tables import latency_table
+    from robustbench_sf.analysis.tables import latency_table
+    from robustbench_sf.store.results import EpisodeKey
     store = ResultsStore(tmp_path)
     for pol, ms in (("a2a", 2.0), ("ddpm_dit", 30.0)):
         for i in range(3):
@@ -159,9 +159,9 @@ def test_ray_backend_gives_the_local_records(tmp_path):
     assert again["ran"] == 0 and again["skipped"] == 4
     # a checkpoint travels through Ray's object store (workers need no copy of the file) and is
     # checked against the hash the driver planned with
-    from robustbench_sf.checkpoint import save_policy
-    from robustbench_sf.profiles import get_profile
+    from robustbench_sf.protocol.profiles import get_profile
     from robustbench_sf.registry import POLICIES
+    from robustbench_sf.train.checkpoint import save_policy
     cls = POLICIES.get("fm_dit")
     ckpt = save_policy(cls(**get_profile("test").policy_overrides(cls)), tmp_path / "fm.safetensors",
                        train_meta={"task": "pick_cube"})
@@ -172,8 +172,8 @@ def test_ray_backend_gives_the_local_records(tmp_path):
 
 
 def test_a_shipped_checkpoint_is_checked_against_the_planned_hash(tmp_path):
-    from robustbench_sf.checkpoint import file_hash
-    from robustbench_sf.ray_backend import materialise_checkpoint
+    from robustbench_sf.run.ray_backend import materialise_checkpoint
+    from robustbench_sf.train.checkpoint import file_hash
     src = tmp_path / "w.safetensors"
     src.write_bytes(b"weights")
     path = materialise_checkpoint(src.read_bytes(), file_hash(src), tmp_path / "cache")
@@ -192,14 +192,15 @@ def test_editing_a_condition_runs_new_episodes_instead_of_reusing_old_ones(tmp_p
     toml.write_text('[conditions.nudge]\nperturbations = [{name = "translation", max_offset = 0.06}]\n')
     out = run(s, progress=False)
     assert out["ran"] == 1 and out["skipped"] == 0  # a new definition: the old record does not count
-    from robustbench_sf.conditions import read_current
+    from robustbench_sf.protocol.conditions import read_current
     frame, chosen = read_current(tmp_path / "runs", toml)
     assert len(frame) == 1 and chosen["dropped"] == 1
 
 
 def test_a_table_uses_one_checkpoint_per_policy_and_counts_n_honestly(tmp_path):
     import os
-    from robustbench_sf.store import EpisodeKey, select_current
+
+    from robustbench_sf.store.results import EpisodeKey, select_current
     store = ResultsStore(tmp_path)
     for ckpt, age, ok in (("old", 1000, True), ("new", 10, False)):
         for pol in ("a2a", "fm_dit"):
@@ -219,8 +220,8 @@ def test_a_table_uses_one_checkpoint_per_policy_and_counts_n_honestly(tmp_path):
 
 
 def test_report_page_names_the_blind_verdict_saturation_and_paired_tests(tmp_path):
-    from robustbench_sf.report import write_report
-    from robustbench_sf.store import EpisodeKey
+    from robustbench_sf.analysis.report import write_report
+    from robustbench_sf.store.results import EpisodeKey
     store = ResultsStore(tmp_path / "runs")
     for pol, rate in (("a2a", {"level0": 1.0, "level1": 1.0}), ("a2a_blind", {"level0": 0.3, "level1": 0.2}),
                       ("slotflow", {"level0": 1.0, "level1": 0.9})):
@@ -237,8 +238,8 @@ def test_report_page_names_the_blind_verdict_saturation_and_paired_tests(tmp_pat
 
 
 def test_summary_table_judges_the_instrument_on_the_best_sighted_policy(tmp_path):
-    from robustbench_sf.report import summary_table
-    from robustbench_sf.store import EpisodeKey
+    from robustbench_sf.analysis.report import summary_table
+    from robustbench_sf.store.results import EpisodeKey
     store = ResultsStore(tmp_path / "runs")
     for pol, rate in (("a2a", 0.6), ("a2a_blind", 0.1), ("slotflow", 1.0), ("expert", 1.0)):
         for i in range(10):

@@ -3,8 +3,8 @@ rate under alpha on null sequences (two copies of one policy), decides real diff
 a run with --until-decided stops, says so in its table, and resumes like any run."""
 from typer.testing import CliRunner
 
+from robustbench_sf.analysis.sequential import paired_decision, paired_e_value, rate_confidence_sequence, simulate_null
 from robustbench_sf.cli import app
-from robustbench_sf.sequential import paired_decision, paired_e_value, rate_confidence_sequence, simulate_null
 
 
 def test_false_decision_rate_stays_under_alpha_on_10000_null_sequences():
@@ -26,7 +26,7 @@ def test_the_bet_is_predictable_so_the_e_process_is_a_martingale_under_the_null(
 
     import numpy as np
 
-    from robustbench_sf.sequential import log_e_path
+    from robustbench_sf.analysis.sequential import log_e_path
     paths = np.array(list(itertools.product((1, -1), repeat=12)))
     e = np.exp(log_e_path(paths))
     assert np.allclose(e.mean(axis=0), 1.0)

@@ -7,15 +7,15 @@ import numpy as np
 import pytest
 import torch
 
+from robustbench_sf.errors import SfbenchError
 from robustbench_sf.policies.slotflow.anchor import SpatialAnchor
 from robustbench_sf.policies.slotflow.backbones import make_backbone
 from robustbench_sf.policies.slotflow.cascade import crop_resize, crop_to_global, mask_boxes, mask_centroid
 from robustbench_sf.policies.slotflow.cfm import CFM, CFMConfig
 from robustbench_sf.policies.slotflow.distill import distill_cfm, load_cfm
 from robustbench_sf.policies.slotflow.policy import VARIANTS
-from robustbench_sf.errors import SfbenchError
 from robustbench_sf.registry import POLICIES
-from robustbench_sf.training import Recipe
+from robustbench_sf.train.training import Recipe
 
 TINY_CFM = dict(width=32, slot_dim=32, decoder_hidden=16)
 TINY_POLICY = {"feat_dim": 16, "cond_dim": 64, "latent_dim": 64, "slot_dim": 32, "cfm_width": 32,
@@ -214,9 +214,9 @@ def test_a_finished_run_asked_for_more_epochs_starts_over(tmp_path, capfd):
 
 
 def test_two_stage_training_reuses_the_cfm_and_round_trips(tmp_path):
-    from robustbench_sf.checkpoint import load_policy
-    from robustbench_sf.demos import generate_demos
-    from robustbench_sf.training import train_policy
+    from robustbench_sf.train.checkpoint import load_policy
+    from robustbench_sf.train.demos import generate_demos
+    from robustbench_sf.train.training import train_policy
 
     data = tmp_path / "demos"
     generate_demos("close_box", 2, data, image_size=32, progress=False)
@@ -248,7 +248,7 @@ def _records(rates: dict):
 
 
 def test_ablation_and_controlled_tables_pick_and_order_their_rows():
-    from robustbench_sf.tables import build_table, improvement_markdown, to_latex, to_markdown
+    from robustbench_sf.analysis.tables import build_table, improvement_markdown, to_latex, to_markdown
     frame = _records({("a2a", "level1"): [1, 0], ("slotflow", "level1"): [1, 1], ("vita", "level1"): [1, 1],
                       ("slotflow_gaussian_init", "level1"): [0, 1], ("slotflow_semantic_only", "level0"): [1, 1]})
     controlled = build_table(frame, "close_box", "controlled")
@@ -287,7 +287,7 @@ def test_cfm_eval_command_reports_and_draws(tmp_path):
 
 
 def test_recovery_plot_from_displacement_records(tmp_path):
-    from robustbench_sf.plots import plot_recovery
+    from robustbench_sf.analysis.plots import plot_recovery
     frame = _records({("a2a", "level0"): [1, 1], ("a2a", "displace_5cm"): [1, 0], ("a2a", "displace_15cm"): [0, 0],
                       ("slotflow", "displace_15cm"): [1, 0]})
     assert plot_recovery(frame, "close_box", tmp_path / "r.png").stat().st_size > 1000
@@ -297,6 +297,7 @@ def test_recovery_plot_from_displacement_records(tmp_path):
 
 def test_cfm_background_augmentation_never_uses_an_evaluation_texture_family():
     import torch
+
     from robustbench_sf.perturbations.textures import KINDS
     from robustbench_sf.policies.slotflow import augment
     assert not set(augment.FAMILIES) & set(KINDS)
@@ -328,7 +329,7 @@ def test_a_blind_slotflow_training_batch_carries_nothing_from_the_image(tmp_path
     so two demo sets that differ only in their images give identical training inputs."""
     from types import SimpleNamespace
 
-    from robustbench_sf.profiles import get_profile
+    from robustbench_sf.protocol.profiles import get_profile
 
     cls = POLICIES.get("slotflow")
     prof = get_profile("test")

@@ -1,6 +1,6 @@
 import pytest
 
-from robustbench_sf.stats import mcnemar_exact, wilson
+from robustbench_sf.analysis.stats import mcnemar_exact, wilson
 
 
 def test_wilson_known_values():
@@ -16,8 +16,8 @@ def test_mcnemar_exact():
 
 
 def test_tango_interval_agrees_with_mcnemar_and_does_not_collapse_without_discordance():
-    from robustbench_sf.stats import holm, paired_difference
-    from robustbench_sf.tables import points_interval
+    from robustbench_sf.analysis.stats import holm, paired_difference
+    from robustbench_sf.analysis.tables import points_interval
 
     z = paired_difference(60, 0, 0, 0)  # every pair concordant: not a point, about +-6 points
     assert z["diff"] == 0 and -0.1 < z["lo"] < -0.03 and 0.03 < z["hi"] < 0.1
@@ -34,7 +34,7 @@ def test_tango_score_statistic_uses_the_restricted_maximum_likelihood():
     import numpy as np
     from scipy.optimize import minimize_scalar
 
-    from robustbench_sf.stats import _tango_z
+    from robustbench_sf.analysis.stats import _tango_z
     b, c, n, delta = 7, 2, 60, 0.2
     def nll(q):  # multinomial likelihood of (b, c, rest) with p(A only) = q + delta, p(B only) = q
         return -(b * np.log(q + delta) + c * np.log(q) + (n - b - c) * np.log(1 - 2 * q - delta))
@@ -46,7 +46,7 @@ def test_tango_score_statistic_uses_the_restricted_maximum_likelihood():
 def test_mid_p_is_the_exact_p_less_the_observed_tables_probability():
     from scipy.stats import binom
 
-    from robustbench_sf.stats import mcnemar_mid_p
+    from robustbench_sf.analysis.stats import mcnemar_mid_p
     assert mcnemar_mid_p(0, 0) == 1.0 and mcnemar_mid_p(4, 4) == pytest.approx(1.0)
     assert mcnemar_mid_p(5, 0) == pytest.approx(mcnemar_exact(5, 0) - binom.pmf(0, 5, 0.5))
     assert mcnemar_mid_p(5, 0) < 0.05 < mcnemar_exact(5, 0)
@@ -55,7 +55,7 @@ def test_mid_p_is_the_exact_p_less_the_observed_tables_probability():
 def test_paired_interval_covers_at_least_93_percent_at_60_pairs_everywhere_on_the_grid():
     """Exact coverage (enumerating every discordant count) at n = 60, where common random numbers put
     most comparisons: few discordant pairs, often all one way."""
-    from robustbench_sf.stats import exact_coverage
+    from robustbench_sf.analysis.stats import exact_coverage
     grid = [0.0, 0.01, 0.03, 0.05, 0.1, 0.2, 0.3, 0.45]
     worst = min((exact_coverage(60, a, b), a, b) for a in grid for b in grid if a + b <= 0.9 and a >= b)
     assert worst[0] >= 0.93, worst
@@ -64,8 +64,8 @@ def test_paired_interval_covers_at_least_93_percent_at_60_pairs_everywhere_on_th
 def test_plan_finds_the_smallest_n_with_the_power_and_agrees_with_simulation():
     import numpy as np
 
-    from robustbench_sf.planning import mcnemar_power, plan
-    from robustbench_sf.stats import mcnemar_exact
+    from robustbench_sf.analysis.planning import mcnemar_power, plan
+    from robustbench_sf.analysis.stats import mcnemar_exact
     out = plan(0.2, 0.3, power=0.8)
     assert 50 <= out["n"] <= 70 and out["power"] >= 0.8  # Connor's normal approximation: 57
     assert mcnemar_power(out["n"] - 5, out["p10"], out["p01"]) < 0.8

@@ -3,9 +3,9 @@ episode (identity + common random numbers); bad parameters fail in one line."""
 from typer.testing import CliRunner
 
 from robustbench_sf.cli import app
-from robustbench_sf.conditions import read_current
-from robustbench_sf.runner import RunSpec, run
-from robustbench_sf.sweep import parse_values
+from robustbench_sf.protocol.conditions import read_current
+from robustbench_sf.run.runner import RunSpec, run
+from robustbench_sf.tools.sweep import parse_values
 
 
 def test_sweep_writes_conditions_table_and_plot_and_dose_zero_is_level0(tmp_path):

@@ -4,11 +4,11 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
+from robustbench_sf.analysis.tables import build_table, latency_table, to_markdown
 from robustbench_sf.cli import app
 from robustbench_sf.errors import SfbenchError
-from robustbench_sf.protocol import builtin_layouts, get_layout
-from robustbench_sf.table_layouts import load_toml
-from robustbench_sf.tables import build_table, latency_table, to_markdown
+from robustbench_sf.protocol.definition import builtin_layouts, get_layout
+from robustbench_sf.protocol.table_layouts import load_toml
 
 TOML = """
 [conditions.far]

@@ -1,8 +1,8 @@
 """Task contract tests, parametrised over every built-in task."""
 import numpy as np
 import pytest
-
 from conftest import TASK_NAMES, rng
+
 from robustbench_sf.tasks.scene import TABLE_TOP_Z
 
 

@@ -9,11 +9,11 @@ import time
 import numpy as np
 import pytest
 from safetensors.torch import load_file
-
-from robustbench_sf.checkpoint import load_policy, read_meta
-from robustbench_sf.data import write_dataset
-from robustbench_sf.training import plot_losses, train_policy
 from test_data import synthetic_episode
+
+from robustbench_sf.train.checkpoint import load_policy, read_meta
+from robustbench_sf.train.data import write_dataset
+from robustbench_sf.train.training import plot_losses, train_policy
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +73,7 @@ def test_sigkilled_training_resumes_to_the_uninterrupted_result(demo_dir, tmp_pa
 
 def test_checkpoints_of_another_task_or_half_trained_are_refused_and_a_changed_config_retrains(demo_dir, tmp_path):
     from robustbench_sf.errors import SfbenchError
-    from robustbench_sf.training import checkpoint_path
+    from robustbench_sf.train.training import checkpoint_path
     out = tmp_path / "a.safetensors"
     train_policy("a2a", "pick_cube", "test", epochs=1, out=out, data=demo_dir, progress=False)
     assert checkpoint_path("a2a", "pick_cube", "test", out) == out
@@ -98,7 +98,7 @@ def test_training_is_rebuildable_to_the_same_checkpoint_hash_and_another_demo_se
     """Two fresh processes with one thread train the same bytes (what the reference manifest's
     checkpoint hash relies on); the same --out asked for other demos trains anew instead of
     returning the checkpoint of the old ones."""
-    from robustbench_sf.checkpoint import file_hash
+    from robustbench_sf.train.checkpoint import file_hash
 
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.getcwd()}
 

@@ -1,2 +1,2 @@
-"""Re-export: the EMA lives in the core (``robustbench_sf.ema``)."""
-from robustbench_sf.ema import EMA  # noqa: F401
+"""Re-export: the EMA lives in the core (``robustbench_sf.train.ema``)."""
+from robustbench_sf.train.ema import EMA  # noqa: F401

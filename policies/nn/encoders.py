@@ -7,7 +7,6 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-
 POOLS = ("spatial_softmax", "avg")
 
 

@@ -1,2 +1,2 @@
-"""Re-export: the normaliser lives in the core (``robustbench_sf.normalizer``)."""
-from robustbench_sf.normalizer import MIN_RANGE, MinMaxNormalizer  # noqa: F401
+"""Re-export: the normaliser lives in the core (``robustbench_sf.train.normalizer``)."""
+from robustbench_sf.train.normalizer import MIN_RANGE, MinMaxNormalizer  # noqa: F401

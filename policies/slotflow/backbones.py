@@ -12,8 +12,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from robustbench_sf.policies.nn.encoders import ResNet18GN
 from robustbench_sf.errors import SfbenchError
+from robustbench_sf.policies.nn.encoders import ResNet18GN
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)

@@ -8,8 +8,6 @@ from typing import List, Optional
 import typer
 
 from robustbench_sf.cli.app import task_option
-
-
 from robustbench_sf.errors import SfbenchError
 
 
@@ -27,8 +25,8 @@ def cfm_eval_cmd(
 ) -> None:
     """The CFM on held-out frames per condition: mask IoU, centroid error (pixels), crop recall, overlays."""
     from robustbench_sf.policies.slotflow.evaluate import cfm_eval, to_markdown  # the SlotFlow plugin's own tool
-    from robustbench_sf.conditions import builtin_conditions
-    from robustbench_sf.training import default_checkpoint
+    from robustbench_sf.protocol.conditions import builtin_conditions
+    from robustbench_sf.train.training import default_checkpoint
 
     path = checkpoint or default_checkpoint(task, "slotflow", profile)
     if not Path(path).exists():

@@ -1,6 +1,6 @@
 """Stage 1: distil the CFM on demo frames with the simulator's target masks (in place of SAM3).
 
-The shared recipe and the one training loop (``robustbench_sf.fit``). After every epoch two files
+The shared recipe and the one training loop (``robustbench_sf.train.fit``). After every epoch two files
 are replaced atomically: ``<cfm>.safetensors`` (EMA weights, config and training metadata in the
 header) and ``<cfm>.train.safetensors`` (raw weights, EMA, optimiser state, counters), so a killed
 distillation resumes at its last finished epoch. A finished CFM is reused by every SlotFlow
@@ -17,11 +17,11 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, safe_open
 
-from robustbench_sf.checkpoint import atomic_save
 from robustbench_sf.errors import SfbenchError
-from robustbench_sf.fit import finished_epochs, fit
 from robustbench_sf.policies.slotflow.cfm import CFM, CFMConfig
-from robustbench_sf.seeding import key_entropy
+from robustbench_sf.rollout.seeding import key_entropy
+from robustbench_sf.train.checkpoint import atomic_save
+from robustbench_sf.train.fit import finished_epochs, fit
 
 FORMAT = "sfbench-cfm-1"
 

@@ -21,12 +21,12 @@ import numpy as np
 import torch
 from PIL import Image, ImageDraw
 
-from robustbench_sf.policies.slotflow.cascade import mask_centroid
-from robustbench_sf.conditions import get_condition
-from robustbench_sf.demos import expert_episode, make_task
 from robustbench_sf.errors import SfbenchError
-from robustbench_sf.progress import progress_bar
-from robustbench_sf.seeding import EpisodeStreams
+from robustbench_sf.policies.slotflow.cascade import mask_centroid
+from robustbench_sf.protocol.conditions import get_condition
+from robustbench_sf.rollout.seeding import EpisodeStreams
+from robustbench_sf.train.demos import expert_episode, make_task
+from robustbench_sf.util.progress import progress_bar
 
 TILE = 168  #: pixels per overlay tile
 
@@ -34,7 +34,7 @@ TILE = 168  #: pixels per overlay tile
 def load_any_cfm(path: str | Path):
     """A SlotFlow policy checkpoint or a CFM file -> (cfm, use_crop, image_size or None)."""
     from robustbench_sf.policies.slotflow.distill import load_cfm, read_cfm_meta
-    from robustbench_sf.checkpoint import load_policy, read_meta
+    from robustbench_sf.train.checkpoint import load_policy, read_meta
 
     try:
         read_cfm_meta(path)

@@ -28,8 +28,8 @@ from robustbench_sf.policies.a2a import A2AConfig, A2AModel, A2APolicy
 from robustbench_sf.policies.nn.encoders import IMAGE_ENCODERS, image_to_tensor
 from robustbench_sf.policies.slotflow.anchor import SpatialAnchor
 from robustbench_sf.policies.slotflow.cfm import CFM, CFMConfig, CFMOutput
-from robustbench_sf.progress import progress_bar
 from robustbench_sf.registry import POLICIES
+from robustbench_sf.util.progress import progress_bar
 
 SEMANTIC_MODES = ("slot", "none", "mask_pooled")
 CACHE_FIELDS = ("slot", "centroid", "pooled")

@@ -6,7 +6,6 @@ from typing import List, Optional
 
 import typer
 
-
 from robustbench_sf.cli.app import app, console, emit, err_console, task_option, user_errors
 from robustbench_sf.errors import SfbenchError
 
@@ -26,12 +25,11 @@ def probe(
     """Does the policy look? Its action change when the image is greyed, the history shuffled or
     zeroed, the state zeroed (and, for SlotFlow, the anchor shifted or the slot swapped), on held-out
     frames, beside its own sampling noise."""
-    from robustbench_sf.checkpoint import load_policy
-    from robustbench_sf.probe import held_out_windows, to_markdown
-    from robustbench_sf.probe import probe as run_probe
-    from robustbench_sf.training import checkpoint_path
-
-    from robustbench_sf.protocol import current
+    from robustbench_sf.protocol.definition import current
+    from robustbench_sf.tools.probe import held_out_windows, to_markdown
+    from robustbench_sf.tools.probe import probe as run_probe
+    from robustbench_sf.train.checkpoint import load_policy
+    from robustbench_sf.train.training import checkpoint_path
 
     policy = policy or current().policies[0]
     if frames <= 0 or episodes <= 0:
@@ -58,11 +56,11 @@ def report(
 ) -> None:
     """Results pages from the records: tables with intervals, the blind-control verdict, saturated
     columns, McNemar tests for the protocol's comparisons and the success plot."""
-    from robustbench_sf.conditions import read_current
-    from robustbench_sf.protocol import cli_flag, current
-    from robustbench_sf.reference import read_manifest
-    from robustbench_sf.inputs import output_dir, output_file
-    from robustbench_sf.report import summary_table, write_report
+    from robustbench_sf.analysis.reference import read_manifest
+    from robustbench_sf.analysis.report import summary_table, write_report
+    from robustbench_sf.protocol.conditions import read_current
+    from robustbench_sf.protocol.definition import cli_flag, current
+    from robustbench_sf.util.inputs import output_dir, output_file
 
     (output_file(out, "--out", (".md",)) if task else output_dir(out, "--out"))
 
@@ -99,11 +97,11 @@ def plan_cmd(
     seeds: int = typer.Option(3, help="Rollout seeds the episodes are split over (for the per-seed count)."),
 ) -> None:
     """How many paired episodes a comparison needs (exact power of McNemar's exact test)."""
-    from robustbench_sf.planning import pilot_rates, plan
+    from robustbench_sf.analysis.planning import pilot_rates, plan
 
     if pilot is not None:
-        from robustbench_sf.adaptive import parse_pair
-        from robustbench_sf.conditions import read_current
+        from robustbench_sf.protocol.conditions import read_current
+        from robustbench_sf.run.adaptive import parse_pair
         if not compare or not task:
             raise SfbenchError("--pilot needs --task and --compare A:B")
         a, b = parse_pair(compare)
@@ -132,7 +130,7 @@ def selftest_cmd(
     """Check a perturbation: its identity setting equals level 0, it changes only what it declares,
     the expert still succeeds at its largest dose, and repeated runs are bit-identical."""
     from robustbench_sf.registry import PERTURBATIONS
-    from robustbench_sf.selftest import selftest
+    from robustbench_sf.tools.selftest import selftest
 
     failed = []
     for name in perturbation or list(PERTURBATIONS.names()):

@@ -34,7 +34,7 @@ err_console = Console(stderr=True)
 
 def task_option(help: str = "Task name (see `sfbench list`).") -> typer.models.OptionInfo:
     """``--task``, defaulting to the current protocol's default task."""
-    from robustbench_sf.protocol import default_task
+    from robustbench_sf.protocol.definition import default_task
 
     return typer.Option(default_factory=default_task, show_default="the protocol's", help=help)
 
@@ -59,7 +59,7 @@ def _options(protocol: Optional[str] = typer.Option(
         help="The protocol (a registered name or a TOML file) every command takes its conditions, "
              "tables, profiles and comparisons from [default: the one sfbench ships].")) -> None:
     """Out-of-distribution robustness benchmark for visuomotor robot policies."""
-    from robustbench_sf import protocol as proto
+    from robustbench_sf.protocol import definition as proto
 
     if protocol:
         try:

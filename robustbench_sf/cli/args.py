@@ -10,7 +10,7 @@ from robustbench_sf.errors import SfbenchError
 def resolve_condition_name(condition: Optional[str], level: Optional[int]) -> str:
     if condition and level is not None:
         raise SfbenchError("give --condition or --level, not both")
-    from robustbench_sf.protocol import current
+    from robustbench_sf.protocol.definition import current
 
     return current().level(level) if level is not None else (condition or current().default_condition)
 
@@ -18,8 +18,8 @@ def resolve_condition_name(condition: Optional[str], level: Optional[int]) -> st
 def parse_config_overrides(policy: str, items: List[str]) -> dict:
     """["key=value", ...] -> {key: value} for fields of ``policy``'s config (JSON values, else
     strings), each checked against its field's type and bounds (``config_check``)."""
-    from robustbench_sf.config_check import check_values
     from robustbench_sf.registry import POLICIES
+    from robustbench_sf.util.config_check import check_values
 
     if not items:
         return {}

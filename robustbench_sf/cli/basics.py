@@ -37,7 +37,7 @@ def list_cmd() -> None:
     for name, cls in PERTURBATIONS.items():
         table.add_row(name, str(cls().params()), " ".join((cls.__doc__ or "").split()))
     console.print(table)
-    from robustbench_sf.conditions import all_conditions
+    from robustbench_sf.protocol.conditions import all_conditions
 
     table = Table(title="conditions")
     name_column(table, list(all_conditions()))
@@ -73,7 +73,7 @@ def demos(
     workers: int = typer.Option(1, help="Processes recording episodes side by side (the dataset is the same)."),
 ) -> None:
     """Record scripted-expert demonstrations (successful episodes only) to a dataset directory."""
-    from robustbench_sf.demos import generate_demos
+    from robustbench_sf.train.demos import generate_demos
 
     out = out or Path("data/demos") / task
     s = generate_demos(task, n, out, seed=seed, image_size=image_size, train_jitter=train_jitter, workers=workers)
@@ -95,7 +95,7 @@ def expert(
     video: Optional[Path] = typer.Option(None, help="Also write episode 0 to this .mp4 or .gif file."),
 ) -> None:
     """Run the scripted expert and report its success rate (and optionally a video)."""
-    from robustbench_sf.demos import expert_success
+    from robustbench_sf.train.demos import expert_success
 
     if video and video.suffix not in (".mp4", ".gif"):
         raise SfbenchError(f"--video {video}: use a .mp4 or .gif file name")
@@ -104,7 +104,7 @@ def expert(
     console.print(f"{task} ({res['condition']}): expert success {res['successes']}/{res['episodes']} = "
                   f"{100 * res['rate']:.0f}% (mean {res['mean_steps']:.0f} steps)")
     if video:
-        from robustbench_sf.video import expert_video
+        from robustbench_sf.train.video import expert_video
 
         path, ok = expert_video(task, video, cond, perturbation, seed=seed, conditions_file=conditions_file)
         console.print(f"video of episode 0 ({'success' if ok else 'failure'}): [bold]{path}[/bold]")
@@ -123,7 +123,7 @@ def preview(
     conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),
 ) -> None:
     """Write a grid of first frames under a condition (before/after frames for displacements)."""
-    from robustbench_sf.preview import preview_grid
+    from robustbench_sf.tools.preview import preview_grid
 
     path = preview_grid(task, resolve_condition_name(condition, level), n, out, seed=seed,
                         conditions_file=conditions_file)

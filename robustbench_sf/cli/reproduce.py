@@ -29,7 +29,7 @@ def reproduce(
 ) -> None:
     """demos -> train every baseline -> run every condition -> tables + plot; resumable at every stage."""
     from robustbench_sf.registry import TASKS
-    from robustbench_sf.reproduce import reproduce as run_all
+    from robustbench_sf.tools.reproduce import reproduce as run_all
 
     if batch <= 0 or train_jobs <= 0:
         raise SfbenchError("--batch and --train-jobs must be positive")
@@ -56,9 +56,9 @@ def plot(
     kind: str = typer.Option("success", help="success (bars per condition) or recovery (success vs displacement)."),
 ) -> None:
     """Grouped bars: success per condition per policy, with Wilson intervals; or the recovery curve."""
-    from robustbench_sf.conditions import read_current
-    from robustbench_sf.inputs import IMAGE_SUFFIXES, output_file
-    from robustbench_sf.plots import plot_recovery, plot_success
+    from robustbench_sf.analysis.plots import plot_recovery, plot_success
+    from robustbench_sf.protocol.conditions import read_current
+    from robustbench_sf.util.inputs import IMAGE_SUFFIXES, output_file
 
     output_file(out, "--out", IMAGE_SUFFIXES)
 

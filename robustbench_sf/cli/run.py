@@ -53,9 +53,9 @@ def run(
     """Evaluate policies on a task under conditions; resumes, skipping episodes already stored.
     Exit code 0: every planned episode has a record without a fault; 3: some episodes are
     recorded faults (policy crashed, hung, leaked, raised or returned bad actions); 2: bad input."""
-    from robustbench_sf.execute import RunRequest, account, prepare
-    from robustbench_sf.runner import plan
-    from robustbench_sf.runner import run as run_spec
+    from robustbench_sf.run.execute import RunRequest, account, prepare
+    from robustbench_sf.run.runner import plan
+    from robustbench_sf.run.runner import run as run_spec
 
     seed_list, note = parse_seeds(seeds)
     if backend == "local":
@@ -72,7 +72,7 @@ def run(
     if until_decided or until_halfwidth is not None:
         return _run_adaptive(spec, workers, backend, address, until_decided, until_halfwidth, alpha)
     if json_out is not None:  # a device node, FIFO or directory at --json: one line before anything runs
-        from robustbench_sf.atomic import replace_target
+        from robustbench_sf.util.atomic import replace_target
         replace_target(json_out)
         if json_out.parent.exists() and not json_out.parent.is_dir():
             raise SfbenchError(f"--json {json_out}: {json_out.parent} is a file, not a directory")
@@ -81,7 +81,7 @@ def run(
         out = run_spec(spec, workers=workers, backend=backend, address=address)
     finally:  # a --fail-fast stop still leaves the summary of what ran
         if jobs is not None:
-            from robustbench_sf.run_summary import write_run_summary
+            from robustbench_sf.run.summary import write_run_summary
             console.print(f"summary: [bold]{write_run_summary(spec, jobs, json_out)}[/bold]")
     for stream, line in account(out, results):
         if stream == "fault":
@@ -94,9 +94,9 @@ def run(
 
 def _run_adaptive(spec, workers: int, backend: str, address: Optional[str], until_decided: Optional[str],
                   until_halfwidth: Optional[float], alpha: float) -> None:
-    from robustbench_sf.adaptive import describe, parse_pair, run_adaptive
-    from robustbench_sf.runner import plan
-    from robustbench_sf.runner import run as run_spec
+    from robustbench_sf.run.adaptive import describe, parse_pair, run_adaptive
+    from robustbench_sf.run.runner import plan
+    from robustbench_sf.run.runner import run as run_spec
 
     plan(spec)  # bad input: one line before anything runs
     pair = parse_pair(until_decided) if until_decided else None

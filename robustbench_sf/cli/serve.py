@@ -7,12 +7,11 @@ from typing import List, Optional
 
 import typer
 
-
+from robustbench_sf.api import kind_of
 from robustbench_sf.cli.app import app, console, task_option, user_errors
 from robustbench_sf.errors import SfbenchError
 
 
-from robustbench_sf.api import kind_of
 @app.command()
 @user_errors
 def serve(
@@ -27,9 +26,9 @@ def serve(
     """Serve a policy so `sfbench run --policy remote --address HOST:PORT` can evaluate it from
     another process or machine. Prints `serving NAME (CHECKPOINT) on HOST:PORT`, then serves until
     interrupted."""
-    from robustbench_sf.checkpoint import file_hash, load_policy
     from robustbench_sf.registry import POLICIES
-    from robustbench_sf.remote import PolicyServer
+    from robustbench_sf.run.remote import PolicyServer
+    from robustbench_sf.train.checkpoint import file_hash, load_policy
 
     cls = POLICIES.get(policy, allow_import=True)
     if kind_of(cls).remote:
@@ -68,7 +67,7 @@ def export(
     """Write a demo dataset in another tool's format: robomimic hdf5 (data/demo_i/{obs, actions,
     states, rewards, dones}, env metadata, a train/valid mask) or a LeRobot v3.0 dataset (parquet
     frames, one mp4 per episode, meta/info.json, tasks, episodes, stats)."""
-    from robustbench_sf.export import export as run_export
+    from robustbench_sf.train.export import export as run_export
 
     console.print(f"wrote [bold]{run_export(data, out, fmt)}[/bold]")
 
@@ -87,8 +86,8 @@ def replay(
 ) -> None:
     """Re-render recorded demos from their simulator states: under another (visual) condition or at
     another resolution, without rerunning the expert; states and actions are kept."""
-    from robustbench_sf.protocol import current
-    from robustbench_sf.replay import replay_dataset
+    from robustbench_sf.protocol.definition import current
+    from robustbench_sf.train.replay import replay_dataset
 
     condition = condition or current().default_condition
     done = replay_dataset(data, out, condition, image_size, episode or None, video,
@@ -106,7 +105,7 @@ def gallery(
 ) -> None:
     """The failure gallery of a task's recorded episodes (`run --record N`): gallery.html (every
     failure video with its reason, by condition) and gallery.png (their last frames)."""
-    from robustbench_sf.gallery import build_gallery
+    from robustbench_sf.analysis.gallery import build_gallery
 
     page, sheet = build_gallery(results, task)
     console.print(f"wrote [bold]{page}[/bold] and [bold]{sheet}[/bold]")

@@ -28,7 +28,7 @@ def compact_cmd(
 ) -> None:
     """Write the current records (one checkpoint per policy, current condition definitions) as
     one parquet file per task, and a manifest of what made each row."""
-    from robustbench_sf.reference import compact
+    from robustbench_sf.analysis.reference import compact
 
     t0 = time.perf_counter()
     manifest = compact(results, out, task or None, [p for p in checkpoints if p.is_dir()], conditions_file)
@@ -53,7 +53,7 @@ def declare_cmd(
     """Say what made rows whose training log predates its machine and commit fields. The pages
     mark these rows 'declared, not logged'; a later compaction keeps the declaration while the
     row's checkpoint is the same."""
-    from robustbench_sf.reference import declare
+    from robustbench_sf.analysis.reference import declare
 
     declare(out, task, policy, commit, cpu, threads, evidence)
     console.print(f"{task}: declared {', '.join(policy)} trained at {commit[:7]} on {cpu or 'a CPU not recorded'} "

@@ -6,7 +6,6 @@ from typing import List, Optional
 
 import typer
 
-
 from robustbench_sf.cli.app import app, console, emit, task_option, user_errors
 
 
@@ -33,10 +32,10 @@ def sweep(
     """One condition per dose (kept in RESULTS/.sweeps/ as TOML, keyed by definition like any
     condition), run on the same scene keys; a table and a plot of success against dose."""
     from robustbench_sf.cli.args import parse_pairs, parse_seeds
-    from robustbench_sf.conditions import read_current
-    from robustbench_sf.runner import RunSpec, run
-    from robustbench_sf.sweep import dose_markdown, dose_table, parse_values, plot_doses, sweep_conditions
     from robustbench_sf.errors import SfbenchError
+    from robustbench_sf.protocol.conditions import read_current
+    from robustbench_sf.run.runner import RunSpec, run
+    from robustbench_sf.tools.sweep import dose_markdown, dose_table, parse_values, plot_doses, sweep_conditions
 
     if not policy:
         raise SfbenchError("give at least one --policy (e.g. --policy expert)")

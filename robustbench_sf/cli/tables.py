@@ -39,10 +39,9 @@ def table(
 ) -> None:
     """The paper's tables from the stored episode records (one checkpoint per policy and the current
     definition of each condition: older records are left out, and the footer says so)."""
-    from robustbench_sf.conditions import read_current
-    from robustbench_sf.protocol import default_kind
-
-    from robustbench_sf.inputs import output_file
+    from robustbench_sf.protocol.conditions import read_current
+    from robustbench_sf.protocol.definition import default_kind
+    from robustbench_sf.util.inputs import output_file
 
     kind = kind or default_kind()
     output_file(out, "--out")
@@ -75,11 +74,18 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
                compare: Optional[str], improvement: Optional[str], episodes: Optional[int],
                conditions_file: Optional[str] = None, results: Optional[Path] = None, costs: bool = False) -> str:
     """Print one task's table (+ footer, per-seed rates, McNemar) and return its text."""
-    from robustbench_sf.protocol import get_layout
-    from robustbench_sf.tables import (build_table, latency_markdown, latency_table, paired_comparison, to_csv,
-                                       to_json, to_latex, to_markdown)
-
-    from robustbench_sf.table_layouts import LATENCY
+    from robustbench_sf.analysis.tables import (
+        build_table,
+        latency_markdown,
+        latency_table,
+        paired_comparison,
+        to_csv,
+        to_json,
+        to_latex,
+        to_markdown,
+    )
+    from robustbench_sf.protocol.definition import get_layout
+    from robustbench_sf.protocol.table_layouts import LATENCY
 
     if kind != "all" and get_layout(kind, conditions_file).measure == LATENCY:
         text = latency_markdown(latency_table(frame, task, kind, conditions_file))
@@ -92,7 +98,7 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
         pair = [x.strip() for x in improvement.split(",")]
         if len(pair) != 2 or fmt != "md":
             raise SfbenchError(f"--improvement takes two policies and --format md, got {improvement!r}")
-        from robustbench_sf.tables import improvement_markdown
+        from robustbench_sf.analysis.tables import improvement_markdown
         body, sep, footnote = text.partition("\n\n")  # the row goes above an "incomplete" footnote
         text = body + "\n" + improvement_markdown(tab, *pair) + sep + footnote
     if fmt != "json":  # JSON is printed whole by the caller; the footer of JSON and CSV goes to stderr
@@ -110,10 +116,10 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
               "condition)" if tab["not_shown"] else "")
     footer = err_console if fmt in ("json", "csv") else console
     footer.print(f"checkpoints: {ckpts}{dropped}{batch}{hidden}", markup=False, style="dim", soft_wrap=True)
-    from robustbench_sf.discrimination import flag_lines
+    from robustbench_sf.analysis.discrimination import flag_lines
     for line in flag_lines(frame, task, tab["conditions"]):
         footer.print(line, markup=False, style="dim", soft_wrap=True)
-    from robustbench_sf.adaptive import describe, markers
+    from robustbench_sf.run.adaptive import describe, markers
     for marker in markers(results, task) if results else []:
         footer.print("adaptive: " + describe(marker), markup=False, style="dim", soft_wrap=True)
     if per_seed:
@@ -130,7 +136,7 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
                           f"{r['pairs']} paired episodes; discordant {r['only_a']}/{r['only_b']}, "
                           f"McNemar exact p = {r['p']:.3g}", markup=False)
     if costs:
-        from robustbench_sf.report import effect_lines
+        from robustbench_sf.analysis.report import effect_lines
         lines = effect_lines(frame, task)
         console.print("\n".join(lines[:1] + lines[4:]) if lines else "no condition to pair against the default one",
                       markup=False, highlight=False)
@@ -143,9 +149,9 @@ def _with_reference(frame, chosen: dict, reference: Path, task: Optional[str], k
     paired tests of each against every reference row on fingerprint-matched scene keys."""
     import pandas as pd
 
-    from robustbench_sf.conditions import read_current
-    from robustbench_sf.pairing import against_reference_markdown, match, summary_line
-    from robustbench_sf.tables import build_table, to_markdown
+    from robustbench_sf.analysis.pairing import against_reference_markdown, match, summary_line
+    from robustbench_sf.analysis.tables import build_table, to_markdown
+    from robustbench_sf.protocol.conditions import read_current
 
     if fmt != "md":
         raise SfbenchError("--reference prints Markdown; drop --format")

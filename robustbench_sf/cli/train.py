@@ -9,7 +9,7 @@ from rich.table import Table
 
 from robustbench_sf.cli.app import app, console, task_option, user_errors
 from robustbench_sf.cli.args import parse_config_overrides
-from robustbench_sf.protocol import current
+from robustbench_sf.protocol.definition import current
 
 
 @app.command()
@@ -31,9 +31,8 @@ def train(
                                    "--set backbone=dinov3 --set backbone_weights=/models/dinov3-vits16"),
 ) -> None:
     """Train a policy on a task's demos (resumes an interrupted run unless --fresh)."""
-    from robustbench_sf.training import plot_losses, train_policy
-
-    from robustbench_sf.inputs import IMAGE_SUFFIXES, output_file
+    from robustbench_sf.train.training import plot_losses, train_policy
+    from robustbench_sf.util.inputs import IMAGE_SUFFIXES, output_file
 
     policy = policy or current().policies[0]
     output_file(plot, "--plot", IMAGE_SUFFIXES)  # before training, not after it
@@ -53,9 +52,9 @@ def latency(
     threads: Optional[int] = typer.Option(None, help="torch threads [default: torch's]."),
 ) -> None:
     """Time act() per policy (median, p90) and print the ratio to the protocol's latency baseline."""
-    from robustbench_sf.latency import measure_latency
-    from robustbench_sf.protocol import current
-    from robustbench_sf.training import trainable_policies
+    from robustbench_sf.protocol.definition import current
+    from robustbench_sf.tools.latency import measure_latency
+    from robustbench_sf.train.training import trainable_policies
 
     rows = measure_latency(policy or trainable_policies(ablations=False), profile, repeats, threads=threads)
     table = Table(title=f"act() latency, profile {profile}, {rows[0]['threads']} threads")

@@ -1,0 +1,1 @@
+"""Numbers from records: statistics, sequential tests, tables, pages, plots, the reference."""

@@ -1,0 +1,316 @@
+"""The paper's tables, computed from episode records only.
+
+A cell is the success rate averaged over rollout seeds, with a Wilson 95 % interval over all its
+episodes and the episode count; a cell with fewer episodes than the others in its table (or than
+``expected``) is marked incomplete ("*"), never silently computed on fewer.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from robustbench_sf.analysis.stats import mcnemar_exact, mcnemar_mid_p, paired_difference, wilson
+from robustbench_sf.api import kind_of
+from robustbench_sf.errors import SfbenchError
+from robustbench_sf.protocol.definition import all_layouts, condition_labels, default_kind, get_layout
+from robustbench_sf.protocol.table_layouts import LATENCY, SUCCESS, TableLayout
+
+
+@dataclass
+class Cell:
+    rate: float  #: mean over seeds of the per-seed success rate
+    lo: float
+    hi: float
+    n: int
+    per_seed: dict
+    complete: bool = True
+    faults: int = 0
+    """Episodes that ended in a fault (crash, timeout, memory, bad action), not a task failure;
+    they count as failures in ``rate``."""
+
+    def text(self, ci: bool = False) -> str:
+        if self.n == 0:
+            return "-"
+        s = f"{100 * self.rate:.0f}"
+        if ci:
+            s += f" [{100 * self.lo:.0f}-{100 * self.hi:.0f}] n={self.n}"
+        return s + ("" if self.complete else "*") + (f" f={self.faults}" if self.faults else "")
+
+
+def cell(frame: pd.DataFrame) -> Cell:
+    if frame.empty:
+        return Cell(float("nan"), float("nan"), float("nan"), 0, {})
+    per_seed = frame.groupby("seed")["success"].mean().to_dict()
+    lo, hi = wilson(int(frame["success"].sum()), len(frame))
+    faults = int((frame["failure"].fillna("") != "").sum()) if "failure" in frame else 0
+    return Cell(float(np.mean(list(per_seed.values()))), lo, hi, len(frame), per_seed, faults=faults)
+
+
+def build_table(frame: pd.DataFrame, task: str, kind: str | None = None, expected: int | None = None,
+                conditions_file: str | None = None) -> dict:
+    """{"columns": [...], "rows": [(policy, steps, [Cell...])], "traits": [...]} for ``task``, laid
+    out by the registered table layout ``kind`` (``table_layouts``; ``all``: every condition in the
+    store; None: the protocol's first report table), your TOML layouts included when
+    ``conditions_file`` has them."""
+    kind = kind or default_kind()
+    layout = _success_layout(frame, kind, conditions_file)
+    configs = frame.attrs.get("configs", {})
+    frame = frame[frame["task"] == task]
+    if frame.empty:
+        raise SfbenchError(f"no records for task '{task}' in the results store")
+    cols = list(layout.columns)
+    policies = sorted(frame["policy"].unique())
+    if layout.rows != "all":  # the layout lists its rows, in order
+        policies = [p for p in layout.rows if p in set(policies)]
+        if not policies:
+            raise SfbenchError(f"no records of the policies in the '{kind}' table for task '{task}'")
+    else:  # the ablation variants have their own tables
+        policies = [p for p in policies if not is_ablation(p)] or policies
+    rows = []
+    for policy in policies:
+        sub = frame[frame["policy"] == policy]
+        rows.append((policy, _steps(policy, configs.get((task, policy))),
+                     [cell(sub[sub["condition"] == c]) for c, _ in cols]))
+    full = expected or max((c.n for _, _, cells in rows for c in cells), default=0)
+    for _, _, cells in rows:
+        for c in cells:
+            c.complete = c.n == 0 or c.n >= full  # an empty cell shows "-" on its own
+    return {"task": task, "kind": kind, "columns": [label for _, label in cols], "rows": rows,
+            "configs": {p: c for (t, p), c in configs.items() if t == task},
+            "conditions": [c for c, _ in cols], "traits": list(layout.traits),
+            "not_shown": sorted(set(frame["condition"]) - {c for c, _ in cols})}
+
+
+def _success_layout(frame: pd.DataFrame, kind: str, conditions_file: str | None) -> TableLayout:
+    if kind == "all":
+        return TableLayout(tuple(all_columns(frame, conditions_file)))
+    layout = get_layout(kind, conditions_file)
+    if layout.measure != SUCCESS:
+        raise SfbenchError(f"table kind '{kind}' is a {layout.measure} table, not a success table")
+    return layout
+
+
+def _policy_class(policy: str):
+    """The registered class of ``policy``, or None for a name no longer registered (old records)."""
+    from robustbench_sf.registry import POLICIES
+    try:
+        return POLICIES.get(policy)
+    except SfbenchError:
+        return None
+
+
+def _steps(policy: str, config: dict | None = None):
+    """A row's network evaluations per chunk: from its checkpoint's config (``config``, the header's,
+    noted beside the records or in the manifest) when known, else the policy class's defaults."""
+    cls = _policy_class(policy)
+    if cls is None:
+        return config.get("flow_steps", config.get("steps", "?")) if config else "?"
+    return cls.summary(config)["steps"] if config else cls.summary()["steps"]
+
+
+def all_columns(frame: pd.DataFrame, conditions_file: str | None = None) -> list[tuple[str, str]]:
+    """Every condition in ``frame`` as a column (kind ``all``): the conditions of the registered
+    layouts in their order with their labels, then the others (your TOML ones) by name."""
+    labels = condition_labels(conditions_file)
+    present = set(frame["condition"])
+    known = [(c, labels[c]) for c in labels if c in present]
+    return known + [(c, c) for c in sorted(present - set(labels))]
+
+
+def is_ablation(policy: str) -> bool:
+    """True for the ablation variants (class attribute ``ablation``): they have their own tables."""
+    return bool(kind_of(_policy_class(policy)).ablation)
+
+
+def row_label(policy: str) -> str:
+    """The policy's name as a table row: controls (class attribute ``control``, e.g. the blind
+    policy) and privileged checks (``privileged``, e.g. the expert) say what they are."""
+    cls = _policy_class(policy)
+    if kind_of(cls).control:
+        return f"{policy} (control)"
+    if kind_of(cls).privileged:
+        return f"{policy} (privileged)"
+    return policy
+
+
+def traits(policy: str, config: dict | None = None) -> dict:
+    """What a policy says about itself for the ablation table (backbone, semantic, spatial), read
+    from its checkpoint's ``config`` when known."""
+    fn = getattr(_policy_class(policy), "traits", None)
+    return (fn(config) if config else fn()) if fn else {}
+
+
+def latency_table(frame: pd.DataFrame, task: str, kind: str | None = None, conditions_file: str | None = None) -> dict:
+    """Mean act() time per policy over every stored episode of ``task`` (ms) and its ratio to the
+    layout's ``baseline`` policy (the paper's: A2A). ``kind``: a latency layout (default: the first)."""
+    if kind is None:
+        kind = next((n for n, lay in all_layouts(conditions_file).items() if lay.measure == LATENCY), None)
+        if kind is None:
+            raise SfbenchError("no latency table layout is registered")
+    layout = get_layout(kind, conditions_file)
+    frame = frame[frame["task"] == task]
+    if frame.empty:
+        raise SfbenchError(f"no records for task '{task}' in the results store")
+    means = frame.groupby("policy")["infer_ms_mean"].mean().to_dict()
+    p90 = frame.groupby("policy")["infer_ms_p90"].median().to_dict()
+    base = means.get(layout.baseline) if layout.baseline else None
+    rows = []
+    for pol in sorted(means, key=means.get):
+        rows.append((pol, _steps(pol, frame.attrs.get("configs", {}).get((task, pol))), means[pol], p90[pol],
+                     means[pol] / base if base else float("nan")))
+    return {"task": task, "kind": kind, "rows": rows, "baseline": layout.baseline}
+
+
+def latency_markdown(table: dict) -> str:
+    lines = [f"| Method | Steps | act() ms (mean) | p90 ms (median over episodes) | x {table['baseline']} |",
+             "|---|---|---|---|---|"]
+    lines += [f"| {p} | {s} | {m:.2f} | {q:.2f} | {r:.2f} |" for p, s, m, q, r in table["rows"]]
+    return "\n".join(lines)
+
+
+def _trait_cells(table: dict, policy: str) -> list[str]:
+    t = traits(policy, table.get("configs", {}).get(policy))
+    out = []
+    for key, _ in table.get("traits", []):
+        v = t.get(key, "?")
+        out.append(("yes" if v else "-") if isinstance(v, bool) else str(v))
+    return out
+
+
+def to_markdown(table: dict, ci: bool = False) -> str:
+    extra = [label for _, label in table.get("traits", [])]
+    head = "| Method | Steps | " + "".join(f"{e} | " for e in extra) + " | ".join(table["columns"]) + " |"
+    lines = [head, "|" + "---|" * (len(table["columns"]) + len(extra) + 2)]
+    for policy, steps, cells in table["rows"]:
+        lines.append(f"| {row_label(policy)} | {steps} | " + "".join(f"{t} | " for t in _trait_cells(table, policy))
+                     + " | ".join(c.text(ci) for c in cells) + " |")
+    notes = []
+    if any(not c.complete for _, _, cells in table["rows"] for c in cells):
+        notes.append("\\* incomplete: fewer episodes than the other cells")
+    if any(c.faults for _, _, cells in table["rows"] for c in cells):
+        notes.append("f=N: N episodes of the cell ended in a fault (policy crashed, hung, leaked, raised or "
+                     "returned bad actions), counted as failures")
+    return "\n".join(lines) + "".join("\n\n" + n for n in notes)
+
+
+def _ranks(values: list[float]) -> tuple[float | None, float | None]:
+    distinct = sorted({v for v in values if not np.isnan(v)}, reverse=True)
+    return (distinct[0] if distinct else None, distinct[1] if len(distinct) > 1 else None)
+
+
+def to_latex(table: dict, ci: bool = False) -> str:
+    """booktabs table; best per column in bold, second underlined, as in the paper, except where
+    they would mean nothing (a column where every row ties); ``ci`` adds the Wilson 95 % interval
+    and n under each rate; incomplete cells get a footnote mark. Preamble: booktabs, amssymb."""
+    n = len(table["columns"])
+    extra = [label for _, label in table.get("traits", [])]
+    out = ["% needs \\usepackage{booktabs} and \\usepackage{amssymb} (\\checkmark)",
+           "\\begin{tabular}{ll" + "c" * (len(extra) + n) + "}", "\\toprule",
+           "Method & Steps & " + "".join(f"{e} & " for e in extra) + " & ".join(table["columns"]) + " \\\\",
+           "\\midrule"]
+    best = []
+    for j in range(n):
+        rates = [round(100 * cells[j].rate) for _, _, cells in table["rows"] if cells[j].n]  # as printed
+        first, second = _ranks(rates)
+        if len(rates) > 1 and first is not None and all(r == first for r in rates):
+            first = second = None  # a saturated (or all-equal) column: nothing is best
+        rest = [r for r in rates if r != first]
+        if len(rest) > 1 and all(r == second for r in rest):
+            second = None  # "second" would be every other row
+        best.append((first, second))
+    incomplete = False
+    for policy, steps, cells in table["rows"]:
+        parts = []
+        for j, c in enumerate(cells):
+            if not c.n:
+                parts.append("--")
+                continue
+            s = f"{100 * c.rate:.0f}"
+            if round(100 * c.rate) == best[j][0]:
+                s = f"\\textbf{{{s}}}"
+            elif round(100 * c.rate) == best[j][1]:
+                s = f"\\underline{{{s}}}"
+            if not c.complete:
+                s += "$^{*}$"
+                incomplete = True
+            if c.faults:
+                s += f"$^{{f{c.faults}}}$"
+            if ci:
+                s += f"\\,{{\\scriptsize [{100 * c.lo:.0f}--{100 * c.hi:.0f}], {c.n}}}"
+            parts.append(s)
+        marks = [{"yes": "\\checkmark", "-": "--"}.get(t, t.replace("_", "-")) for t in _trait_cells(table, policy)]
+        out.append(f"{row_label(policy).replace('_', '-')} & {steps} & " + "".join(f"{m} & " for m in marks)
+                   + " & ".join(parts) + " \\\\")
+    out += ["\\bottomrule", "\\end{tabular}"]
+    if ci:
+        out.append("% cells: success % (bold best, underlined second), [Wilson 95 % interval], episodes")
+    if incomplete:
+        out.append("\\\\[2pt]{\\footnotesize $^{*}$ fewer episodes than the other cells}")
+    return "\n".join(out)
+
+
+def improvement_markdown(table: dict, a: str, b: str) -> str:
+    """One more markdown row: per column, success of ``a`` minus success of ``b`` (points)."""
+    rows = {p: cells for p, _, cells in table["rows"]}
+    missing = [p for p in (a, b) if p not in rows]
+    if missing:
+        raise SfbenchError(f"--improvement: no records of {', '.join(missing)} in this table")
+    extra = len(table.get("traits", []))
+    diffs = [signed_points(x.rate - y.rate) if x.n and y.n else "-" for x, y in zip(rows[a], rows[b])]
+    return f"| Improvement ({a} - {b}) | | " + "| " * extra + " | ".join(diffs) + " |"
+
+
+def to_csv(table: dict) -> str:
+    rows = ["method,steps," + ",".join(f"{c},{c} lo,{c} hi,{c} n,{c} faults" for c in table["columns"])]
+    for policy, steps, cells in table["rows"]:
+        rows.append(f"{row_label(policy)},{steps}," + ",".join(f"{c.rate:.4f},{c.lo:.4f},{c.hi:.4f},{c.n},{c.faults}"
+                                                             for c in cells))
+    return "\n".join(rows)
+
+
+def to_json(table: dict) -> str:
+    """The table as JSON: per row the policy, its label, steps and per column the success rate,
+    Wilson 95 % interval, n, faults and the per-seed rates (machine-readable, e.g. for plots)."""
+    import json
+
+    rows = [{"policy": p, "label": row_label(p), "steps": s,
+             "cells": {col: {"success": c.rate if c.n else None, "ci95": [c.lo, c.hi] if c.n else None, "n": c.n,
+                             "faults": c.faults, "complete": c.complete,
+                             "per_seed": {str(k): float(v) for k, v in c.per_seed.items()}}
+                       for col, c in zip(table["columns"], cells)}}
+            for p, s, cells in table["rows"]]
+    return json.dumps({"task": table["task"], "kind": table["kind"], "columns": table["columns"], "rows": rows},
+                      indent=1)
+
+
+def signed_points(fraction: float) -> str:
+    """A difference in points with its sign, rounded to a whole point; zero is printed "0", never
+    "-0" or "+0"."""
+    value = int(round(100 * fraction))
+    return f"{value:+d}" if value else "0"
+
+
+def points_interval(d: dict) -> str:
+    """``paired_difference``'s result as "+12 [+3, +21]" (points)."""
+    return f"{signed_points(d['diff'])} [{signed_points(d['lo'])}, {signed_points(d['hi'])}]"
+
+
+def paired_comparison(frame: pd.DataFrame, task: str, a: str, b: str) -> list[dict]:
+    """Per condition, on the episode keys both policies ran: both rates, the discordant counts,
+    McNemar's exact and mid-p values and the paired difference (Tango's interval)."""
+    key = ["condition", "seed", "episode"]
+    fa = frame[(frame["task"] == task) & (frame["policy"] == a)].set_index(key)["success"]
+    fb = frame[(frame["task"] == task) & (frame["policy"] == b)].set_index(key)["success"]
+    joined = pd.concat([fa.rename("a"), fb.rename("b")], axis=1, join="inner")
+    out = []
+    for cond, g in joined.groupby(level="condition"):
+        ga, gb = g["a"].astype(bool), g["b"].astype(bool)
+        only_a, only_b = int((ga & ~gb).sum()), int((~ga & gb).sum())
+        both, neither = int((ga & gb).sum()), int((~ga & ~gb).sum())
+        out.append({"condition": cond, "pairs": len(g), "a": float(ga.mean()), "b": float(gb.mean()),
+                    "only_a": only_a, "only_b": only_b, "p": mcnemar_exact(only_a, only_b),
+                    "mid_p": mcnemar_mid_p(only_a, only_b),
+                    "diff": paired_difference(both, only_a, only_b, neither)})
+    return out

@@ -1,0 +1,1 @@
+"""What is measured: the protocol definition, conditions, table layouts, budget profiles."""

@@ -1,0 +1,250 @@
+"""A protocol: everything a benchmark's tables, report and ``reproduce`` take from a paper, as one
+registered object. The core knows no protocol by name; it asks ``current()``.
+
+A protocol owns
+    conditions          what ``reproduce`` runs by default, in order (registered condition names)
+    default_condition   the in-distribution condition (``run``'s default, the base of paired effects)
+    default_task        the task commands use when no --task is given
+    level_name          what ``--level N`` stands for (e.g. "level{n}")
+    policies            what ``reproduce`` trains and runs by default
+    tables              its table layouts (``TableLayout``; rows listed as data)
+    report              (layout, section title) pairs the report and ``reproduce`` write, in order
+    comparisons         (policy a, policy b) pairs the report tests on paired episodes
+    summary             (sighted, blind control) of the one-line-per-task summary table, or None
+    latency_baseline    the policy latency ratios are taken to, or None
+    overrides           profile -> policy -> config fields (each policy's config class checks them)
+    task_demos          profile -> task -> demo count, where a task needs another than the profile's
+
+Built-in protocols are entry points in group ``sfbench.protocols`` (the paper's:
+``robustbench_sf.protocols.slotflow_paper``); a user's is a plugin's entry point or a TOML file
+(``load_toml``). ``sfbench --protocol NAME_OR_FILE`` (or ``SFBENCH_PROTOCOL``, which spawned
+workers inherit) picks one; the default is the one protocol sfbench ships.
+"""
+from __future__ import annotations
+
+import os
+import tomllib
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+from robustbench_sf.errors import SfbenchError
+from robustbench_sf.protocol.table_layouts import TableLayout, parse_layout, plugin_layouts
+from robustbench_sf.protocol.table_layouts import load_toml as load_layouts
+from robustbench_sf.util.inputs import read_text
+
+ENV = "SFBENCH_PROTOCOL"
+
+
+@dataclass(frozen=True)
+class Protocol:
+    name: str
+    default_condition: str
+    conditions: tuple[str, ...]
+    policies: tuple[str, ...]
+    tables: dict[str, TableLayout] = field(default_factory=dict)
+    report: tuple[tuple[str, str], ...] = ()
+    comparisons: tuple[tuple[str, str], ...] = ()
+    summary: tuple[str, str] | None = None
+    latency_baseline: str | None = None
+    overrides: dict[str, dict[str, dict]] = field(default_factory=dict)
+    task_demos: dict[str, dict[str, int]] = field(default_factory=dict)
+    default_task: str | None = None
+    expert: str | None = None
+    """The privileged policy that checks a scene is feasible (``selftest``, the sweeps' expert curve)."""
+    level_name: str | None = None
+    """``--level N`` means the condition ``level_name.format(n=N)`` (None: no such shorthand)."""
+    description: str = ""
+
+    def level(self, n: int) -> str:
+        if self.level_name is None:
+            raise SfbenchError(f"protocol {self.name!r} defines no --level shorthand; name a condition with -c")
+        return self.level_name.format(n=n)
+
+    def __post_init__(self) -> None:
+        if self.default_condition not in self.conditions:
+            raise SfbenchError(f"protocol {self.name!r}: default_condition {self.default_condition!r} "
+                               f"is not one of its conditions")
+        for kind, _ in self.report:
+            if kind not in self.tables:
+                raise SfbenchError(f"protocol {self.name!r}: report names the table {kind!r}, which it does "
+                                   f"not define")
+
+    def policy_overrides(self, profile: str, policy: str, config_fields: set[str]) -> dict:
+        """The config fields this protocol sets for ``policy`` at ``profile``; a field the policy's
+        config does not have is a one-line error, never skipped."""
+        wanted = self.overrides.get(profile, {}).get(policy, {})
+        unknown = sorted(set(wanted) - config_fields)
+        if unknown:
+            raise SfbenchError(f"protocol {self.name!r} sets {', '.join(unknown)} for policy {policy!r} at "
+                               f"profile {profile!r}, which its config does not have")
+        return dict(wanted)
+
+
+def protocols():
+    """The registry of protocols (entry point group ``sfbench.protocols``)."""
+    from robustbench_sf.registry import PROTOCOLS
+
+    return PROTOCOLS
+
+
+def current() -> Protocol:
+    """The protocol this process uses: ``SFBENCH_PROTOCOL`` (a registered name or a TOML file),
+    else the one protocol sfbench ships."""
+    return get(os.environ.get(ENV) or None)
+
+
+@lru_cache(maxsize=16)
+def _cached(name: str, mtime: float) -> Protocol:
+    if name.endswith(".toml"):
+        return load_toml(name)
+    obj = protocols().get(name)
+    if not isinstance(obj, Protocol):
+        raise SfbenchError(f"protocol '{name}' is not a robustbench_sf.protocol.definition.Protocol")
+    return obj
+
+
+def get(name: str | None = None) -> Protocol:
+    """The protocol ``name`` (registered, or a path to a TOML file); None: sfbench's own."""
+    if name is None:
+        own = protocols().builtin_names()
+        if len(own) != 1:
+            raise SfbenchError(f"sfbench ships {len(own)} protocols ({', '.join(own)}); name one with --protocol")
+        name = own[0]
+    mtime = 0.0
+    if name.endswith(".toml"):
+        try:
+            mtime = Path(name).stat().st_mtime
+        except OSError as exc:
+            raise SfbenchError(f"protocol file {name}: {exc.strerror or exc}") from exc
+    return _cached(name, mtime)
+
+
+def _str_list(value, where: str) -> tuple[str, ...]:
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise SfbenchError(f"{where} must be a list of names")
+    return tuple(value)
+
+
+def _pairs(value, where: str) -> tuple[tuple[str, str], ...]:
+    if not isinstance(value, list) or not all(
+            isinstance(p, list) and len(p) == 2 and all(isinstance(x, str) for x in p) for p in value):
+        raise SfbenchError(f"{where} must be a list of [name, name] pairs")
+    return tuple((a, b) for a, b in value)
+
+
+def load_toml(path: str | Path) -> Protocol:
+    """A protocol from a TOML file::
+
+        [protocol]
+        name = "lab"
+        default_condition = "level0"
+        conditions = ["level0", "level2"]
+        policies = ["expert", "random"]
+        report = [["lab", "Lab table"]]          # (table, section title)
+        comparisons = [["expert", "random"]]     # optional
+        summary = ["expert", "random"]           # optional: (sighted, blind control)
+        latency_baseline = "expert"              # optional
+
+        [tables.lab]                             # as in a conditions file; rows: "all" or names
+        columns = ["level0", ["level2", "Level 2"]]
+        rows = ["expert", "random"]
+
+        [overrides.quick.a2a]                    # optional: profile -> policy -> config fields
+        feat_dim = 64
+
+    Conditions are the registered ones (and those of a ``--conditions-file``)."""
+    try:
+        doc = tomllib.loads(read_text(path, "protocol file"))
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        raise SfbenchError(f"{path}: cannot read the protocol: {exc}") from exc
+    head = doc.get("protocol")
+    if not isinstance(head, dict):
+        raise SfbenchError(f"{path}: no [protocol] table")
+    known = {"name", "default_condition", "conditions", "policies", "report", "comparisons", "summary",
+             "latency_baseline", "description", "default_task", "level_name", "expert"}
+    extra = sorted(set(head) - known)
+    if extra:
+        raise SfbenchError(f"{path}: unknown [protocol] key {extra[0]!r}; valid: {', '.join(sorted(known))}")
+    for key in ("name", "default_condition", "conditions", "policies"):
+        if key not in head:
+            raise SfbenchError(f"{path}: [protocol] needs {key!r}")
+    where = f"{path}: [protocol]"
+    tables = doc.get("tables", {})
+    if not isinstance(tables, dict):
+        raise SfbenchError(f"{path}: 'tables' must be a table of [tables.NAME] sections")
+    overrides = doc.get("overrides", {})
+    if not isinstance(overrides, dict) or not all(
+            isinstance(v, dict) and all(isinstance(o, dict) for o in v.values()) for v in overrides.values()):
+        raise SfbenchError(f"{path}: overrides must be [overrides.PROFILE.POLICY] tables")
+    summary = head.get("summary")
+    return Protocol(
+        name=str(head["name"]), default_condition=str(head["default_condition"]),
+        conditions=_str_list(head["conditions"], f"{where} conditions"),
+        policies=_str_list(head["policies"], f"{where} policies"),
+        tables={n: parse_layout(spec, f"{path}: table {n!r}") for n, spec in tables.items()},
+        report=_pairs(head.get("report", []), f"{where} report"),
+        comparisons=_pairs(head.get("comparisons", []), f"{where} comparisons"),
+        summary=_pairs([summary], f"{where} summary")[0] if summary is not None else None,
+        latency_baseline=head.get("latency_baseline"), overrides=overrides,
+        default_task=head.get("default_task"), level_name=head.get("level_name"), expert=head.get("expert"),
+        description=str(head.get("description", "")))
+
+
+def builtin_layouts() -> dict[str, TableLayout]:
+    """The current protocol's table layouts, then the ones plugins register (``sfbench.tables``)."""
+    return {**current().tables, **plugin_layouts()}
+
+
+def all_layouts(extra_file: str | Path | None = None) -> dict[str, TableLayout]:
+    """Built-in layouts plus a conditions TOML file's ``[tables.*]``."""
+    out = builtin_layouts()
+    if extra_file:
+        out.update(load_layouts(extra_file, out))
+    return out
+
+
+def get_layout(name: str, extra_file: str | Path | None = None) -> TableLayout:
+    """The layout ``name``; a one-line error listing the valid ones (``all`` included)."""
+    layouts = all_layouts(extra_file)
+    if name not in layouts:
+        raise SfbenchError(f"unknown table kind '{name}'; valid: {', '.join([*layouts, 'all'])}")
+    return layouts[name]
+
+
+def condition_labels(extra_file: str | Path | None = None) -> dict[str, str]:
+    """condition -> the label the success layouts give it (first one wins)."""
+    labels: dict[str, str] = {}
+    for layout in all_layouts(extra_file).values():
+        for cond, label in layout.columns:
+            labels.setdefault(cond, label)
+    return labels
+
+
+def default_task() -> str:
+    """The current protocol's default task (what ``--task`` means when not given)."""
+    proto = current()
+    if proto.default_task is None:
+        raise SfbenchError(f"protocol {proto.name!r} has no default task; give --task")
+    return proto.default_task
+
+
+def default_condition() -> str:
+    """The current protocol's in-distribution condition."""
+    return current().default_condition
+
+
+def default_kind() -> str:
+    """The table ``sfbench table`` shows when no --kind is given: the protocol's first report
+    table, else ``all`` (every condition in the store)."""
+    report = current().report
+    return report[0][0] if report else "all"
+
+
+def cli_flag() -> str:
+    """``--protocol X `` when this process uses another protocol than sfbench's own (for the
+    commands a page says it was generated by), else ""."""
+    chosen = os.environ.get(ENV)
+    if not chosen or chosen == get().name:
+        return ""
+    return f"--protocol {chosen} "

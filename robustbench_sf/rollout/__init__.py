@@ -1,0 +1,1 @@
+"""One episode: seeded random streams, scene fingerprints, the perturbed rollout."""

@@ -1,0 +1,1 @@
+"""Running evaluations: the run spec, blocks, workers, Ray, adaptive stopping, remote policies."""

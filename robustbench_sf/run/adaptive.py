@@ -1,0 +1,138 @@
+"""Runs that stop when the answer is known (``sfbench run --until-decided A:B / --until-halfwidth W``).
+
+Each condition is run in rounds: every round adds the next block of ``batch`` episode indices for
+every seed (a fixed key order: block 0 of seeds 42, 43, 44, then block 1, ...), then the
+anytime-valid rule of ``sequential`` looks at every stored paired episode of the cell. The cell
+stops when the rule has decided, or at the cap (``--episodes`` per seed). The runner resumes as
+always (stored episodes are skipped), so a stopped cell can be extended later with a higher cap.
+What stopped each cell is written beside the records, ``<results>/.sequential/<task>/<condition>/
+<rule>.json``, and ``sfbench table`` prints it under the table.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+from robustbench_sf.analysis.sequential import (
+    discordant_outcomes,
+    paired_decision,
+    paired_e_value,
+    rate_confidence_sequence,
+)
+from robustbench_sf.errors import SfbenchError
+
+
+def parse_pair(text: str) -> tuple[str, str]:
+    parts = [p.strip() for p in text.split(":")]
+    if len(parts) != 2 or not all(parts) or parts[0] == parts[1]:
+        raise SfbenchError(f"--until-decided takes two different policies as A:B, got {text!r}")
+    return parts[0], parts[1]
+
+
+def _cell(results: str, task: str, condition: str, policies, max_episode: int):
+    from robustbench_sf.protocol.conditions import read_current
+
+    frame, _ = read_current(results, task=task, condition=condition, policy=list(policies))
+    return frame[frame["episode"] < max_episode]
+
+
+def paired_state(frame, a: str, b: str, alpha: float, comparisons: int = 1) -> dict:
+    """The paired e-process of ``a`` against ``b`` on the keys both ran, in key order (episode, then
+    seed: every round of the run adds a prefix of it), held to ``comparisons``/alpha."""
+    ka = frame[frame["policy"] == a].set_index(["episode", "seed"])["success"].astype(bool)
+    kb = frame[frame["policy"] == b].set_index(["episode", "seed"])["success"].astype(bool)
+    both = ka.to_frame("a").join(kb.rename("b"), how="inner").sort_index()
+    outcomes = discordant_outcomes(both["a"], both["b"])
+    return {"pairs": int(len(both)), "only_a": int((outcomes > 0).sum()), "only_b": int((outcomes < 0).sum()),
+            "e_value": paired_e_value(outcomes), "comparisons": comparisons,
+            "decided": paired_decision(outcomes, alpha, comparisons)}
+
+
+def rate_state(frame, policy: str, alpha: float) -> dict:
+    s = frame[frame["policy"] == policy]["success"].astype(bool)
+    lo, hi = rate_confidence_sequence(int(s.sum()), len(s), alpha)
+    return {"episodes": int(len(s)), "successes": int(s.sum()), "lo": lo, "hi": hi, "halfwidth": (hi - lo) / 2}
+
+
+def run_adaptive(spec, run_fn, pair: tuple[str, str] | None = None, halfwidth: float | None = None,
+                 alpha: float = 0.05, **run_kw) -> list[dict]:
+    """Run ``spec`` condition by condition in rounds of ``spec.batch`` episodes per seed until the
+    rule decides or ``spec.episodes`` per seed is reached. ``pair``: the paired e-process on A vs B
+    (both must be in ``spec.policies``); ``halfwidth``: every policy's confidence sequence half-width
+    at most this. Returns one dict per condition (and policy, for ``halfwidth``) saying why it stopped."""
+    if (pair is None) == (halfwidth is None):
+        raise SfbenchError("give one of --until-decided A:B or --until-halfwidth W")
+    if pair and not set(pair) <= set(spec.policies):
+        raise SfbenchError(f"--until-decided {pair[0]}:{pair[1]} needs both policies in --policy")
+    if halfwidth is not None and not 0 < halfwidth < 0.5:
+        raise SfbenchError(f"--until-halfwidth must be in (0, 0.5), got {halfwidth}")
+    if not 0 < alpha < 1:
+        raise SfbenchError(f"--alpha must be in (0, 1), got {alpha}")
+    step = max(1, spec.batch)
+    outcomes = []
+    for cond in spec.conditions:
+        n, state = 0, None
+        while n < spec.episodes:
+            n = min(spec.episodes, n + step)
+            run_fn(dataclasses.replace(spec, conditions=(cond,), episodes=n), **run_kw)
+            frame = _cell(spec.results, spec.task, cond, spec.policies, n)
+            if pair:
+                state = paired_state(frame, *pair, alpha, comparisons=len(spec.conditions))
+                if state["decided"]:
+                    break
+            else:
+                state = {p: rate_state(frame, p, alpha) for p in spec.policies}
+                if all(s["halfwidth"] <= halfwidth for s in state.values()):
+                    break
+        decided = (state["decided"] is not None) if pair else all(s["halfwidth"] <= halfwidth for s in state.values())
+        out = {"task": spec.task, "condition": cond, "rule": f"decided:{pair[0]}:{pair[1]}" if pair
+               else f"halfwidth:{halfwidth}", "alpha": alpha, "episodes_per_seed": n, "cap_per_seed": spec.episodes,
+               "seeds": list(spec.seeds), "stopped": "decided" if decided else "cap", "state": state}
+        _write_marker(spec.results, out)
+        outcomes.append(out)
+    return outcomes
+
+
+def _marker_path(results: str, task: str, condition: str, rule: str) -> Path:
+    return Path(results) / ".sequential" / task / condition / (rule.replace(":", "__") + ".json")
+
+
+def _write_marker(results: str, out: dict) -> None:
+    path = _marker_path(results, out["task"], out["condition"], out["rule"])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(out, indent=1, sort_keys=True, default=float) + "\n")
+    os.replace(tmp, path)
+
+
+def markers(results: str | Path, task: str) -> list[dict]:
+    """What stopped each adaptive cell of ``task`` in the store (empty when none was adaptive)."""
+    base = Path(results) / ".sequential" / task
+    out = []
+    for path in sorted(base.glob("*/*.json")) if base.is_dir() else []:
+        try:
+            out.append(json.loads(path.read_text()))
+        except (json.JSONDecodeError, OSError):
+            continue
+    return out
+
+
+def describe(marker: dict) -> str:
+    """One line: the cell, the rule, where it stopped and why."""
+    n, cap, seeds = marker["episodes_per_seed"], marker["cap_per_seed"], len(marker["seeds"])
+    head = (f"{marker['condition']}: {marker['rule']} (alpha {marker['alpha']}) stopped at {n * seeds} episodes "
+            "per policy")
+    if marker["rule"].startswith("decided:"):
+        _, a, b = marker["rule"].split(":")
+        s = marker["state"]
+        bar = s.get("comparisons", 1) / marker["alpha"]
+        why = (f"{a if s['decided'] == 'a' else b} is better (e-process crossed {bar:.0f}, now {s['e_value']:.1f}; "
+               f"discordant {s['only_a']}/{s['only_b']} of {s['pairs']} pairs)" if marker["stopped"] == "decided"
+               else f"undecided at the cap (e-value {s['e_value']:.2f}; discordant {s['only_a']}/{s['only_b']})")
+    else:
+        why = ("every policy's interval is narrow enough: " if marker["stopped"] == "decided" else "at the cap: ") + \
+            ", ".join(f"{p} [{100 * s['lo']:.0f}-{100 * s['hi']:.0f}]" for p, s in marker["state"].items())
+    early = f" of {cap * seeds} planned, early" if n < cap else " (the cap)"
+    return head + early + ": " + why

@@ -1,0 +1,319 @@
+"""The policy server protocol: a policy runs in its own process (its own venv, its own torch) and
+sfbench talks to it over TCP. ``serve(policy, port)`` serves any object with the ``Policy``
+interface; ``PolicyClient`` is what the ``remote`` adapter uses.
+
+Wire format (language neutral): every message is a 4-byte big-endian length, then a msgpack map.
+numpy arrays travel as maps ``{"__ndarray__": true, "dtype": "<u1", "shape": [...], "data": bytes}``
+(C order). Requests and replies:
+
+    {"cmd": "hello", "protocol": 1}       -> {"ok": true, "metadata": {...}}
+    {"cmd": "reset", "episode": ID}         -> {"ok": true}
+    {"cmd": "pad", "state": (7,) float32, "episode": ID}
+                                            -> {"ok": true, "action": (7,)}  (history padding at start)
+    {"cmd": "act", "window": {images, states, history}, "rng": STATE, "episode": ID}
+                                            -> {"ok": true, "chunk": (T_p, 7) float32, "rng": STATE}
+    any failure                             -> {"ok": false, "error": "one line"}
+
+``episode`` (optional; a string the client picks at each reset) gives every episode its own policy
+state: a policy that keeps state between calls (``Kind.batches`` False) is copied per episode at
+its reset, so concurrent clients never see each other's ``reset()``; a stateless batching policy
+is shared, and concurrent ``act`` requests are answered together by one ``act_batch`` call (up to
+``max_batch`` windows, gathered for at most ``max_wait_s``): one forward pass per round of clients.
+
+``metadata``: name, checkpoint (an id for the weights, e.g. their hash; records are keyed by it),
+n_obs_steps, history_steps, horizon, n_action_steps, image_size (pixels, or null), action_dim,
+state_dim. ``STATE`` is the episode's numpy PCG64 generator state as a JSON string: the server acts
+with exactly the random stream an in-process policy would get and sends the advanced state back,
+so remote and in-process records are identical (a server that draws no numpy randomness returns it
+unchanged).
+"""
+from __future__ import annotations
+
+import copy
+import json
+import queue
+import socket
+import struct
+import threading
+import time
+from collections import OrderedDict
+from contextlib import nullcontext
+
+import msgpack
+import numpy as np
+
+from robustbench_sf.api import ACTION_DIM, STATE_DIM
+from robustbench_sf.errors import SfbenchError
+
+PROTOCOL = 1
+_HEADER = struct.Struct(">I")
+
+
+def _encode(obj):
+    if isinstance(obj, np.ndarray):
+        arr = np.ascontiguousarray(obj)
+        return {"__ndarray__": True, "dtype": arr.dtype.str, "shape": list(arr.shape), "data": arr.tobytes()}
+    if isinstance(obj, np.generic):
+        return obj.item()
+    raise TypeError(f"cannot send {type(obj).__name__}")
+
+
+def _decode(obj):
+    if obj.get("__ndarray__"):
+        return np.frombuffer(obj["data"], dtype=np.dtype(obj["dtype"])).reshape(obj["shape"]).copy()  # writable
+    return obj
+
+
+def send(sock: socket.socket, message: dict) -> None:
+    payload = msgpack.packb(message, default=_encode, use_bin_type=True)
+    sock.sendall(_HEADER.pack(len(payload)) + payload)
+
+
+def _recv_exact(sock: socket.socket, n: int) -> bytes:
+    buf = bytearray()
+    while len(buf) < n:
+        part = sock.recv(n - len(buf))
+        if not part:
+            raise ConnectionError("the policy server closed the connection")
+        buf += part
+    return bytes(buf)
+
+
+def recv(sock: socket.socket) -> dict:
+    (n,) = _HEADER.unpack(_recv_exact(sock, _HEADER.size))
+    return msgpack.unpackb(_recv_exact(sock, n), object_hook=_decode, raw=False)
+
+
+def rng_state(rng: np.random.Generator) -> str:
+    return json.dumps(rng.bit_generator.state)
+
+
+def rng_from_state(state: str) -> np.random.Generator:
+    bit = np.random.PCG64()
+    bit.state = json.loads(state)
+    return np.random.Generator(bit)
+
+
+def metadata_of(policy, checkpoint: str = "none") -> dict:
+    meta = getattr(policy, "train_meta", {}) or {}
+    return {"name": policy.name, "checkpoint": checkpoint, "n_obs_steps": int(policy.n_obs_steps),
+            "history_steps": int(policy.history_steps), "horizon": int(policy.horizon),
+            "n_action_steps": int(policy.n_action_steps), "image_size": meta.get("image_size"),
+            "action_dim": ACTION_DIM, "state_dim": STATE_DIM}
+
+
+def validate_metadata(meta: dict) -> None:
+    """ValueError (one line) unless the served policy fits the runner's contract."""
+    from robustbench_sf.protocol.conditions import NAME_PATTERN
+
+    if not isinstance(meta.get("name"), str) or not NAME_PATTERN.match(meta["name"]):
+        raise ValueError(f"the policy server's name {meta.get('name')!r} is not a valid record name")
+    if not isinstance(meta.get("checkpoint"), str) or not NAME_PATTERN.match(meta["checkpoint"]):
+        raise ValueError(f"the policy server's checkpoint id {meta.get('checkpoint')!r} is not a valid id "
+                         f"(letters, digits and _ . -, at most 64; it becomes a directory name)")
+    if meta.get("action_dim") != ACTION_DIM or meta.get("state_dim") != STATE_DIM:
+        raise ValueError(f"the policy server speaks action_dim {meta.get('action_dim')}, state_dim "
+                         f"{meta.get('state_dim')}; sfbench needs {ACTION_DIM} and {STATE_DIM}")
+    for key in ("n_obs_steps", "history_steps", "horizon", "n_action_steps"):
+        if not isinstance(meta.get(key), int) or meta[key] < 1:
+            raise ValueError(f"the policy server's {key} must be a positive integer, got {meta.get(key)!r}")
+    if meta["n_action_steps"] > meta["horizon"]:
+        raise ValueError("the policy server executes more actions per chunk than it predicts")
+    size = meta.get("image_size")
+    if size is not None and (not isinstance(size, int) or not 16 <= size <= 1024):
+        raise ValueError(f"the policy server's image_size must be 16-1024 px or null, got {size!r}")
+
+
+class PolicyServer:
+    """Serves ``policy`` on ``host:port`` (port 0: any free one, see ``address``), one thread per
+    connection. A stateful policy gets one copy per episode id (at most ``max_episodes``, the
+    oldest dropped); a batching one answers concurrent ``act`` requests in one ``act_batch``
+    (``max_batch`` 1: one request at a time)."""
+
+    def __init__(self, policy, host: str = "127.0.0.1", port: int = 0, checkpoint: str = "none",
+                 max_batch: int = 16, max_wait_s: float = 0.002, max_episodes: int = 256):
+        from robustbench_sf.api import kind_of
+        from robustbench_sf.util import inputs
+
+        self.policy, self.meta = policy, metadata_of(policy, checkpoint)
+        self.lock = threading.Lock()
+        self.shared = kind_of(policy).batches  # stateless: one object serves every episode
+        self.max_batch, self.max_wait_s, self.max_episodes = max(1, int(max_batch)), float(max_wait_s), max_episodes
+        self.episodes: OrderedDict[str, object] = OrderedDict()
+        self.batches_served = 0
+        """``act_batch`` calls made (``act`` requests / this = the mean batch)."""
+        self._queue: queue.Queue = queue.Queue()
+        try:
+            self.sock = socket.create_server((host, inputs.port(port)))
+        except OSError as exc:
+            raise SfbenchError(f"cannot serve on {host}:{port}: {exc.strerror or exc}") from None
+        self.address = "%s:%d" % self.sock.getsockname()[:2]
+        if self.shared and self.max_batch > 1:
+            threading.Thread(target=self._batcher, daemon=True).start()
+
+    def serve_forever(self) -> None:
+        while True:
+            conn, _ = self.sock.accept()
+            threading.Thread(target=self._handle, args=(conn,), daemon=True).start()
+
+    def start(self) -> "PolicyServer":
+        """Serve from a daemon thread (for tests and notebooks)."""
+        threading.Thread(target=self.serve_forever, daemon=True).start()
+        return self
+
+    def _handle(self, conn: socket.socket) -> None:
+        with conn:
+            while True:
+                try:
+                    msg = recv(conn)
+                except (ConnectionError, OSError, ValueError):
+                    return
+                try:
+                    reply = self._answer(msg)
+                except Exception as exc:  # noqa: BLE001  (the client records it as the episode's fault)
+                    reply = {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
+                try:
+                    send(conn, reply)
+                except OSError:
+                    return
+
+    def _episode_policy(self, episode, fresh: bool = False):
+        """The policy object of ``episode`` (a copy per episode for a stateful policy)."""
+        if self.shared or episode is None:
+            return self.policy
+        key = str(episode)
+        with self.lock:
+            if fresh or key not in self.episodes:
+                self.episodes[key] = copy.deepcopy(self.policy)
+                while len(self.episodes) > self.max_episodes:
+                    self.episodes.popitem(last=False)
+            self.episodes.move_to_end(key)
+            return self.episodes[key]
+
+    def _answer(self, msg: dict) -> dict:
+        cmd = msg.get("cmd")
+        if cmd == "hello":
+            if msg.get("protocol") != PROTOCOL:
+                return {"ok": False, "error": f"protocol {msg.get('protocol')} asked, this server speaks {PROTOCOL}"}
+            return {"ok": True, "metadata": self.meta}
+        episode = msg.get("episode")
+        if cmd == "reset":
+            policy = self._episode_policy(episode, fresh=True)
+            with self._guard(policy):
+                policy.reset()
+            return {"ok": True}
+        if cmd == "pad":
+            policy = self._episode_policy(episode)
+            with self._guard(policy):
+                return {"ok": True, "action": np.asarray(policy.pad_action(msg["state"]), dtype=np.float32)}
+        if cmd == "act":
+            rng = rng_from_state(msg["rng"])
+            if self.shared and self.max_batch > 1:
+                done = threading.Event()
+                slot = {"window": msg["window"], "rng": rng, "done": done}
+                self._queue.put(slot)
+                done.wait()
+                if "error" in slot:
+                    raise slot["error"]
+                chunk = slot["chunk"]
+            else:
+                policy = self._episode_policy(episode)
+                with self._guard(policy):
+                    chunk = policy.act(msg["window"], rng)
+            return {"ok": True, "chunk": np.asarray(chunk, dtype=np.float32), "rng": rng_state(rng)}
+        return {"ok": False, "error": f"unknown command {cmd!r}"}
+
+    def _guard(self, policy):
+        """The shared policy answers one request at a time; an episode's own copy needs no lock."""
+        return self.lock if policy is self.policy else nullcontext()
+
+    def _batcher(self) -> None:
+        """Gather concurrent ``act`` requests (the first, then whatever arrives within
+        ``max_wait_s``, up to ``max_batch``) and answer them with one ``act_batch``."""
+        while True:
+            slots = [self._queue.get()]
+            deadline = time.monotonic() + self.max_wait_s
+            while len(slots) < self.max_batch:
+                left = deadline - time.monotonic()
+                try:
+                    slots.append(self._queue.get(timeout=left) if left > 0 else self._queue.get_nowait())
+                except queue.Empty:
+                    break
+            try:
+                with self.lock:
+                    chunks = self.policy.act_batch([s["window"] for s in slots], [s["rng"] for s in slots])
+                    self.batches_served += 1
+                for s, chunk in zip(slots, chunks):
+                    s["chunk"] = chunk
+            except Exception as exc:  # noqa: BLE001  (each waiting request gets the error)
+                for s in slots:
+                    s["error"] = exc
+            for s in slots:
+                s["done"].set()
+
+
+class PolicyClient:
+    """One connection to a policy server; every call (and the handshake, connection included)
+    finishes within ``timeout`` seconds or raises TimeoutError, however the server drips its bytes;
+    after a timeout or a broken connection the next call reconnects (a late reply can never be
+    taken for the answer to a later request)."""
+
+    def __init__(self, address: str, timeout: float = 60.0):
+        host, _, port = address.rpartition(":")
+        if not host or not port.isdigit():
+            raise ValueError(f"--address must be HOST:PORT, got {address!r}")
+        self.address, self.timeout, self._host, self._port = address, float(timeout), host, int(port)
+        self.sock: socket.socket | None = None
+        self._handshake_deadline: float | None = time.monotonic() + self.timeout  # connect + hello together
+        self._connect(self._handshake_deadline)
+
+    def _connect(self, deadline: float) -> None:
+        try:
+            self.sock = socket.create_connection((self._host, self._port), timeout=max(deadline - time.monotonic(),
+                                                                                        0.001))
+        except OSError as exc:
+            raise ConnectionError(f"no policy server at {self.address}: {exc.strerror or exc}") from None
+
+    def _recv_exact(self, n: int, deadline: float) -> bytes:
+        buf = bytearray()
+        while len(buf) < n:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise socket.timeout
+            self.sock.settimeout(left)
+            part = self.sock.recv(n - len(buf))
+            if not part:
+                raise ConnectionError("the policy server closed the connection")
+            buf += part
+        return bytes(buf)
+
+    def call(self, message: dict, deadline: float | None = None) -> dict:
+        deadline = deadline or time.monotonic() + self.timeout
+        if self.sock is None:
+            self._connect(deadline)
+        try:
+            self.sock.settimeout(max(deadline - time.monotonic(), 0.001))
+            send(self.sock, message)
+            (n,) = _HEADER.unpack(self._recv_exact(_HEADER.size, deadline))
+            reply = msgpack.unpackb(self._recv_exact(n, deadline), object_hook=_decode, raw=False)
+        except (socket.timeout, TimeoutError):
+            self.close()
+            raise TimeoutError(f"policy server {self.address} did not answer {message.get('cmd')!r} within "
+                               f"{self.timeout:g} s") from None
+        except (ConnectionError, OSError):
+            self.close()
+            raise
+        if not reply.get("ok"):
+            raise RuntimeError(f"policy server {self.address}: {reply.get('error')}")
+        return reply
+
+    def hello(self) -> dict:
+        deadline, self._handshake_deadline = self._handshake_deadline, None
+        meta = self.call({"cmd": "hello", "protocol": PROTOCOL}, deadline)["metadata"]
+        validate_metadata(meta)
+        return meta
+
+    def close(self) -> None:
+        if self.sock is not None:
+            self.sock.close()
+            self.sock = None

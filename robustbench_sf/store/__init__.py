@@ -1,0 +1,1 @@
+"""The results store: episode records on disk, the current checkpoint, the manifest, claims."""

@@ -1,0 +1,1 @@
+"""Commands built on the rest: probe, selftest, sweep, latency, preview, estimate, reproduce."""

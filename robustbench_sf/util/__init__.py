@@ -1,0 +1,1 @@
+"""Helpers with no benchmark concept: atomic writes, input checks, progress bars, versions, provenance."""
