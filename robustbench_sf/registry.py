@@ -37,6 +37,7 @@ class Registry:
         """Decorator: register ``obj`` under ``name`` and return it unchanged."""
 
         def deco(obj: T) -> T:
+            self._check_name(name, obj)
             existing = self._items.get(name)
             if existing is not None and existing is not obj:
                 raise SfbenchError(
@@ -47,6 +48,15 @@ class Registry:
             return obj
 
         return deco
+
+    def _check_name(self, name: str, obj: Any) -> None:
+        """A class that says its own ``name`` must be registered (by decorator or entry point) under
+        that name: the three places a built-in's name is written agree, and a plugin can never pass
+        for another (a perturbation registered as 'shadow' whose class says 'translation')."""
+        own = getattr(obj, "__dict__", {}).get("name") if isinstance(obj, type) else None
+        if isinstance(own, str) and own != name:
+            raise SfbenchError(f"{self.kind} {_qualname(obj)} says name = {own!r} but is registered as {name!r}; "
+                               "make them the same")
 
     def _discover(self) -> dict[str, Any]:
         """name -> entry point; a name that two distributions both provide maps to the list of them."""
@@ -95,6 +105,7 @@ class Registry:
         except Exception as exc:  # a broken plugin is reported by name, in one line
             self.load_errors[name] = f"{type(exc).__name__}: {exc}"
             raise SfbenchError(f"{self.kind} plugin '{name}' ({ep.value}) failed to load: {exc}") from exc
+        self._check_name(name, obj)
         self._items.setdefault(name, obj)
         return self._items[name]
 

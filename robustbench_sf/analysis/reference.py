@@ -16,7 +16,6 @@ compacted files like per-episode ones, so every command that takes ``--results``
 from __future__ import annotations
 
 import json
-import os
 import platform
 from pathlib import Path
 
@@ -142,25 +141,15 @@ def compact(results: str | Path, out: str | Path, tasks: list[str] | None = None
 
 
 def _atomic_parquet(table: pa.Table, path: Path) -> None:
-    from robustbench_sf.util.atomic import replace_target, temp_beside
+    from robustbench_sf.util.atomic import atomic_write
 
-    tmp = temp_beside(replace_target(path))
-    try:
-        pq.write_table(table, tmp, compression="zstd")
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
 
 
 def _atomic_text(text: str, path: Path) -> None:
-    from robustbench_sf.util.atomic import replace_target, temp_beside
+    from robustbench_sf.util.atomic import atomic_write_text
 
-    tmp = temp_beside(replace_target(path))
-    try:
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    atomic_write_text(path, text)
 
 
 def declare(out: str | Path, task: str, policies: list[str], commit: str, cpu: str | None,

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 from pathlib import Path
 
 from robustbench_sf.analysis.sequential import (
@@ -22,6 +21,7 @@ from robustbench_sf.analysis.sequential import (
     rate_confidence_sequence,
 )
 from robustbench_sf.errors import SfbenchError
+from robustbench_sf.util.atomic import atomic_write_text
 
 
 def parse_pair(text: str) -> tuple[str, str]:
@@ -101,10 +101,7 @@ def _marker_path(results: str, task: str, condition: str, rule: str) -> Path:
 
 def _write_marker(results: str, out: dict) -> None:
     path = _marker_path(results, out["task"], out["condition"], out["rule"])
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(out, indent=1, sort_keys=True, default=float) + "\n")
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(out, indent=1, sort_keys=True, default=float) + "\n")
 
 
 def markers(results: str | Path, task: str) -> list[dict]:

@@ -183,7 +183,6 @@ def ray_block(spec: RunSpec, block: list[Job], write: list[bool], shipped, timeo
 def materialise_checkpoint(data: bytes, expected: str, cache: Path) -> Path:
     """Write checkpoint ``data`` to ``cache/<hash>.safetensors`` (once) and check its content hash is
     ``expected`` (the id the driver keys the records by); a mismatch is an error, never a record."""
-    import os
 
     from robustbench_sf.train.checkpoint import bytes_hash
 
@@ -193,7 +192,6 @@ def materialise_checkpoint(data: bytes, expected: str, cache: Path) -> Path:
     cache.mkdir(parents=True, exist_ok=True)
     path = cache / f"{expected}.safetensors"
     if not path.exists():
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
+        from robustbench_sf.util.atomic import atomic_write_bytes
+        atomic_write_bytes(path, data)
     return path

@@ -22,6 +22,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from robustbench_sf.errors import SfbenchError
+from robustbench_sf.util.atomic import atomic_write, atomic_write_text
 
 RECORD_FORMAT = "sfbench-episode-3"
 """3: common random numbers (a policy's and a perturbation's streams no longer depend on the
@@ -71,11 +72,7 @@ class ResultsStore:
     def name_current(self, task: str, policy: str, checkpoint: str) -> None:
         """Say explicitly that ``checkpoint`` is ``policy``'s current one on ``task`` (the newest run
         names it; ``select_current`` keeps it): ``<root>/.current/<task>/<policy>`` holds the id."""
-        path = self.root / ".current" / task / policy.replace(":", "_")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        tmp.write_text(checkpoint + "\n")
-        os.replace(tmp, path)
+        atomic_write_text(self.root / ".current" / task / policy.replace(":", "_"), checkpoint + "\n")
 
     def note_config(self, checkpoint: str, config: dict) -> None:
         """Keep the config of checkpoint ``checkpoint`` (its header's) beside the records
@@ -83,11 +80,7 @@ class ResultsStore:
         whatever the policy class's defaults are today."""
         if not _COMPONENT.match(checkpoint):
             return
-        path = self.root / ".configs" / f"{checkpoint}.json"
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(config, sort_keys=True))
-        os.replace(tmp, path)
+        atomic_write_text(self.root / ".configs" / f"{checkpoint}.json", json.dumps(config, sort_keys=True))
 
     def noted_configs(self) -> dict[str, dict]:
         """checkpoint id -> the config ``note_config`` kept (unreadable notes are skipped)."""
@@ -154,16 +147,8 @@ class ResultsStore:
         row["params"] = json.dumps(record.get("params", {}), sort_keys=True, default=float)
         row["versions"] = json.dumps(record.get("versions", {}), sort_keys=True)
         row["failure"] = record.get("failure") or ""
-        path = self.path(key)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        try:
-            pq.write_table(pa.Table.from_pylist([row]), tmp)
-            os.replace(tmp, path)
-        except OSError as exc:  # disk full, permissions: one line, no temp file left behind
-            tmp.unlink(missing_ok=True)
-            raise SfbenchError(f"could not write the record {path}: {exc.strerror or exc}") from None
-        return path
+        table = pa.Table.from_pylist([row])
+        return atomic_write(self.path(key), lambda tmp: pq.write_table(table, tmp))
 
     def files(self) -> Iterable[Path]:
         return sorted(p for p in self.root.rglob("*.parquet")

@@ -9,7 +9,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
 from pathlib import Path
 
 import torch
@@ -25,17 +24,11 @@ FORMAT = "sfbench-policy-1"
 
 
 def atomic_save(tensors: dict[str, torch.Tensor], metadata: dict[str, str], path: Path) -> None:
-    from robustbench_sf.util.atomic import replace_target, temp_beside
+    from robustbench_sf.util.atomic import atomic_write
 
-    path = replace_target(Path(path))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = temp_beside(path)
-    try:
-        save_file({k: v.detach().contiguous().cpu() for k, v in tensors.items()}, str(tmp), metadata=metadata)
-        os.replace(tmp, path)
-    except (OSError, SafetensorError) as exc:  # disk full: one line, the old file intact, no .tmp left
-        tmp.unlink(missing_ok=True)
-        raise SfbenchError(f"could not write {path}: {getattr(exc, 'strerror', None) or exc}") from None
+    tensors = {k: v.detach().contiguous().cpu() for k, v in tensors.items()}
+    # disk full: one line, the old file intact, no .tmp left
+    atomic_write(path, lambda tmp: save_file(tensors, str(tmp), metadata=metadata), errors=(SafetensorError,))
 
 
 def save_policy(policy, path: str | Path, state_dict: dict | None = None, train_meta: dict | None = None) -> Path:

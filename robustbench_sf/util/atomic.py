@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
+from typing import Callable
 
 from robustbench_sf.errors import SfbenchError
 
@@ -30,3 +31,29 @@ def temp_beside(path: Path) -> Path:
     os.umask(umask)
     os.chmod(tmp, 0o644 & ~umask)
     return Path(tmp)
+
+
+def atomic_write(path: Path, write: Callable[[Path], None], errors: tuple[type[BaseException], ...] = ()) -> Path:
+    """Write ``path`` all at once: ``write(tmp)`` fills a temp file beside it (``temp_beside``),
+    which then replaces ``path``; the parent directory is made if missing. A reader sees the old
+    file or the new one, never half of one; on any failure no temp file is left, and an ``OSError``
+    (or one of ``errors``) ends in one line. The one way sfbench writes a file it may overwrite."""
+    path = replace_target(Path(path))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temp_beside(path)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except (OSError, *errors) as exc:  # disk full, permissions
+        raise SfbenchError(f"could not write {path}: {getattr(exc, 'strerror', None) or exc}") from None
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def atomic_write_text(path: Path, text: str) -> Path:
+    return atomic_write(path, lambda tmp: tmp.write_text(text))
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> Path:
+    return atomic_write(path, lambda tmp: tmp.write_bytes(data))
