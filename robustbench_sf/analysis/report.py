@@ -1,8 +1,10 @@
 """A task's results page (``docs/results/<task>.md``), generated from the stored records only.
 
-Main and displacement tables with Wilson 95 % intervals and n, the vision-necessity verdict (the
-blind control against the sighted policies), saturated columns named as such, McNemar's exact test
-on paired episodes for the comparisons that matter, and the success plot. Regenerate with:
+The protocol's report tables (``Protocol.report``) with Wilson 95 % intervals and n, the
+vision-necessity verdict (the blind control against the sighted policies), saturated columns named
+as such, what each column can rank (``discrimination``), the protocol's paired comparisons (Tango's
+interval, McNemar's exact and mid-p values, Holm), what each condition costs each policy, the
+blind control's self-test, what made each row, and the success plot. Regenerate with:
 
     sfbench report --task close_box --results results/runs --out docs/results/close_box.md
     sfbench report --results results/runs      # every task in the store + docs/results/summary.md

@@ -8,8 +8,11 @@ registers them all, then the commands plugins add (``sfbench.commands``).
     train.py      train, latency
     run.py        run
     reproduce.py  reproduce, plot
-    tables.py     table, dedupe, ...; analysis.py: report, probe, selftest, ...; serve.py: serve, replay,
-                  gallery; store.py: store compact; sweep.py: sweep
+    tables.py     table
+    analysis.py   probe, report, plan, selftest
+    serve.py      serve, export, replay, gallery
+    store.py      store compact, store declare
+    sweep.py      sweep
 """
 # the order `sfbench --help` lists them in
 from robustbench_sf.cli import basics, train, run, reproduce, tables, analysis, serve, store, sweep  # noqa: F401, I001

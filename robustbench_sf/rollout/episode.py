@@ -198,8 +198,8 @@ def run_episodes(envs: Sequence, policy, streams: Sequence[EpisodeStreams], pert
                  record: Sequence[bool] | None = None, stop_on_success: bool = True) -> list[dict]:
     """Roll out len(streams) episodes in lockstep, one env each (``envs[i]`` for ``streams[i]``),
     asking the policy once per round for every episode that needs a new chunk
-    (``policy.act_batch``). Each record's ``infer_ms`` is the batched call's time (what the episode
-    waited). Records depend on the batch's composition only through the policy's batched
+    (``policy.act_batch``). Each record's ``infer_ms_mean`` / ``infer_ms_p90`` are over the batched
+    calls' times (what the episode waited). Records depend on the batch's composition only through the policy's batched
     arithmetic; the runner keeps batches fixed (episode blocks) so they are reproducible."""
     if len(streams) > 1 and not kind_of(policy).batches:
         raise ValueError(f"policy '{policy.name}' does not batch (its act may keep per-episode state); "

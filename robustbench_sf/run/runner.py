@@ -160,8 +160,9 @@ def default_worker_memory_mb(workers: int) -> float:
 
 def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "local",
         address: str | None = None, isolate: bool = True) -> dict:
-    """Run every missing episode of ``spec``; returns counts {planned, skipped, ran, failures,
-    faults_recorded, corrupt, success, faults}.
+    """Run every missing episode of ``spec``; returns {planned, skipped, ran, failures,
+    faults_recorded, corrupt, claimed_elsewhere, done_elsewhere (counts), success ((policy,
+    condition) -> rate of this run's episodes), faults ("policy/condition: reason" -> count)}.
 
     backend "local": ``workers`` supervised processes on this machine (``robustbench_sf.run.workers``):
     a worker that crashes, hangs past ``spec.episode_timeout`` or outgrows ``spec.worker_memory_mb``

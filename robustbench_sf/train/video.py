@@ -45,7 +45,7 @@ def video_bytes(suffix: str, frames: Sequence[np.ndarray], fps: int = 20) -> byt
 
 
 def expert_video(task_name: str, path: str | Path, condition: str | None = None, extra: Sequence[str] = (),
-                 seed: int = 42, index: int = 0, conditions_file: str | None = None) -> Path:
+                 seed: int = 42, index: int = 0, conditions_file: str | None = None) -> tuple[Path, bool]:
     """Record the expert's episode ``index`` and write it to ``path``; returns (path, success)."""
     from robustbench_sf.protocol.definition import default_condition
 
