@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from pathlib import Path
 
 from robustbench_sf.analysis.sequential import (
     discordant_outcomes,
@@ -90,25 +89,24 @@ def run_adaptive(spec, run_fn, pair: tuple[str, str] | None = None, halfwidth: f
         out = {"task": spec.task, "condition": cond, "rule": f"decided:{pair[0]}:{pair[1]}" if pair
                else f"halfwidth:{halfwidth}", "alpha": alpha, "episodes_per_seed": n, "cap_per_seed": spec.episodes,
                "seeds": list(spec.seeds), "stopped": "decided" if decided else "cap", "state": state}
-        _write_marker(spec.results, out)
+        _write_marker(spec.store, out)
         outcomes.append(out)
     return outcomes
 
 
-def _marker_path(results: str, task: str, condition: str, rule: str) -> Path:
-    return Path(results) / ".sequential" / task / condition / (rule.replace(":", "__") + ".json")
-
-
-def _write_marker(results: str, out: dict) -> None:
-    path = _marker_path(results, out["task"], out["condition"], out["rule"])
+def _write_marker(store, out: dict) -> None:
+    path = store.sequential_marker(out["task"], out["condition"], out["rule"])
     atomic_write_text(path, json.dumps(out, indent=1, sort_keys=True, default=float) + "\n")
 
 
-def markers(results: str | Path, task: str) -> list[dict]:
-    """What stopped each adaptive cell of ``task`` in the store (empty when none was adaptive)."""
-    base = Path(results) / ".sequential" / task
+def markers(results, task: str) -> list[dict]:
+    """What stopped each adaptive cell of ``task`` in the store (a ``ResultsStore`` or its path;
+    empty when none was adaptive)."""
+    from robustbench_sf.store.results import ResultsStore
+
+    store = results if isinstance(results, ResultsStore) else ResultsStore(results)
     out = []
-    for path in sorted(base.glob("*/*.json")) if base.is_dir() else []:
+    for path in store.sequential_markers(task):
         try:
             out.append(json.loads(path.read_text()))
         except (json.JSONDecodeError, OSError):

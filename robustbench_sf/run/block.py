@@ -5,11 +5,9 @@ condition perturbations, runs the block with one torch thread, and stores or ret
 """
 from __future__ import annotations
 
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 from robustbench_sf.api import kind_of
-from robustbench_sf.store.results import ResultsStore
 
 if TYPE_CHECKING:
     from robustbench_sf.run.spec import Job, RunSpec
@@ -100,7 +98,7 @@ def _run_block(spec: RunSpec, block: list[Job], write: list[bool] | None = None,
     else:
         recs = [run_episode(_env(spec, size, 0), policy, st, perturbations, record=v) for st, v in zip(streams, videos)]
         batch = 1
-    store = ResultsStore(spec.results)
+    store = spec.store
     outs = []
     for job, rec, video, keep in zip(block, recs, videos, write):
         frames = rec.pop("frames", None)
@@ -114,7 +112,7 @@ def _run_block(spec: RunSpec, block: list[Job], write: list[bool] | None = None,
             rel = episode_video_path(spec.task, job.condition, job.policy, job.seed, job.episode, rec["success"],
                                      spec.video_format)
             if store_here:
-                write_video(Path(spec.results).parent / rel, frames)
+                write_video(spec.store.videos / rel, frames)
             else:
                 out["video"] = (str(rel), video_bytes(rel.suffix, frames))
         if store_here:

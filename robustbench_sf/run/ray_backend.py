@@ -129,7 +129,7 @@ def _ray_pass(ray, remote, spec, work, shipped, capacity, store, tally, bar, tim
                 store.write(out.pop("key"), out.pop("record"))
                 if "video" in out:  # recorded on a worker, written here beside the driver's store
                     rel, data = out.pop("video")
-                    dest = Path(spec.results).parent / rel
+                    dest = spec.store.videos / rel
                     dest.parent.mkdir(parents=True, exist_ok=True)
                     dest.write_bytes(data)
                 failures += _account(spec, out, tally, bar)

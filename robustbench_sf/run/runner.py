@@ -20,7 +20,6 @@ from robustbench_sf.run.tally import account as _account
 from robustbench_sf.run.tally import worker_fault_record
 from robustbench_sf.run.workers import Fault, SupervisedPool
 from robustbench_sf.store.claims import ClaimGate
-from robustbench_sf.store.results import ResultsStore
 from robustbench_sf.util.progress import CountBar
 
 STALE_WITHOUT_TIMEOUT_S = 6 * 3600.0
@@ -175,7 +174,7 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
         raise SfbenchError(f"--workers must be positive, got {workers}")
     if backend not in ("local", "ray"):
         raise SfbenchError(f"unknown --backend '{backend}'; valid: local, ray")
-    store = ResultsStore(spec.results)
+    store = spec.store
     jobs = plan(spec)
     store.check_writable()
     for policy, ckpt in sorted({(j.policy, j.checkpoint_id) for j in jobs}):

@@ -3,8 +3,9 @@ the worker blocks and the Ray backend."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
-from robustbench_sf.store.results import EpisodeKey
+from robustbench_sf.store.results import EpisodeKey, ResultsStore
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,12 @@ class RunSpec:
     ``batches``). Episode i of a (policy, condition, seed) belongs to block i // batch, always run
     whole, so records are the same for any worker count and after a resume; each record notes
     its ``batch``. Batched arithmetic may differ from batch 1 in float rounding (~1e-6)."""
+
+    @cached_property
+    def store(self) -> ResultsStore:
+        """The results store at ``results``: made here once and passed down the run path (runner,
+        blocks, Ray, the summary, adaptive markers, videos); nothing else rebuilds it from the path."""
+        return ResultsStore(self.results)
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,6 @@ from pathlib import Path
 
 from robustbench_sf.analysis.stats import wilson
 from robustbench_sf.errors import SfbenchError
-from robustbench_sf.store.results import ResultsStore
 
 
 def run_summary(spec, jobs) -> dict:
@@ -18,7 +17,7 @@ def run_summary(spec, jobs) -> dict:
     counted under ``missing`` (a run stopped by --fail-fast)."""
     import pyarrow.parquet as pq
 
-    store = ResultsStore(spec.results)
+    store = spec.store
     cells: dict = {}
     versions = {}
     for job in jobs:

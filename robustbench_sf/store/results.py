@@ -57,6 +57,19 @@ class ResultsStore:
     def __init__(self, root: str | Path = "results/runs"):
         self.root = Path(root)
 
+    @property
+    def videos(self) -> Path:
+        """Where rollout videos go: ``videos/`` beside the store (``<root>/../videos``)."""
+        return self.root.parent
+
+    def sequential_marker(self, task: str, condition: str, rule: str) -> Path:
+        """Where ``run --until-decided`` / ``--until-halfwidth`` says what stopped a cell."""
+        return self.root / ".sequential" / task / condition / (rule.replace(":", "__") + ".json")
+
+    def sequential_markers(self, task: str) -> list[Path]:
+        base = self.root / ".sequential" / task
+        return sorted(base.glob("*/*.json")) if base.is_dir() else []
+
     def path(self, key: EpisodeKey) -> Path:
         """Where ``key``'s record lives; every key field that becomes a path component must be a
         plain name (one-line error otherwise: no ``..``, ``/``, absolute path or newline)."""

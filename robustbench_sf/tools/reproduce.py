@@ -131,7 +131,6 @@ def eta_line(spec: RunSpec, policies: Sequence[str], workers: int, train_jobs: i
     estimate of how long it takes (``robustbench_sf.tools.estimate``). Returns (line, estimate)."""
     import json
 
-    from robustbench_sf.store.results import ResultsStore
     from robustbench_sf.tools.estimate import estimate, fmt_duration
     from robustbench_sf.train.demos import generate_demos
 
@@ -157,7 +156,7 @@ def eta_line(spec: RunSpec, policies: Sequence[str], workers: int, train_jobs: i
         from dataclasses import replace
 
         from robustbench_sf.run.runner import plan
-        store = ResultsStore(spec.results)
+        store = spec.store
         missing = [j.policy for j in plan(replace(spec, policies=trained))
                    if store.status(j.key(spec.task)) in ("missing", "corrupt")]
         per_policy.update({name: missing.count(name) for name in trained})
