@@ -15,7 +15,15 @@ from pathlib import Path
 
 import pandas as pd
 
-from robustbench_sf.analysis.tables import build_table, paired_comparison, points_interval, row_label, to_markdown
+from robustbench_sf.analysis.tables import (
+    build_table,
+    is_control_policy,
+    is_sighted,
+    paired_comparison,
+    points_interval,
+    row_label,
+    to_markdown,
+)
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.protocol.definition import condition_labels, current, get_layout
 
@@ -29,14 +37,14 @@ SIGHTED_MIN = 0.90
 
 
 def is_control(policy: str) -> bool:
-    return row_label(policy).endswith("(control)")
+    return is_control_policy(policy)
 
 
 def saturated_columns(table: dict) -> list[str]:
     """Columns in which every sighted (non-control, non-privileged) row is >= SATURATED."""
     out = []
     for j, col in enumerate(table["columns"]):
-        rates = [cells[j].rate for p, _, cells in table["rows"] if row_label(p) == p and cells[j].n]
+        rates = [row.cells[j].rate for row in table["rows"] if is_sighted(row.policy) and row.cells[j].n]
         if rates and min(rates) >= SATURATED:
             out.append(col)
     return out
@@ -48,7 +56,7 @@ def necessity_lines(frame: pd.DataFrame, task: str) -> list[str]:
     lvl0 = frame[(frame["task"] == task) & (frame["condition"] == base)]
     rates = lvl0.groupby("policy")["success"].agg(["mean", "size"])
     controls = [p for p in rates.index if is_control(p)]
-    sighted = [p for p in rates.index if row_label(p) == p]
+    sighted = [p for p in rates.index if is_sighted(p)]
     if not controls:
         return ["No blind control was run on this task: nothing here shows that the image is needed."]
     lines = []
@@ -233,7 +241,6 @@ def summary_table(frame: pd.DataFrame, sighted: str | None = None, blind: str | 
     episodes, the best sighted policy there (any non-control, non-privileged row), and whether the
     instrument works on that task (judged on the best)."""
     from robustbench_sf.analysis.stats import wilson
-    from robustbench_sf.analysis.tables import row_label
 
     proto = current()
     if sighted is None or blind is None:
@@ -261,7 +268,7 @@ def summary_table(frame: pd.DataFrame, sighted: str | None = None, blind: str | 
         cmp = [r for r in paired_comparison(frame, task, sighted, blind) if r["condition"] == base] \
             if len(rates) == 2 else []
         p = f"{cmp[0]['p']:.2g} ({cmp[0]['only_a']}/{cmp[0]['only_b']} discordant)" if cmp else "-"
-        means = {pol: g.mean() for pol, g in lvl0.groupby("policy")["success"] if row_label(pol) == pol}
+        means = {pol: g.mean() for pol, g in lvl0.groupby("policy")["success"] if is_sighted(pol)}
         best = max(means, key=means.get) if means else None
         best_cell = f"`{best}` {text(lvl0[lvl0['policy'] == best]['success'])}" if best else "-"
         if blind not in rates or best is None:

@@ -7,6 +7,7 @@ episodes and the episode count; a cell with fewer episodes than the others in it
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -37,6 +38,27 @@ class Cell:
         if ci:
             s += f" [{100 * self.lo:.0f}-{100 * self.hi:.0f}] n={self.n}"
         return s + ("" if self.complete else "*") + (f" f={self.faults}" if self.faults else "")
+
+
+class Row(NamedTuple):
+    """One table row: the policy (registry name), its inference steps (or "?"), one ``Cell`` per
+    column. A tuple, so ``policy, steps, cells = row`` still works."""
+
+    policy: str
+    steps: object
+    cells: list
+
+
+def is_sighted(policy: str) -> bool:
+    """A row that looks at the image and is not a privileged check (``kind_of``: not a control, not
+    privileged); ablation variants count as sighted."""
+    kind = kind_of(_policy_class(policy))
+    return not (kind.control or kind.privileged)
+
+
+def is_control_policy(policy: str) -> bool:
+    """A blind control (``kind_of(...).control``)."""
+    return bool(kind_of(_policy_class(policy)).control)
 
 
 def cell(frame: pd.DataFrame) -> Cell:
@@ -71,11 +93,11 @@ def build_table(frame: pd.DataFrame, task: str, kind: str | None = None, expecte
     rows = []
     for policy in policies:
         sub = frame[frame["policy"] == policy]
-        rows.append((policy, _steps(policy, configs.get((task, policy))),
+        rows.append(Row(policy, _steps(policy, configs.get((task, policy))),
                      [cell(sub[sub["condition"] == c]) for c, _ in cols]))
-    full = expected or max((c.n for _, _, cells in rows for c in cells), default=0)
-    for _, _, cells in rows:
-        for c in cells:
+    full = expected or max((c.n for row in rows for c in row.cells), default=0)
+    for row in rows:
+        for c in row.cells:
             c.complete = c.n == 0 or c.n >= full  # an empty cell shows "-" on its own
     return {"task": task, "kind": kind, "columns": [label for _, label in cols], "rows": rows,
             "configs": {p: c for (t, p), c in configs.items() if t == task},
@@ -187,9 +209,9 @@ def to_markdown(table: dict, ci: bool = False) -> str:
         lines.append(f"| {row_label(policy)} | {steps} | " + "".join(f"{t} | " for t in _trait_cells(table, policy))
                      + " | ".join(c.text(ci) for c in cells) + " |")
     notes = []
-    if any(not c.complete for _, _, cells in table["rows"] for c in cells):
+    if any(not c.complete for row in table["rows"] for c in row.cells):
         notes.append("\\* incomplete: fewer episodes than the other cells")
-    if any(c.faults for _, _, cells in table["rows"] for c in cells):
+    if any(c.faults for row in table["rows"] for c in row.cells):
         notes.append("f=N: N episodes of the cell ended in a fault (policy crashed, hung, leaked, raised or "
                      "returned bad actions), counted as failures")
     return "\n".join(lines) + "".join("\n\n" + n for n in notes)
@@ -212,7 +234,7 @@ def to_latex(table: dict, ci: bool = False) -> str:
            "\\midrule"]
     best = []
     for j in range(n):
-        rates = [round(100 * cells[j].rate) for _, _, cells in table["rows"] if cells[j].n]  # as printed
+        rates = [round(100 * row.cells[j].rate) for row in table["rows"] if row.cells[j].n]  # as printed
         first, second = _ranks(rates)
         if len(rates) > 1 and first is not None and all(r == first for r in rates):
             first = second = None  # a saturated (or all-equal) column: nothing is best
@@ -253,7 +275,7 @@ def to_latex(table: dict, ci: bool = False) -> str:
 
 def improvement_markdown(table: dict, a: str, b: str) -> str:
     """One more markdown row: per column, success of ``a`` minus success of ``b`` (points)."""
-    rows = {p: cells for p, _, cells in table["rows"]}
+    rows = {row.policy: row.cells for row in table["rows"]}
     missing = [p for p in (a, b) if p not in rows]
     if missing:
         raise SfbenchError(f"--improvement: no records of {', '.join(missing)} in this table")
