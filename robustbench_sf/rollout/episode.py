@@ -19,6 +19,7 @@ from robustbench_sf.api import (
 )
 from robustbench_sf.rollout.fingerprint import ActionDigest, scene_fingerprint
 from robustbench_sf.rollout.seeding import EpisodeStreams
+from robustbench_sf.store.record import episode_record
 
 
 class PerturbedEpisode:
@@ -166,12 +167,12 @@ class Rollout:
         if self._fault is not None:
             return self._fault
         infer = [x for x in self.infer if np.isfinite(x)]
-        rec = {"success": self.success, "success_end": bool(self.success_end and not self.failure),
-               "steps": self.steps, "wall_s": self.wall_s,
-               "infer_ms_mean": float(np.mean(infer)) if infer else float("nan"),
-               "infer_ms_p90": float(np.percentile(infer, 90)) if infer else float("nan"),
-               "failure": self.failure, "params": self.episode.params,
-               "scene_fingerprint": self.scene_fp, "actions_digest": self.actions.hexdigest()}
+        rec = episode_record(success=self.success, success_end=bool(self.success_end and not self.failure),
+                             steps=self.steps, wall_s=self.wall_s,
+                             infer_ms_mean=float(np.mean(infer)) if infer else float("nan"),
+                             infer_ms_p90=float(np.percentile(infer, 90)) if infer else float("nan"),
+                             failure=self.failure, params=self.episode.params,
+                             scene_fingerprint=self.scene_fp, actions_digest=self.actions.hexdigest())
         if self.frames is not None:
             rec["frames"] = self.frames
         return rec
@@ -232,8 +233,8 @@ def fault_record(reason: str, params: dict | None = None, wall_s: float = float(
     """The record of an episode that ended before any control step (scene setup failed, or its
     worker crashed, hung or outgrew its memory ceiling): a failure with ``reason``."""
     nan = float("nan")
-    return {"success": False, "success_end": False, "steps": 0, "wall_s": wall_s, "infer_ms_mean": nan,
-            "infer_ms_p90": nan, "failure": reason, "params": params or {}}
+    return episode_record(success=False, success_end=False, steps=0, wall_s=wall_s, infer_ms_mean=nan,
+                          infer_ms_p90=nan, failure=reason, params=params or {})
 
 
 def _check_chunk(chunk: np.ndarray) -> str | None:

@@ -8,6 +8,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from robustbench_sf.api import kind_of
+from robustbench_sf.store.record import with_run_fields
 
 if TYPE_CHECKING:
     from robustbench_sf.run.spec import Job, RunSpec
@@ -104,8 +105,7 @@ def _run_block(spec: RunSpec, block: list[Job], write: list[bool] | None = None,
         frames = rec.pop("frames", None)
         if not keep:
             continue
-        rec["versions"] = software_versions()
-        rec["batch"] = batch
+        with_run_fields(rec, versions=software_versions(), batch=batch)
         out = {"policy": job.policy, "condition": job.condition, "success": rec["success"], "failure": rec["failure"]}
         if video and frames:
             from robustbench_sf.train.video import episode_video_path, video_bytes, write_video

@@ -9,9 +9,10 @@ from robustbench_sf.run.spec import RunSpec
 def worker_fault_record(reason: str) -> dict:
     """The record of an episode whose worker crashed, hung or outgrew its memory ceiling."""
     from robustbench_sf.rollout.episode import fault_record
+    from robustbench_sf.store.record import with_run_fields
     from robustbench_sf.util.versions import software_versions
 
-    return {**fault_record(reason), "versions": software_versions()}
+    return with_run_fields(fault_record(reason), versions=software_versions())
 
 
 def account(spec: RunSpec, out: dict, tally: dict, bar) -> int:

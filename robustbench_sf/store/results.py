@@ -22,21 +22,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from robustbench_sf.errors import SfbenchError
+from robustbench_sf.store.record import COLUMNS, KEY, OLD_FORMATS, RECORD_FORMAT  # noqa: F401 (the store's names)
 from robustbench_sf.util.atomic import atomic_write, atomic_write_text
-
-RECORD_FORMAT = "sfbench-episode-3"
-"""3: common random numbers (a policy's and a perturbation's streams no longer depend on the
-condition, ``seeding``), fixed-row batched inference (a record is a function of its key), and the
-``scene_fingerprint`` / ``actions_digest`` columns. Records of an older format are never pooled or
-paired with these: reading leaves them out and counts them (``ResultsStore.read``)."""
-OLD_FORMATS = ("sfbench-episode-1", "sfbench-episode-2")
-KEY = ("task", "condition", "definition", "policy", "checkpoint", "seed", "episode")
-COLUMNS = KEY + ("success", "success_end", "steps", "wall_s", "infer_ms_mean", "infer_ms_p90", "failure",
-                 "params", "versions", "batch", "scene_fingerprint", "actions_digest", "format")
-"""``batch``: episodes stepped in lockstep with this one (``sfbench run --batch``).
-``scene_fingerprint``: the initial scene's digest (``fingerprint.scene_fingerprint``; None for an
-episode whose scene could not be set up). ``actions_digest``: every executed action's digest."""
-
 
 _COMPONENT = re.compile(r"\A(?!\.)[A-Za-z0-9_.:-]{1,128}\Z")
 """A key field that becomes a directory name: no separators, no leading dot (``..``, hidden)."""
