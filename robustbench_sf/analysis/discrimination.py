@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import pandas as pd
 
+from robustbench_sf.analysis.paired import join_pairs, outcomes, pair_counts
 from robustbench_sf.analysis.stats import holm, mcnemar_exact
 from robustbench_sf.api import kind_of
 
@@ -63,16 +64,10 @@ def is_method(policy: str) -> bool:
     return not (kind.control or kind.privileged or kind.ablation)
 
 
-def _success_by_key(frame: pd.DataFrame, policy: str) -> pd.Series:
-    return frame[frame["policy"] == policy].set_index(["seed", "episode"])["success"].astype(bool)
-
-
 def _paired_p(a: pd.Series, b: pd.Series) -> tuple[float, bool]:
     """McNemar's exact p of ``a`` against ``b`` on their common keys, and whether ``a`` led."""
-    joined = pd.concat([a.rename("a"), b.rename("b")], axis=1, join="inner")
-    only_a = int((joined["a"] & ~joined["b"]).sum())
-    only_b = int((~joined["a"] & joined["b"]).sum())
-    return mcnemar_exact(only_a, only_b), only_a > only_b
+    counts = pair_counts(join_pairs(a, b))
+    return mcnemar_exact(counts["only_a"], counts["only_b"]), counts["only_a"] > counts["only_b"]
 
 
 def column(frame: pd.DataFrame, condition: str, control: str | None = None) -> Column:
@@ -83,7 +78,7 @@ def column(frame: pd.DataFrame, condition: str, control: str | None = None) -> C
     if control is None:
         controls = [p for p in policies if _policy_kind(p).control]
         control = controls[0] if controls else None
-    series = {p: _success_by_key(cell, p) for p in methods + ([control] if control else [])}
+    series = {p: outcomes(cell, p) for p in methods + ([control] if control else [])}
     rates = {p: float(series[p].mean()) for p in methods}
     pairs = list(itertools.combinations(methods, 2))
     tests = [_paired_p(series[a], series[b]) for a, b in pairs]

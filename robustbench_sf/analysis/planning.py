@@ -67,10 +67,10 @@ def plan(effect: float, discordance: float, power: float = 0.8, alpha: float = 0
 def pilot_rates(frame, a: str, b: str, condition: str | None = None) -> dict:
     """p10, p01 and the pair count estimated from stored paired episodes of A and B."""
     rows = frame if condition is None else frame[frame["condition"] == condition]
-    key = ["condition", "seed", "episode"]
-    ka = rows[rows["policy"] == a].set_index(key)["success"].astype(bool)
-    kb = rows[rows["policy"] == b].set_index(key)["success"].astype(bool)
-    both = ka.to_frame("a").join(kb.rename("b"), how="inner")
+    from robustbench_sf.analysis.paired import join_pairs, outcomes
+
+    key = ("condition", "seed", "episode")
+    both = join_pairs(outcomes(rows, a, key), outcomes(rows, b, key))
     if both.empty:
         raise SfbenchError(f"no paired episodes of {a} and {b} in the pilot records")
     return {"pairs": len(both), "p10": float((both["a"] & ~both["b"]).mean()),

@@ -135,16 +135,15 @@ def paired_effects(frame: pd.DataFrame, task: str, policy: str, control: str | N
 
     control = control or current().default_condition
     rows = frame[(frame["task"] == task) & (frame["policy"] == policy)]
-    base = rows[rows["condition"] == control].set_index(["seed", "episode"])["success"].astype(bool)
+    from robustbench_sf.analysis.paired import join_pairs, outcomes, pair_counts
+
+    base = outcomes(rows[rows["condition"] == control], policy)
     out = []
     for cond, g in rows[rows["condition"] != control].groupby("condition"):
-        joined = pd.concat([g.set_index(["seed", "episode"])["success"].astype(bool).rename("c"), base.rename("b")],
-                           axis=1, join="inner")
+        joined = join_pairs(outcomes(g, policy), base)
         if joined.empty:
             continue
-        c, b = joined["c"], joined["b"]
-        counts = dict(both=int((c & b).sum()), only_a=int((c & ~b).sum()), only_b=int((~c & b).sum()),
-                      neither=int((~c & ~b).sum()))
+        counts = pair_counts(joined)
         out.append({"condition": cond, "pairs": len(joined), "diff": paired_difference(**counts),
                     "p": mcnemar_exact(counts["only_a"], counts["only_b"]),
                     "mid_p": mcnemar_mid_p(counts["only_a"], counts["only_b"]), **counts})

@@ -322,17 +322,15 @@ def points_interval(d: dict) -> str:
 def paired_comparison(frame: pd.DataFrame, task: str, a: str, b: str) -> list[dict]:
     """Per condition, on the episode keys both policies ran: both rates, the discordant counts,
     McNemar's exact and mid-p values and the paired difference (Tango's interval)."""
-    key = ["condition", "seed", "episode"]
-    fa = frame[(frame["task"] == task) & (frame["policy"] == a)].set_index(key)["success"]
-    fb = frame[(frame["task"] == task) & (frame["policy"] == b)].set_index(key)["success"]
-    joined = pd.concat([fa.rename("a"), fb.rename("b")], axis=1, join="inner")
+    from robustbench_sf.analysis.paired import join_pairs, outcomes, pair_counts
+
+    key = ("condition", "seed", "episode")
+    rows = frame[frame["task"] == task]
+    joined = join_pairs(outcomes(rows, a, key), outcomes(rows, b, key))
     out = []
     for cond, g in joined.groupby(level="condition"):
-        ga, gb = g["a"].astype(bool), g["b"].astype(bool)
-        only_a, only_b = int((ga & ~gb).sum()), int((~ga & gb).sum())
-        both, neither = int((ga & gb).sum()), int((~ga & ~gb).sum())
-        out.append({"condition": cond, "pairs": len(g), "a": float(ga.mean()), "b": float(gb.mean()),
-                    "only_a": only_a, "only_b": only_b, "p": mcnemar_exact(only_a, only_b),
-                    "mid_p": mcnemar_mid_p(only_a, only_b),
-                    "diff": paired_difference(both, only_a, only_b, neither)})
+        n = pair_counts(g)
+        out.append({"condition": cond, "pairs": len(g), "a": float(g["a"].mean()), "b": float(g["b"].mean()),
+                    "only_a": n["only_a"], "only_b": n["only_b"], "p": mcnemar_exact(n["only_a"], n["only_b"]),
+                    "mid_p": mcnemar_mid_p(n["only_a"], n["only_b"]), "diff": paired_difference(**n)})
     return out

@@ -40,9 +40,10 @@ def _cell(results: str, task: str, condition: str, policies, max_episode: int):
 def paired_state(frame, a: str, b: str, alpha: float, comparisons: int = 1) -> dict:
     """The paired e-process of ``a`` against ``b`` on the keys both ran, in key order (episode, then
     seed: every round of the run adds a prefix of it), held to ``comparisons``/alpha."""
-    ka = frame[frame["policy"] == a].set_index(["episode", "seed"])["success"].astype(bool)
-    kb = frame[frame["policy"] == b].set_index(["episode", "seed"])["success"].astype(bool)
-    both = ka.to_frame("a").join(kb.rename("b"), how="inner").sort_index()
+    from robustbench_sf.analysis.paired import join_pairs, outcomes
+
+    key = ("episode", "seed")
+    both = join_pairs(outcomes(frame, a, key), outcomes(frame, b, key))
     outcomes = discordant_outcomes(both["a"], both["b"])
     return {"pairs": int(len(both)), "only_a": int((outcomes > 0).sum()), "only_b": int((outcomes < 0).sum()),
             "e_value": paired_e_value(outcomes), "comparisons": comparisons,
