@@ -76,11 +76,11 @@ def run(
         replace_target(json_out)
         if json_out.parent.exists() and not json_out.parent.is_dir():
             raise SfbenchError(f"--json {json_out}: {json_out.parent} is a file, not a directory")
-    jobs = plan(spec) if json_out is not None else None  # bad input fails here, before any summary
+    jobs = plan(spec)  # bad input fails here, before any summary; the run uses this plan
     try:
-        out = run_spec(spec, workers=workers, backend=backend, address=address)
+        out = run_spec(spec, workers=workers, backend=backend, address=address, jobs=jobs)
     finally:  # a --fail-fast stop still leaves the summary of what ran
-        if jobs is not None:
+        if json_out is not None:
             from robustbench_sf.run.summary import write_run_summary
             console.print(f"summary: [bold]{write_run_summary(spec, jobs, json_out)}[/bold]")
     for stream, line in account(out, results):

@@ -158,7 +158,7 @@ def default_worker_memory_mb(workers: int) -> float:
 
 
 def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "local",
-        address: str | None = None, isolate: bool = True) -> dict:
+        address: str | None = None, isolate: bool = True, jobs: list[Job] | None = None) -> dict:
     """Run every missing episode of ``spec``; returns {planned, skipped, ran, failures,
     faults_recorded, corrupt, claimed_elsewhere, done_elsewhere (counts), success ((policy,
     condition) -> rate of this run's episodes), faults ("policy/condition: reason" -> count)}.
@@ -169,13 +169,14 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
     single worker's episodes in this process instead: faster to start, no containment.
     backend "ray": episodes are Ray tasks on the cluster at ``address`` (or a local Ray instance
     with ``workers`` CPUs); records come back to this process, which writes them, so resume and
-    atomicity are the same. Existing corrupt records are moved to ``<results>/.corrupt`` and re-run."""
+    atomicity are the same. Existing corrupt records are moved to ``<results>/.corrupt`` and re-run.
+    ``jobs``: ``plan(spec)`` when the caller has made it already (the run plans once)."""
     if workers <= 0:
         raise SfbenchError(f"--workers must be positive, got {workers}")
     if backend not in ("local", "ray"):
         raise SfbenchError(f"unknown --backend '{backend}'; valid: local, ray")
     store = spec.store
-    jobs = plan(spec)
+    jobs = plan(spec) if jobs is None else jobs
     store.check_writable()
     for policy, ckpt in sorted({(j.policy, j.checkpoint_id) for j in jobs}):
         store.name_current(spec.task, policy, ckpt)  # this run's checkpoint is the table's, explicitly

@@ -44,17 +44,11 @@ def run_summary(spec, jobs) -> dict:
 
 
 def write_run_summary(spec, jobs, path: str | Path) -> Path:
-    from robustbench_sf.util.atomic import replace_target, temp_beside
+    from robustbench_sf.util.atomic import atomic_write_text, replace_target
 
     path = replace_target(Path(path))
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise SfbenchError(f"cannot write --json {path}: {exc.strerror or exc}") from None
-    tmp = temp_beside(path)
-    try:
-        tmp.write_text(json.dumps(run_summary(spec, jobs), indent=1, default=str) + "\n")
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return atomic_write_text(path, json.dumps(run_summary(spec, jobs), indent=1, default=str) + "\n")

@@ -7,6 +7,7 @@ versions). Written atomically (temp file + rename).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 from pathlib import Path
@@ -127,5 +128,12 @@ def bytes_hash(data: bytes) -> str:
 
 
 def file_hash(path: str | Path) -> str:
-    """``bytes_hash`` of a file's content."""
+    """``bytes_hash`` of a file's content; remembered per (path, size, mtime) for the life of the
+    process, so planning a run again (every ``--until-decided`` round) does not re-read checkpoints."""
+    st = Path(path).stat()
+    return _file_hash(str(Path(path).resolve()), st.st_size, st.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=256)
+def _file_hash(path: str, size: int, mtime_ns: int) -> str:
     return bytes_hash(Path(path).read_bytes())
