@@ -15,7 +15,8 @@ import pytest
 from typer.testing import CliRunner
 
 from robustbench_sf.analysis.reference import compact, read_manifest
-from robustbench_sf.analysis.tables import build_table, to_markdown
+from robustbench_sf.analysis.render import to_markdown
+from robustbench_sf.analysis.tables import build_table
 from robustbench_sf.cli import app
 from robustbench_sf.protocol.conditions import read_current
 from robustbench_sf.run.runner import RunSpec, run

@@ -8,7 +8,8 @@ import time
 import pandas as pd
 import pytest
 
-from robustbench_sf.analysis.tables import build_table, paired_comparison, to_latex, to_markdown
+from robustbench_sf.analysis.render import to_latex, to_markdown
+from robustbench_sf.analysis.tables import build_table, paired_comparison
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.run.runner import RunSpec, run
 from robustbench_sf.store.results import ResultsStore

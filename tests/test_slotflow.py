@@ -248,7 +248,8 @@ def _records(rates: dict):
 
 
 def test_ablation_and_controlled_tables_pick_and_order_their_rows():
-    from robustbench_sf.analysis.tables import build_table, improvement_markdown, to_latex, to_markdown
+    from robustbench_sf.analysis.render import improvement_markdown, to_latex, to_markdown
+    from robustbench_sf.analysis.tables import build_table
     frame = _records({("a2a", "level1"): [1, 0], ("slotflow", "level1"): [1, 1], ("vita", "level1"): [1, 1],
                       ("slotflow_gaussian_init", "level1"): [0, 1], ("slotflow_semantic_only", "level0"): [1, 1]})
     controlled = build_table(frame, "close_box", "controlled")

@@ -16,8 +16,8 @@ def test_mcnemar_exact():
 
 
 def test_tango_interval_agrees_with_mcnemar_and_does_not_collapse_without_discordance():
+    from robustbench_sf.analysis.render import points_interval
     from robustbench_sf.analysis.stats import holm, paired_difference
-    from robustbench_sf.analysis.tables import points_interval
 
     z = paired_difference(60, 0, 0, 0)  # every pair concordant: not a point, about +-6 points
     assert z["diff"] == 0 and -0.1 < z["lo"] < -0.03 and 0.03 < z["hi"] < 0.1

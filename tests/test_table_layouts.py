@@ -4,7 +4,8 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from robustbench_sf.analysis.tables import build_table, latency_table, to_markdown
+from robustbench_sf.analysis.render import to_markdown
+from robustbench_sf.analysis.tables import build_table, latency_table
 from robustbench_sf.cli import app
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.protocol.definition import builtin_layouts, get_layout

@@ -74,7 +74,8 @@ def against_reference_markdown(ref: pd.DataFrame, matched: pd.DataFrame, task: s
     """Each new policy against every reference row (blind control included), per condition, on the
     matched scene keys: both rates, discordant pairs, the paired difference new - reference with
     Tango's 95 % score interval, McNemar's exact p."""
-    from robustbench_sf.analysis.tables import paired_comparison, points_interval, row_label
+    from robustbench_sf.analysis.render import points_interval
+    from robustbench_sf.analysis.tables import paired_comparison, row_label
 
     both = pd.concat([ref[ref["task"] == task], matched[matched["task"] == task]], ignore_index=True)
     lines = ["| new | reference row | condition | pairs | new | ref | new-only | ref-only | new - ref [95 %] | p |",

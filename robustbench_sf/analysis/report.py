@@ -15,15 +15,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from robustbench_sf.analysis.tables import (
-    build_table,
-    is_control_policy,
-    is_sighted,
-    paired_comparison,
-    points_interval,
-    row_label,
-    to_markdown,
-)
+from robustbench_sf.analysis.render import points_interval, to_markdown
+from robustbench_sf.analysis.tables import build_table, is_control_policy, is_sighted, paired_comparison, row_label
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.protocol.definition import condition_labels, current, get_layout
 

@@ -74,16 +74,8 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
                compare: Optional[str], improvement: Optional[str], episodes: Optional[int],
                conditions_file: Optional[str] = None, results: Optional[Path] = None, costs: bool = False) -> str:
     """Print one task's table (+ footer, per-seed rates, McNemar) and return its text."""
-    from robustbench_sf.analysis.tables import (
-        build_table,
-        latency_markdown,
-        latency_table,
-        paired_comparison,
-        to_csv,
-        to_json,
-        to_latex,
-        to_markdown,
-    )
+    from robustbench_sf.analysis.render import latency_markdown, to_csv, to_json, to_latex, to_markdown
+    from robustbench_sf.analysis.tables import build_table, latency_table, paired_comparison
     from robustbench_sf.protocol.definition import get_layout
     from robustbench_sf.protocol.table_layouts import LATENCY
 
@@ -98,7 +90,7 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
         pair = [x.strip() for x in improvement.split(",")]
         if len(pair) != 2 or fmt != "md":
             raise SfbenchError(f"--improvement takes two policies and --format md, got {improvement!r}")
-        from robustbench_sf.analysis.tables import improvement_markdown
+        from robustbench_sf.analysis.render import improvement_markdown
         body, sep, footnote = text.partition("\n\n")  # the row goes above an "incomplete" footnote
         text = body + "\n" + improvement_markdown(tab, *pair) + sep + footnote
     if fmt != "json":  # JSON is printed whole by the caller; the footer of JSON and CSV goes to stderr
@@ -150,7 +142,8 @@ def _with_reference(frame, chosen: dict, reference: Path, task: Optional[str], k
     import pandas as pd
 
     from robustbench_sf.analysis.pairing import against_reference_markdown, match, summary_line
-    from robustbench_sf.analysis.tables import build_table, to_markdown
+    from robustbench_sf.analysis.render import to_markdown
+    from robustbench_sf.analysis.tables import build_table
     from robustbench_sf.protocol.conditions import read_current
 
     if fmt != "md":

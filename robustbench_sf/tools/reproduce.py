@@ -6,7 +6,8 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from robustbench_sf.analysis.tables import build_table, to_latex, to_markdown
+from robustbench_sf.analysis.render import to_latex, to_markdown
+from robustbench_sf.analysis.tables import build_table
 from robustbench_sf.api import kind_of
 from robustbench_sf.protocol.conditions import read_current
 from robustbench_sf.protocol.definition import current
