@@ -8,7 +8,7 @@ import typer
 from rich.table import Table
 
 from robustbench_sf.cli.app import app, console, err_console, task_option, user_errors
-from robustbench_sf.cli.args import resolve_condition_name
+from robustbench_sf.cli.args import cap_workers, resolve_condition_name
 from robustbench_sf.errors import SfbenchError
 
 
@@ -71,12 +71,19 @@ def demos(
     train_jitter: Optional[float] = typer.Option(None, help="Placement jitter half-width (m) "
                                                  "[default: the task's, 0.08]."),
     workers: int = typer.Option(1, help="Processes recording episodes side by side (the dataset is the same)."),
+    condition: Optional[str] = typer.Option(None, help="Record the demos under this condition's perturbations "
+                                            "(a protocol variant; default: unperturbed)."),
+    conditions_file: Optional[Path] = typer.Option(None, help="TOML file of extra conditions."),
 ) -> None:
     """Record scripted-expert demonstrations (successful episodes only) to a dataset directory."""
     from robustbench_sf.train.demos import generate_demos
 
     out = out or Path("data/demos") / task
-    s = generate_demos(task, n, out, seed=seed, image_size=image_size, train_jitter=train_jitter, workers=workers)
+    workers, cap = cap_workers(workers)
+    if cap:
+        err_console.print(f"[yellow]note:[/yellow] {cap}", highlight=False, soft_wrap=True)
+    s = generate_demos(task, n, out, seed=seed, image_size=image_size, train_jitter=train_jitter, workers=workers,
+                       condition=condition, conditions_file=str(conditions_file) if conditions_file else None)
     console.print(f"wrote {s['kept']} episodes ({s['steps']} steps, {s['discarded']} discarded) to "
                   f"[bold]{s['path']}[/bold]: {s['bytes'] / 1e6:.1f} MB in {s['seconds']:.1f} s")
 

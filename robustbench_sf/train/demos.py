@@ -88,31 +88,37 @@ _WORKER_ENV: tuple | None = None
 """(task name, env) of a demo worker process, built once by ``_demo_worker``."""
 
 
-def _demo_worker(task_name: str, overrides: dict) -> None:
+def _demo_perturbations(condition: tuple[str, str | None] | None) -> list:
+    """The perturbations demos are recorded under: none, or a condition's (name, conditions file)."""
+    return get_condition(*condition).build() if condition else []
+
+
+def _demo_worker(task_name: str, overrides: dict, condition=None) -> None:
     global _WORKER_ENV
-    _WORKER_ENV = (task_name, make_task(task_name, **overrides).make_env())
+    _WORKER_ENV = (task_name, make_task(task_name, **overrides).make_env(), _demo_perturbations(condition))
 
 
 def _demo_attempt(seed: int, attempt: int) -> ExpertOutcome:
-    task_name, env = _WORKER_ENV
-    return _record_attempt(env, task_name, seed, attempt)
+    task_name, env, perturbations = _WORKER_ENV
+    return _record_attempt(env, task_name, seed, attempt, perturbations)
 
 
-def _record_attempt(env, task_name: str, seed: int, attempt: int) -> ExpertOutcome:
-    outcome = expert_episode(env, EpisodeStreams(seed, task_name, "", attempt, "demos"), record=True)
+def _record_attempt(env, task_name: str, seed: int, attempt: int, perturbations=()) -> ExpertOutcome:
+    outcome = expert_episode(env, EpisodeStreams(seed, task_name, "", attempt, "demos"), perturbations, record=True)
     outcome.episode.seed = attempt
     return outcome
 
 
-def _attempts(task_name: str, overrides: dict, seed: int, limit: int, workers: int):
+def _attempts(task_name: str, overrides: dict, seed: int, limit: int, workers: int, condition=None):
     """Expert outcomes of attempts 0, 1, ... (at most ``limit``), in attempt order. With
     ``workers`` > 1 they run in that many spawned processes, a few attempts ahead of the consumer;
     each attempt is a function of its key alone, so the outcomes are the same either way."""
     if workers <= 1:
         env = make_task(task_name, **overrides).make_env()
+        perturbations = _demo_perturbations(condition)
         try:
             for attempt in range(limit):
-                yield _record_attempt(env, task_name, seed, attempt)
+                yield _record_attempt(env, task_name, seed, attempt, perturbations)
         finally:
             env.close()
         return
@@ -121,7 +127,7 @@ def _attempts(task_name: str, overrides: dict, seed: int, limit: int, workers: i
     from concurrent.futures import ProcessPoolExecutor
 
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_demo_worker,
-                             initargs=(task_name, overrides)) as pool:
+                             initargs=(task_name, overrides, condition)) as pool:
         ahead = deque()
         try:
             for attempt in range(limit):
@@ -137,12 +143,14 @@ def _attempts(task_name: str, overrides: dict, seed: int, limit: int, workers: i
 
 def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image_size: int | None = None,
                    max_attempts: int | None = None, progress: bool = True, train_jitter: float | None = None,
-                   workers: int = 1) -> dict:
+                   workers: int = 1, condition: str | None = None, conditions_file: str | None = None) -> dict:
     """Run the expert until ``n`` successful episodes are recorded; write them to ``out``.
 
-    Episode i's scene comes from ``EpisodeStreams(seed, task, "", i, purpose="demos")`` (no condition:
-    demos are never perturbed, and no stream depends on the condition). ``workers`` > 1 records
-    attempts in that many processes; the dataset is the same (its content hash too).
+    Episode i's scene comes from ``EpisodeStreams(seed, task, "", i, purpose="demos")``. By default
+    demos are never perturbed; ``condition`` records them under that condition's perturbations (a
+    declared protocol variant, e.g. demos whose arm starts where init_joints puts it: the dataset's
+    ``meta.json`` names the condition and its definition id). ``workers`` > 1 records attempts in
+    that many processes; the dataset is the same (its content hash too).
     """
     if n <= 0:
         raise SfbenchError(f"--n must be positive, got {n}")
@@ -157,11 +165,18 @@ def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image
     inputs.positive_int(workers, "--workers")
     check_dataset_target(out)  # before any episode: never over a directory sfbench did not write
     task = make_task(task_name, **overrides)
+    recorded_under = None
+    if condition is not None:
+        from robustbench_sf.protocol.conditions import definition_id
+
+        recorded_under = {"name": condition, "definition": definition_id(get_condition(condition, conditions_file),
+                                                                         task_name)}
     max_attempts = max_attempts or 2 * n + 10
     kept, discarded = [], 0
     t0 = time.perf_counter()
     bar = progress_bar(progress)
-    outcomes = _attempts(task_name, overrides, seed, max_attempts, workers)
+    outcomes = _attempts(task_name, overrides, seed, max_attempts, workers,
+                         (condition, conditions_file) if condition is not None else None)
     with bar or nullcontext():
         job = bar.add_task(f"demos {task_name}", total=n, info="") if bar else None
         try:
@@ -184,6 +199,8 @@ def generate_demos(task_name: str, n: int, out: str | Path, seed: int = 0, image
             "n_kept": len(kept), "n_discarded": discarded,
             "seconds": round(elapsed, 2), "versions": software_versions(),
             "recorded_on": {"cpu": cpu_model(), "blas": blas_core(), "renderer": gl_renderer()}}
+    if recorded_under is not None:
+        meta["condition"] = recorded_under
     path = write_dataset(out, kept, meta)
     size = sum(f.stat().st_size for f in Path(path).iterdir())
     return {"path": str(path), "kept": len(kept), "discarded": discarded, "steps": sum(map(len, kept)),
