@@ -206,3 +206,37 @@ def test_a_declared_provenance_is_shown_marked_kept_by_recompaction_and_dropped_
     compact(store, ref)
     assert "declared" not in read_manifest(ref)["tasks"]["pick_cube"]["policies"]["random"]
     assert "(declared" not in page()
+
+
+def _tampered(tmp_path, change) -> Path:
+    """A copy of the shipped push_cube reference with ``change`` applied to its records."""
+    copy = tmp_path / "ref"
+    copy.mkdir(parents=True)
+    manifest = json.loads((SHIPPED / "manifest.json").read_text())
+    manifest["tasks"] = {"push_cube": manifest["tasks"]["push_cube"]}
+    (copy / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True))
+    frame = pq.read_table(SHIPPED / "push_cube.parquet").to_pandas()
+    pq.write_table(pa.Table.from_pandas(change(frame), preserve_index=False), copy / "push_cube.parquet")
+    return copy
+
+
+def test_a_reference_with_one_flipped_success_or_a_dropped_cell_is_refused_naming_the_cell(tmp_path):
+    def flip(frame):
+        i = frame.index[(frame["policy"] == "a2a") & (frame["condition"] == "level2")][0]
+        frame.loc[i, "success"] = not frame.loc[i, "success"]
+        return frame
+
+    flipped = _tampered(tmp_path / "a", flip)
+    cli = CliRunner()
+    assert cli.invoke(app, ["store", "verify", "--results", str(SHIPPED)]).exit_code == 0
+    for args in (["store", "verify", "--results", str(flipped)],
+                 ["report", "--results", str(flipped), "--out", str(tmp_path / "pages")],
+                 ["table", "--task", "push_cube", "--results", str(tmp_path / "none"), "--reference", str(flipped)],
+                 ["store", "compact", "--results", str(flipped), "--out", str(tmp_path / "again")]):
+        res = cli.invoke(app, args)
+        assert res.exit_code == 2 and "push_cube cell level2/a2a does not match its manifest digest" in res.output, \
+            (args, res.output)
+    assert not (tmp_path / "pages").exists() and not (tmp_path / "again").exists()
+    dropped = _tampered(tmp_path / "b", lambda f: f[~((f["policy"] == "vita") & (f["condition"] == "pos"))])
+    res = cli.invoke(app, ["store", "verify", "--results", str(dropped)])
+    assert res.exit_code == 2 and "cell pos/vita is in the manifest (60 episodes) but not in the records" in res.output

@@ -132,6 +132,8 @@ def compact(results: str | Path, out: str | Path, tasks: list[str] | None = None
                 if (prior.get(pol) or {}).get("checkpoint") == ckpt and prior[pol].get("declared"):
                     info["declared"] = prior[pol]["declared"]  # a declaration holds for its checkpoint only
             entry["policies"][pol] = {"checkpoint": ckpt, "episodes": int(len(g)), **info}
+        from robustbench_sf.store.digest import task_digests
+        entry["digests"] = task_digests(rows)
         entry["machine"] = {"cpu": cpu_model(), "platform": platform.platform(), "python": platform.python_version(),
                             "note": "the machine that compacted the store"}
         manifest["tasks"][task] = entry

@@ -1,5 +1,6 @@
-"""`sfbench store ...`: compact a per-episode results store into the shipped reference layout, and
-declare what made rows trained before the training log recorded it."""
+"""`sfbench store ...`: compact a per-episode results store into the shipped reference layout,
+declare what made rows trained before the training log recorded it, and verify a compacted store
+against its manifest's digests."""
 from __future__ import annotations
 
 import time
@@ -58,3 +59,24 @@ def declare_cmd(
     declare(out, task, policy, commit, cpu, threads, evidence)
     console.print(f"{task}: declared {', '.join(policy)} trained at {commit[:7]} on {cpu or 'a CPU not recorded'} "
                   f"-> {out / 'manifest.json'}", markup=False, highlight=False)
+
+
+@store_app.command("verify")
+@user_errors
+def verify_cmd(
+    results: Path = typer.Option(Path("results/reference"), help="Compacted store to check."),
+) -> None:
+    """Check a compacted store's records against the digests its manifest sealed (every cell's
+    success, steps and trajectory digest); one line naming the first cell that disagrees."""
+    from robustbench_sf.errors import SfbenchError
+    from robustbench_sf.store.digest import verify_store
+    from robustbench_sf.store.manifest import read_manifest
+
+    manifest = read_manifest(results)
+    if manifest is None:
+        raise SfbenchError(f"{results} has no manifest.json: only a compacted store (sfbench store compact) is sealed")
+    cells = verify_store(results, manifest)
+    if not cells:
+        raise SfbenchError(f"{results}: its manifest seals no cell (compacted before digests; compact it again)")
+    console.print(f"{results}: {cells} cells of {len(manifest['tasks'])} tasks match their manifest digests",
+                  markup=False, highlight=False)

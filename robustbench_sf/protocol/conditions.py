@@ -177,6 +177,9 @@ def read_current(results: str | Path, extra_file: str | Path | None = None, chec
     store = ResultsStore(results)
     frame = store.read(**filters)
     manifest = read_manifest(results)
+    if manifest:  # a compacted store: its records must be the ones its manifest sealed
+        from robustbench_sf.store.digest import verify_store
+        verify_store(results, manifest)
     defs, named = manifest_choices(manifest) if manifest else ({}, {})
     named = {**named, **store.named_current(), **(checkpoints or {})}  # the user's choice first
     frame, chosen = select_current(frame, {**defs, **current_definitions(frame, extra_file)}, named)
