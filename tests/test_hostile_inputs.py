@@ -424,3 +424,48 @@ def test_foreign_temp_siblings_are_neither_adopted_nor_deleted(tmp_path):
     for name in ("d.tmp", ".d.tmp", ".lr.tmp"):
         assert (tmp_path / name / "theirs.txt").read_text() == "mine", name
     assert sorted(p.name for p in tmp_path.iterdir()) == [".d.tmp", ".lr.tmp", "d", "d.tmp", "lr"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["plan", "--effect", "0.2", "--discordance", "0.3", "--seeds", "0"], "--seeds must be at least 1, got 0"),
+    (["plan", "--effect", "1e-9", "--discordance", "0.3"], "paired episodes would be needed (more than 2000)"),
+    (RUN + ["--policy", "random", "--record", "-1"], "--record must be 0 or more videos"),
+    (RUN + ["--policy", "random", "--policy", "expert", "--until-decided", "expert:random", "--json", "s.json"],
+     "--json writes one run's summary"),
+    (["store", "compact", "--results", "runs", "--out", "runs/ref"], "is inside --results runs"),
+    (["store", "compact", "--results", "runs", "--out", "runs"], "is inside --results runs"),
+    (["store", "compact", "--results", "runs", "--out", "FILE"], "--out FILE exists and is not a directory"),
+    (["store", "compact", "--results", "runs", "--out", "/dev/null"], "--out /dev/null exists and is not a directory"),
+])
+def test_third_round_bad_inputs_are_one_line_and_write_nothing(small_store, tmp_path, monkeypatch, args, message):
+    import shutil
+    monkeypatch.chdir(tmp_path)
+    shutil.copytree(small_store, tmp_path / "runs")
+    (tmp_path / "FILE").write_text("mine")
+    before = sorted(str(p) for p in tmp_path.rglob("*"))
+    one_line_error(args, message)
+    assert sorted(str(p) for p in tmp_path.rglob("*")) == before and (tmp_path / "FILE").read_text() == "mine"
+
+
+@pytest.mark.parametrize("marker", [{}, [], {"rule": "decided:a:b:c", "alpha": 0}, "text"])
+def test_a_malformed_sequential_marker_is_skipped_not_a_traceback(small_store, tmp_path, marker):
+    import shutil
+    root = tmp_path / "runs"
+    shutil.copytree(small_store, root)
+    where = root / ".sequential" / "pick_cube" / "level0"
+    where.mkdir(parents=True)
+    (where / "decided__a__b.json").write_text(json.dumps(marker))
+    res = runner.invoke(app, ["table", "--task", "pick_cube", "--results", str(root)])
+    assert res.exit_code == 0 and "| random |" in res.output and "Traceback" not in res.output, res.output
+
+
+def test_store_declare_refuses_bad_threads_and_a_cpu_that_would_break_the_page(tmp_path):
+    import shutil
+    ref = tmp_path / "ref"
+    shutil.copytree(__import__("pathlib").Path(__file__).resolve().parents[1] / "results" / "reference", ref)
+    base = ["store", "declare", "--task", "push_cube", "--policy", "a2a", "--commit", "47d8f89", "--out", str(ref),
+            "--evidence", "landing commit"]
+    before = (ref / "manifest.json").read_text()
+    one_line_error(base + ["--threads", "-5"], "--threads must be a positive number of torch threads, got -5")
+    one_line_error(base + ["--cpu", "A|B|C"], "--cpu must be a CPU model name on one line")
+    assert (ref / "manifest.json").read_text() == before

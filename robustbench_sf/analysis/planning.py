@@ -45,6 +45,13 @@ def plan(effect: float, discordance: float, power: float = 0.8, alpha: float = 0
     if not 0 < power < 1 or not 0 < alpha < 1:
         raise SfbenchError("--power and --alpha must be in (0, 1)")
     p10, p01 = (discordance + effect) / 2, (discordance - effect) / 2
+    from scipy.stats import norm
+
+    za, zb = norm.ppf(1 - alpha / 2), norm.ppf(power)  # Connor's approximation, before any exact work
+    approx = (za * discordance ** 0.5 + zb * max(discordance - effect ** 2, 0.0) ** 0.5) ** 2 / effect ** 2
+    if approx > 2 * n_max:
+        raise SfbenchError(f"about {approx:,.0f} paired episodes would be needed (more than {n_max}); a larger "
+                           "effect or discordance?")
     masks = _reject_masks(n_max, alpha)
     powers: dict[int, float] = {}
 

@@ -105,6 +105,12 @@ def compact(results: str | Path, out: str | Path, tasks: list[str] | None = None
     from robustbench_sf.protocol.conditions import read_current
     from robustbench_sf.store.results import COLUMNS, KEY, RECORD_FORMAT
 
+    src, dst = Path(results).resolve(), Path(out).resolve()
+    if dst == src or src in dst.parents:
+        raise SfbenchError(f"--out {out} is inside --results {results}: the compacted files would become records "
+                           "of the store they come from; write to a directory outside it")
+    if Path(out).exists() and not Path(out).is_dir():
+        raise SfbenchError(f"--out {out} exists and is not a directory: a compacted store is a directory")
     frame, chosen = read_current(results, conditions_file, task=tasks)
     if frame.empty:
         raise SfbenchError(f"no current records{f' for {tasks}' if tasks else ''} in {results}")
@@ -172,6 +178,10 @@ def declare(out: str | Path, task: str, policies: list[str], commit: str, cpu: s
                            f"(it has {', '.join(sorted(entry['policies']))})")
     if not (7 <= len(commit) <= 40 and all(c in "0123456789abcdef" for c in commit)):
         raise SfbenchError(f"--commit must be a git commit id (7-40 hex digits), not '{commit}'")
+    if threads is not None and threads < 1:
+        raise SfbenchError(f"--threads must be a positive number of torch threads, got {threads}")
+    if cpu is not None and (not cpu.strip() or any(c in cpu for c in "|\n\r`")):
+        raise SfbenchError(f"--cpu must be a CPU model name on one line without '|' or '`', got {cpu!r}")
     if not evidence.strip():
         raise SfbenchError("--evidence must say how the commit and CPU are known (e.g. the landing commit)")
     for pol in policies:

@@ -112,6 +112,8 @@ def plan_cmd(
                       f"{100 * est['p01']:.0f} %", markup=False, highlight=False)
     if effect is None or discordance is None:
         raise SfbenchError("give --effect and --discordance, or --pilot with --task and --compare")
+    if seeds < 1:
+        raise SfbenchError(f"--seeds must be at least 1, got {seeds}")
     out = plan(effect, discordance, power, alpha)
     per_seed = -(-out["n"] // max(seeds, 1))
     console.print(f"{out['n']} paired episodes ({per_seed} per seed with {seeds} seeds: --episodes {per_seed}) give "

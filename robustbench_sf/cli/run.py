@@ -57,6 +57,11 @@ def run(
     from robustbench_sf.run.runner import plan
     from robustbench_sf.run.runner import run as run_spec
 
+    if record < 0:
+        raise SfbenchError(f"--record must be 0 or more videos per (policy, condition), got {record}")
+    if json_out is not None and (until_decided or until_halfwidth is not None):
+        raise SfbenchError("--json writes one run's summary; with --until-decided / --until-halfwidth the run "
+                           "is several rounds: read the store with `sfbench table` instead")
     seed_list, note = parse_seeds(seeds)
     if backend == "local":
         workers, cap = cap_workers(workers)
@@ -102,5 +107,11 @@ def _run_adaptive(spec, workers: int, backend: str, address: Optional[str], unti
     pair = parse_pair(until_decided) if until_decided else None
     outcomes = run_adaptive(spec, run_spec, pair, until_halfwidth, alpha, workers=workers, backend=backend,
                             address=address)
+    faulted = 0
     for out in outcomes:
         console.print(describe(out), markup=False, highlight=False, soft_wrap=True)
+        for reason, count in sorted(out.get("faults", {}).items()):
+            err_console.print(f"[yellow]fault[/yellow] {reason} ({count} episodes)", highlight=False, soft_wrap=True)
+            faulted += count
+    if faulted:
+        raise typer.Exit(EXIT_FAULTS)

@@ -73,10 +73,12 @@ def run_adaptive(spec, run_fn, pair: tuple[str, str] | None = None, halfwidth: f
     step = max(1, spec.batch)
     outcomes = []
     for cond in spec.conditions:
-        n, state = 0, None
+        n, state, faults = 0, None, {}
         while n < spec.episodes:
             n = min(spec.episodes, n + step)
-            run_fn(dataclasses.replace(spec, conditions=(cond,), episodes=n), **run_kw)
+            result = run_fn(dataclasses.replace(spec, conditions=(cond,), episodes=n), **run_kw) or {}
+            for reason, count in (result.get("faults") or {}).items():
+                faults[reason] = faults.get(reason, 0) + count
             frame = _cell(spec.results, spec.task, cond, spec.policies, n)
             if pair:
                 state = paired_state(frame, *pair, alpha, comparisons=len(spec.conditions))
@@ -89,7 +91,8 @@ def run_adaptive(spec, run_fn, pair: tuple[str, str] | None = None, halfwidth: f
         decided = (state["decided"] is not None) if pair else all(s["halfwidth"] <= halfwidth for s in state.values())
         out = {"task": spec.task, "condition": cond, "rule": f"decided:{pair[0]}:{pair[1]}" if pair
                else f"halfwidth:{halfwidth}", "alpha": alpha, "episodes_per_seed": n, "cap_per_seed": spec.episodes,
-               "seeds": list(spec.seeds), "stopped": "decided" if decided else "cap", "state": state}
+               "seeds": list(spec.seeds), "stopped": "decided" if decided else "cap", "state": state,
+               "faults": faults}
         _write_marker(spec.store, out)
         outcomes.append(out)
     return outcomes
@@ -109,10 +112,37 @@ def markers(results, task: str) -> list[dict]:
     out = []
     for path in store.sequential_markers(task):
         try:
-            out.append(json.loads(path.read_text()))
-        except (json.JSONDecodeError, OSError):
+            marker = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError, OSError, RecursionError):
             continue
+        if _well_formed(marker):  # a marker is data: one that is not what run_adaptive writes is skipped
+            out.append(marker)
     return out
+
+
+def _well_formed(m) -> bool:
+    """Whether ``m`` has the shape ``run_adaptive`` writes (so ``describe`` cannot fail on it)."""
+    if not isinstance(m, dict) or not isinstance(m.get("rule"), str) or not isinstance(m.get("state"), dict):
+        return False
+    ints = ("episodes_per_seed", "cap_per_seed")
+    if not all(isinstance(m.get(k), int) and not isinstance(m.get(k), bool) and m[k] >= 0 for k in ints):
+        return False
+    alpha = m.get("alpha")
+    if not isinstance(alpha, (int, float)) or isinstance(alpha, bool) or not 0 < alpha < 1:
+        return False
+    if not isinstance(m.get("seeds"), list) or not isinstance(m.get("condition"), str) or \
+            m.get("stopped") not in ("decided", "cap"):
+        return False
+    parts = m["rule"].split(":")
+    if parts[0] == "decided":
+        s = m["state"]
+        return len(parts) == 3 and all(isinstance(s.get(k), (int, float)) and not isinstance(s.get(k), bool)
+                                       for k in ("e_value", "only_a", "only_b", "pairs")) and \
+            s.get("decided") in ("a", "b", None)
+    if parts[0] == "halfwidth":
+        return len(parts) == 2 and all(isinstance(v, dict) and all(isinstance(v.get(k), (int, float))
+                                                                  for k in ("lo", "hi")) for v in m["state"].values())
+    return False
 
 
 def describe(marker: dict) -> str:
