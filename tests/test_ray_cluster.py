@@ -58,8 +58,9 @@ def stop_own_ray(temp_dir: str) -> None:
             pass
 
 
-@pytest.fixture
-def ray_head(tmp_path):
+@pytest.fixture(scope="module")
+def ray_head():
+    """One head for the module's tests (started once: ~20-40 s on 2 cores)."""
     pytest.importorskip("ray")
     import shutil
     import tempfile

@@ -228,3 +228,79 @@ def test_concurrent_requests_to_a_batching_policy_are_one_forward_pass_and_the_s
     assert server.batches_served < 4  # some requests shared a forward pass
     for a, g in zip(alone, got):
         np.testing.assert_array_equal(a, g)
+
+
+def _window(policy, side=32, states_shape=None, rng=None):
+    rng = rng or np.random.default_rng(0)
+    return {"images": rng.integers(0, 256, (policy.n_obs_steps, side, side, 3), dtype=np.uint8),
+            "states": rng.normal(size=states_shape or (policy.n_obs_steps, 7)).astype(np.float32),
+            "history": rng.normal(size=(policy.history_steps, 7)).astype(np.float32)}
+
+
+def test_an_http_or_websocket_client_gets_a_one_line_refusal_not_a_giant_read():
+    server = PolicyServer(RandomPolicy()).start()
+    host, port = server.address.split(":")
+    with socket.create_connection((host, int(port)), timeout=5) as sock:
+        sock.sendall(b"GET / HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\r\n")
+        reply = sock.recv(4096)
+    assert reply.startswith(b"HTTP/1.1 400") and b"speaks its own protocol" in reply
+
+
+def test_oversized_mis_shaped_and_mis_typed_windows_fail_alone_and_clients_beside_them_get_every_answer(checkpoint):
+    """A hostile client beside three well-formed ones at the default --max-batch: its requests are
+    refused one by one (a message over the cap is never read), the others get 30 of 30 answers."""
+    import threading
+
+    from robustbench_sf.policies.remote import RemotePolicy
+    from robustbench_sf.run.remote import PolicyClient, message_cap
+    from robustbench_sf.train.checkpoint import load_policy
+    policy = load_policy(checkpoint)
+    server = PolicyServer(policy, max_wait_s=0.05).start()
+    cap = message_cap(server.meta)
+    hostile = [_window(policy, states_shape=(3,)), _window(policy, side=64),
+               {**_window(policy), "images": _window(policy)["images"].astype(np.float64)}]
+    for window in hostile:
+        with pytest.raises(RuntimeError, match="ValueError: window (states|images) must be"):
+            PolicyClient(server.address).call({"cmd": "act", "window": window, "rng": "{}", "episode": "h"})
+    big = np.zeros((policy.n_obs_steps, 1024, 1024, 3), dtype=np.uint8)  # just over the cap at 32 px
+    assert big.nbytes > cap
+    with pytest.raises((RuntimeError, ConnectionError)):  # the cap's one line, or the closed connection
+        PolicyClient(server.address).call({"cmd": "act", "window": {**_window(policy), "images": big},
+                                           "rng": "{}", "episode": "h"})
+    answers, stop = [0, 0, 0], threading.Event()
+
+    def good(i):
+        client = RemotePolicy(server.address)
+        for k in range(10):
+            chunk = client.act(_window(policy, rng=np.random.default_rng(k)), np.random.default_rng(k))
+            answers[i] += chunk.shape == (policy.horizon, 7)
+
+    def bad():
+        client = PolicyClient(server.address)
+        while not stop.is_set():
+            with pytest.raises(RuntimeError):
+                client.call({"cmd": "act", "window": hostile[0], "rng": "{}", "episode": "h"})
+
+    threads = [threading.Thread(target=good, args=(i,)) for i in range(3)]
+    attacker = threading.Thread(target=bad, daemon=True)
+    attacker.start()
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    stop.set()
+    assert answers == [10, 10, 10]
+
+
+def test_a_malformed_array_or_an_absurd_max_batch_is_refused_in_one_line():
+    server = PolicyServer(RandomPolicy()).start()
+    host, port = server.address.split(":")
+    with socket.create_connection((host, int(port)), timeout=5) as sock:
+        import msgpack
+        payload = msgpack.packb({"cmd": "act", "window": {"images": {"__ndarray__": True, "dtype": "|u1",
+                                                                     "shape": [1, 2]}}}, use_bin_type=True)
+        sock.sendall(len(payload).to_bytes(4, "big") + payload)
+        reply = recv(sock)
+    assert reply["ok"] is False and "malformed array" in reply["error"]
+    with pytest.raises(SfbenchError, match="--max-batch must be in"):
+        PolicyServer(RandomPolicy(), max_batch=100_000)

@@ -58,9 +58,20 @@ def _encode(obj):
     raise TypeError(f"cannot send {type(obj).__name__}")
 
 
+_DTYPES = {"|u1", "<f4", "<f8", "<i4", "<i8", "|b1"}
+"""The array dtypes the protocol carries (uint8 images, float states and actions, ints, bools)."""
+
+
 def _decode(obj):
     if obj.get("__ndarray__"):
-        return np.frombuffer(obj["data"], dtype=np.dtype(obj["dtype"])).reshape(obj["shape"]).copy()  # writable
+        data, dtype, shape = obj.get("data"), obj.get("dtype"), obj.get("shape")
+        if not isinstance(data, bytes) or dtype not in _DTYPES or not isinstance(shape, list) or \
+                not all(isinstance(d, int) and d >= 0 for d in shape):
+            raise ValueError("malformed array (an ndarray marker needs data bytes, a dtype of "
+                             f"{sorted(_DTYPES)} and a shape)")
+        if int(np.prod(shape, dtype=np.int64)) * np.dtype(dtype).itemsize != len(data):
+            raise ValueError(f"array of shape {shape} and dtype {dtype} does not match its {len(data)} data bytes")
+        return np.frombuffer(data, dtype=np.dtype(dtype)).reshape(shape).copy()  # writable
     return obj
 
 
@@ -79,9 +90,39 @@ def _recv_exact(sock: socket.socket, n: int) -> bytes:
     return bytes(buf)
 
 
-def recv(sock: socket.socket) -> dict:
-    (n,) = _HEADER.unpack(_recv_exact(sock, _HEADER.size))
-    return msgpack.unpackb(_recv_exact(sock, n), object_hook=_decode, raw=False)
+class ForeignProtocol(ValueError):
+    """The peer speaks HTTP (a websocket upgrade, say), not this 4-byte-length protocol."""
+
+
+class TooLarge(ValueError):
+    """A message longer than the receiver's cap."""
+
+
+_HTTP_STARTS = (b"GET ", b"POST", b"HEAD", b"PUT ", b"HTTP", b"OPTI", b"DELE", b"PATC", b"CONN")
+
+
+def recv(sock: socket.socket, max_bytes: int | None = None) -> dict:
+    """One message: a 4-byte big-endian length, then msgpack. ``max_bytes``: refuse a longer one
+    before reading it (``TooLarge``); an HTTP request line is ``ForeignProtocol``, never a length."""
+    head = _recv_exact(sock, _HEADER.size)
+    if head in _HTTP_STARTS:
+        raise ForeignProtocol(head.decode("latin-1"))
+    (n,) = _HEADER.unpack(head)
+    if max_bytes is not None and n > max_bytes:
+        raise TooLarge(f"a message of {n:,} bytes is over this server's cap of {max_bytes:,} bytes (from the "
+                       "policy's declared window)")
+    try:
+        msg = msgpack.unpackb(_recv_exact(sock, n), object_hook=_decode, raw=False)
+    except (msgpack.ExtraData, msgpack.FormatError, msgpack.StackError, TypeError, KeyError) as exc:
+        raise ValueError(f"not an sfbench message: {exc}") from None
+    if not isinstance(msg, dict):
+        raise ValueError("not an sfbench message: a message is a map")
+    return msg
+
+
+HTTP_REFUSAL = (b"HTTP/1.1 400 Bad Request\r\nContent-Type: text/plain\r\nConnection: close\r\n\r\n"
+                b"sfbench serve speaks its own protocol (a 4-byte length, then msgpack), not HTTP or websocket; "
+                b"use sfbench's client (sfbench run --policy remote --address HOST:PORT)\n")
 
 
 def rng_state(rng: np.random.Generator) -> str:
@@ -124,6 +165,39 @@ def validate_metadata(meta: dict) -> None:
         raise ValueError(f"the policy server's image_size must be 16-1024 px or null, got {size!r}")
 
 
+MAX_BATCH = 256
+"""The most ``act`` requests one batched call answers."""
+
+
+def message_cap(meta: dict) -> int:
+    """The longest request a server of ``meta`` reads (bytes): a window of its declared frame count
+    and image size (1024 px when it declares none) with room for states, history and framing."""
+    side = meta.get("image_size") or 1024
+    frames = max(int(meta.get("n_obs_steps") or 1), 1)
+    return frames * side * side * 3 + 64 * 1024 * (frames + int(meta.get("history_steps") or 1)) + 64 * 1024
+
+
+def check_window(window, meta: dict) -> dict:
+    """``window`` as the served policy declared it, or ValueError (one line) saying what differs."""
+    if not isinstance(window, dict):
+        raise ValueError("window must be a map of images, states and history")
+    t, side = int(meta["n_obs_steps"]), meta.get("image_size")
+    images, states, history = window.get("images"), window.get("states"), window.get("history")
+    if not isinstance(images, np.ndarray) or images.dtype != np.uint8 or images.ndim != 4 or images.shape[0] != t \
+            or images.shape[3] != 3 or images.shape[1] != images.shape[2] \
+            or (side is not None and images.shape[1] != side):
+        want = f"({t}, {side or 'S'}, {side or 'S'}, 3)"
+        got = f"{images.dtype} {images.shape}" if isinstance(images, np.ndarray) else type(images).__name__
+        raise ValueError(f"window images must be uint8 {want}, got {got}")
+    for name, arr, rows in (("states", states, t), ("history", history, int(meta["history_steps"]))):
+        if not isinstance(arr, np.ndarray) or arr.dtype.kind != "f" or arr.shape != (rows, STATE_DIM if
+                                                                                      name == "states" else ACTION_DIM):
+            got = f"{arr.dtype} {arr.shape}" if isinstance(arr, np.ndarray) else type(arr).__name__
+            raise ValueError(f"window {name} must be float ({rows}, 7), got {got}")
+    return {"images": images, "states": states.astype(np.float32, copy=False),
+            "history": history.astype(np.float32, copy=False)}
+
+
 class PolicyServer:
     """Serves ``policy`` on ``host:port`` (port 0: any free one, see ``address``), one thread per
     connection. A stateful policy gets one copy per episode id (at most ``max_episodes``, the
@@ -138,7 +212,10 @@ class PolicyServer:
         self.policy, self.meta = policy, metadata_of(policy, checkpoint)
         self.lock = threading.Lock()
         self.shared = kind_of(policy).batches  # stateless: one object serves every episode
-        self.max_batch, self.max_wait_s, self.max_episodes = max(1, int(max_batch)), float(max_wait_s), max_episodes
+        if not 1 <= int(max_batch) <= MAX_BATCH:
+            raise SfbenchError(f"--max-batch must be in [1, {MAX_BATCH}], got {max_batch}")
+        self.max_batch, self.max_wait_s, self.max_episodes = int(max_batch), float(max_wait_s), max_episodes
+        self.max_bytes = message_cap(self.meta)
         self.episodes: OrderedDict[str, object] = OrderedDict()
         self.batches_served = 0
         """``act_batch`` calls made (``act`` requests / this = the mean batch)."""
@@ -162,11 +239,29 @@ class PolicyServer:
         return self
 
     def _handle(self, conn: socket.socket) -> None:
+        import sys
+
         with conn:
             while True:
                 try:
-                    msg = recv(conn)
-                except (ConnectionError, OSError, ValueError):
+                    msg = recv(conn, self.max_bytes)
+                except ForeignProtocol as exc:
+                    print(f"sfbench serve: a client spoke HTTP ({exc}...), refused: this server speaks sfbench's "
+                          "own protocol", file=sys.stderr, flush=True)
+                    try:
+                        conn.sendall(HTTP_REFUSAL)
+                    except OSError:
+                        pass
+                    return
+                except TooLarge as exc:
+                    try:
+                        send(conn, {"ok": False, "error": str(exc)})
+                    except OSError:
+                        pass
+                    return  # the rest of that message is never read: the connection ends
+                except ValueError as exc:  # framed, but not a valid message: this request fails alone
+                    msg = {"cmd": "__invalid__", "error": str(exc)}
+                except (ConnectionError, OSError):
                     return
                 try:
                     reply = self._answer(msg)
@@ -192,6 +287,8 @@ class PolicyServer:
 
     def _answer(self, msg: dict) -> dict:
         cmd = msg.get("cmd")
+        if cmd == "__invalid__":
+            return {"ok": False, "error": msg["error"]}
         if cmd == "hello":
             if msg.get("protocol") != PROTOCOL:
                 return {"ok": False, "error": f"protocol {msg.get('protocol')} asked, this server speaks {PROTOCOL}"}
@@ -207,10 +304,13 @@ class PolicyServer:
             with self._guard(policy):
                 return {"ok": True, "action": np.asarray(policy.pad_action(msg["state"]), dtype=np.float32)}
         if cmd == "act":
+            window = check_window(msg.get("window"), self.meta)  # a malformed request fails alone
+            if not isinstance(msg.get("rng"), str):
+                raise ValueError("act needs the episode's rng state (a string)")
             rng = rng_from_state(msg["rng"])
             if self.shared and self.max_batch > 1:
                 done = threading.Event()
-                slot = {"window": msg["window"], "rng": rng, "done": done}
+                slot = {"window": window, "rng": rng, "done": done}
                 self._queue.put(slot)
                 done.wait()
                 if "error" in slot:
@@ -219,7 +319,7 @@ class PolicyServer:
             else:
                 policy = self._episode_policy(episode)
                 with self._guard(policy):
-                    chunk = policy.act(msg["window"], rng)
+                    chunk = policy.act(window, rng)
             return {"ok": True, "chunk": np.asarray(chunk, dtype=np.float32), "rng": rng_state(rng)}
         return {"ok": False, "error": f"unknown command {cmd!r}"}
 
