@@ -22,6 +22,8 @@ def serve(
     device: str = typer.Option("cpu", help="cpu or cuda."),
     max_batch: int = typer.Option(16, help="Concurrent act requests answered by one batched forward pass "
                                   "(policies that batch; 1: one request at a time)."),
+    wire: str = typer.Option("sfbench", help="sfbench (its own protocol: `run --policy remote`) or openpi "
+                             "(openpi's websocket policy server protocol: openpi clients, `run --policy openpi`)."),
 ) -> None:
     """Serve a policy so `sfbench run --policy remote --address HOST:PORT` can evaluate it from
     another process or machine. Prints `serving NAME (CHECKPOINT) on HOST:PORT`, then serves until
@@ -47,6 +49,23 @@ def serve(
         instance = cls()
     if max_batch < 1:
         raise SfbenchError(f"--max-batch must be a positive integer, got {max_batch}")
+    if wire not in ("sfbench", "openpi"):
+        raise SfbenchError(f"--wire must be sfbench or openpi, got {wire!r}")
+    if wire == "openpi":
+        try:
+            from robustbench_sf.run.openpi_wire import OpenpiServer
+            server = OpenpiServer(instance, host, port, checkpoint=file_hash(checkpoint) if checkpoint else "none")
+        except ImportError:
+            raise SfbenchError("--wire openpi needs the websockets package: pip install 'sfbench[openpi]'") from None
+        except OSError as exc:
+            raise SfbenchError(f"cannot serve on {host}:{port}: {exc.strerror or exc}") from None
+        console.print(f"serving {instance.name} ({server.meta['checkpoint']}) on {server.address} (openpi wire)",
+                      markup=False, highlight=False)
+        try:
+            server.serve_forever()
+        except KeyboardInterrupt:
+            pass
+        return
     server = PolicyServer(instance, host, port, checkpoint=file_hash(checkpoint) if checkpoint else "none",
                           max_batch=max_batch)
     console.print(f"serving {instance.name} ({server.meta['checkpoint']}) on {server.address}", markup=False,

@@ -1,0 +1,75 @@
+"""``--policy openpi --address ws://HOST:PORT``: a policy behind an openpi websocket policy server
+(openpi's own ``serve_policy.py``, or ``sfbench serve --wire openpi``). The wire and the observation
+mapping are in ``robustbench_sf.run.openpi_wire``. Records are keyed by what the server declares
+(sfbench's block of its metadata, or ``remote-openpi`` with a checkpoint id ``openpi-<hash of its
+metadata>`` for a foreign server). A foreign server's noise is its own, not the episode's keyed
+stream, so its records are not common-random-number paired; an sfbench server's are."""
+from __future__ import annotations
+
+import json
+from typing import ClassVar
+
+import numpy as np
+
+from robustbench_sf.api import Policy
+from robustbench_sf.registry import POLICIES
+from robustbench_sf.run.openpi_wire import OBSERVATION, RNG, WINDOW, identity, packb, unpackb
+from robustbench_sf.run.remote import rng_state, validate_metadata
+
+
+def _connect(address: str, timeout: float):
+    from websockets.sync.client import connect
+
+    if not address.startswith(("ws://", "wss://")):
+        raise ValueError(f"--policy openpi needs --address ws://HOST:PORT, got {address!r}")
+    try:
+        ws = connect(address, compression=None, max_size=None, open_timeout=timeout, close_timeout=1)
+        metadata = unpackb(ws.recv(timeout=timeout))
+    except (OSError, TimeoutError) as exc:
+        raise RuntimeError(f"no openpi policy server at {address}: {exc}") from None
+    meta = identity(metadata)
+    validate_metadata(meta)
+    return ws, meta
+
+
+@POLICIES.register("openpi")
+class OpenpiPolicy(Policy):
+    name = "openpi"
+    remote: ClassVar[bool] = True
+    """The runner asks the server who it is (``handshake``) instead of reading a checkpoint file."""
+
+    def __init__(self, address: str, timeout: float = 60.0, instruction: str = ""):
+        self.address, self.timeout, self.instruction = address, timeout, instruction
+        self.ws, self.meta = _connect(address, timeout)
+        for key in ("n_obs_steps", "history_steps", "horizon", "n_action_steps"):
+            setattr(self, key, self.meta[key])
+        self.train_meta = {"image_size": self.meta.get("image_size")}
+        self.keyed = self.meta.get("noise") == "keyed"
+        """An sfbench server draws from the episode's stream; a foreign one from its own."""
+
+    @classmethod
+    def from_checkpoint(cls, address: str) -> "OpenpiPolicy":
+        return cls(address)
+
+    @classmethod
+    def handshake(cls, address: str) -> dict:
+        ws, meta = _connect(address, 10.0)
+        ws.close()
+        return meta
+
+    def reset(self) -> None:  # one connection per episode: the server's per-episode buffers start over
+        self.ws.close()
+        self.ws, self.meta = _connect(self.address, self.timeout)
+
+    def act(self, window, rng):
+        obs = {OBSERVATION["image"]: window["images"][-1], OBSERVATION["state"]: window["states"][-1],
+               OBSERVATION["prompt"]: self.instruction}
+        if self.keyed:
+            obs[WINDOW] = {k: window[k] for k in ("images", "states", "history")}
+            obs[RNG] = rng_state(rng)
+        self.ws.send(packb(obs))
+        reply = unpackb(self.ws.recv(timeout=self.timeout))
+        if self.keyed and isinstance(reply.get(RNG), str):
+            rng.bit_generator.state = json.loads(reply[RNG])
+        chunk = np.asarray(reply.get(OBSERVATION["actions"]), dtype=np.float32)
+        return chunk
