@@ -93,3 +93,28 @@ def test_the_expert_reproduces_the_shipped_scene_fingerprints_on_this_machine():
                 checked += 1
         env.close()
     assert checked >= 2
+
+
+def test_the_reference_table_comes_in_every_format_with_holm_and_your_rows_steps(reference, tmp_path):
+    """LaTeX (best marked), CSV and JSON as well as Markdown; Holm's p over every comparison printed;
+    a policy of yours that is also a reference row is renamed -yours, said so, with its own steps."""
+    from robustbench_sf.protocol.profiles import get_profile
+    from robustbench_sf.registry import POLICIES
+    from robustbench_sf.train.checkpoint import save_policy
+    cls = POLICIES.get("fm_dit")
+    ckpt = tmp_path / "fm.safetensors"
+    save_policy(cls(**{**get_profile("test").policy_overrides(cls), "steps": 3}), ckpt,
+                train_meta={"task": "pick_cube", "image_size": 32})
+    spec = RunSpec("pick_cube", ("level0",), ("random", "fm_dit"), seeds=(42,), episodes=3, profile="test",
+                   checkpoints={"fm_dit": str(ckpt)}, results=str(tmp_path / "mine"))
+    run(spec, workers=1, progress=False, isolate=False)
+    args = ["table", "--task", "pick_cube", "--results", str(tmp_path / "mine"), "--reference", str(reference)]
+    md = CliRunner().invoke(app, args)
+    assert md.exit_code == 0 and "| Holm p |" in md.output, md.output
+    assert "| fm_dit | 3 |" in md.output  # the steps of your checkpoint, not "?"
+    latex = CliRunner().invoke(app, args + ["--format", "latex"])
+    assert latex.exit_code == 0 and "\\begin{tabular}" in latex.output and "Holm $p$" in latex.output
+    csv = CliRunner().invoke(app, args + ["--format", "csv"])
+    assert csv.exit_code == 0 and "new,reference,condition,pairs" in csv.output
+    doc = json.loads(CliRunner().invoke(app, args + ["--format", "json"]).output)
+    assert doc["fingerprints"]["matched"] > 0 and all("holm_p" in r for r in doc["comparisons"])

@@ -70,21 +70,55 @@ def summary_line(summary: dict) -> str:
     return line
 
 
-def against_reference_markdown(ref: pd.DataFrame, matched: pd.DataFrame, task: str, new: list[str]) -> str:
+def against_reference_rows(ref: pd.DataFrame, matched: pd.DataFrame, task: str, new: list[str]) -> list[dict]:
     """Each new policy against every reference row (blind control included), per condition, on the
     matched scene keys: both rates, discordant pairs, the paired difference new - reference with
-    Tango's 95 % score interval, McNemar's exact p."""
-    from robustbench_sf.analysis.render import points_interval
+    Tango's 95 % score interval, McNemar's exact p, and Holm's p over every comparison returned."""
+    from robustbench_sf.analysis.stats import holm
     from robustbench_sf.analysis.tables import paired_comparison, row_label
 
     both = pd.concat([ref[ref["task"] == task], matched[matched["task"] == task]], ignore_index=True)
-    lines = ["| new | reference row | condition | pairs | new | ref | new-only | ref-only | new - ref [95 %] | p |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    rows = []
     for pol in new:
         for other in sorted(set(ref[ref["task"] == task]["policy"])):
             for r in paired_comparison(both, task, pol, other):
-                d = r["diff"]
-                lines.append(f"| {pol} | {row_label(other)} | {r['condition']} | {r['pairs']} | {100 * r['a']:.0f} % | "
-                             f"{100 * r['b']:.0f} % | {r['only_a']} | {r['only_b']} | "
-                             f"{points_interval(d)} | {r['p']:.3g} |")
+                rows.append({"new": pol, "reference": row_label(other), **r})
+    for r, adj in zip(rows, holm([r["p"] for r in rows])):
+        r["holm_p"] = adj
+    return rows
+
+
+def against_reference_markdown(rows: list[dict]) -> str:
+    from robustbench_sf.analysis.render import points_interval
+
+    lines = ["| new | reference row | condition | pairs | new | ref | new-only | ref-only | new - ref [95 %] | p | "
+             "Holm p |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['new']} | {r['reference']} | {r['condition']} | {r['pairs']} | {100 * r['a']:.0f} % | "
+                     f"{100 * r['b']:.0f} % | {r['only_a']} | {r['only_b']} | {points_interval(r['diff'])} | "
+                     f"{r['p']:.3g} | {r['holm_p']:.3g} |")
+    return "\n".join(lines)
+
+
+def against_reference_latex(rows: list[dict]) -> str:
+    from robustbench_sf.analysis.render import points_interval
+
+    out = ["\\begin{tabular}{lllrrrrrlrr}", "\\toprule",
+           "New & Reference & Condition & Pairs & New & Ref & New only & Ref only & New $-$ ref [95\\%] & $p$ & "
+           "Holm $p$ \\\\", "\\midrule"]
+    for r in rows:
+        esc = [str(x).replace("_", "\\_") for x in (r["new"], r["reference"], r["condition"])]
+        out.append(f"{esc[0]} & {esc[1]} & {esc[2]} & {r['pairs']} & {100 * r['a']:.0f} & {100 * r['b']:.0f} & "
+                   f"{r['only_a']} & {r['only_b']} & {points_interval(r['diff'])} & {r['p']:.3g} & "
+                   f"{r['holm_p']:.3g} \\\\")
+    return "\n".join(out + ["\\bottomrule", "\\end{tabular}"])
+
+
+def against_reference_csv(rows: list[dict]) -> str:
+    lines = ["new,reference,condition,pairs,new_rate,ref_rate,new_only,ref_only,diff,diff_lo,diff_hi,p,holm_p"]
+    for r in rows:
+        d = r["diff"]
+        lines.append(f"{r['new']},{r['reference']},{r['condition']},{r['pairs']},{r['a']:.4f},{r['b']:.4f},"
+                     f"{r['only_a']},{r['only_b']},{d['diff']:.4f},{d['lo']:.4f},{d['hi']:.4f},{r['p']:.4g},"
+                     f"{r['holm_p']:.4g}")
     return "\n".join(lines)

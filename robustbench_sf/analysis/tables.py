@@ -114,13 +114,22 @@ def _success_layout(frame: pd.DataFrame, kind: str, conditions_file: str | None)
     return layout
 
 
+YOURS = "-yours"
+"""``table --reference`` renames a policy of yours that is also a reference row (the same method,
+your own checkpoint) ``<name>-yours``; its class is still ``<name>``'s."""
+
+
 def _policy_class(policy: str):
-    """The registered class of ``policy``, or None for a name no longer registered (old records)."""
+    """The registered class of ``policy`` (of ``<name>`` for ``<name>-yours``), or None for a name no
+    longer registered (old records)."""
     from robustbench_sf.registry import POLICIES
-    try:
-        return POLICIES.get(policy)
-    except SfbenchError:
-        return None
+    for name in (policy, policy[: -len(YOURS)] if policy.endswith(YOURS) else None):
+        if name:
+            try:
+                return POLICIES.get(name)
+            except SfbenchError:
+                continue
+    return None
 
 
 def _steps(policy: str, config: dict | None = None):

@@ -139,15 +139,15 @@ def _with_reference(frame, chosen: dict, reference: Path, task: Optional[str], k
                     conditions_file: Optional[Path]) -> None:
     """`table --reference`: the reference table with the user's policies as new rows, and the
     paired tests of each against every reference row on fingerprint-matched scene keys."""
+    import json
+
     import pandas as pd
 
-    from robustbench_sf.analysis.pairing import against_reference_markdown, match, summary_line
-    from robustbench_sf.analysis.render import to_markdown
-    from robustbench_sf.analysis.tables import build_table
-    from robustbench_sf.protocol.conditions import read_current
+    from robustbench_sf.analysis import pairing
+    from robustbench_sf.analysis.render import to_csv, to_json, to_latex, to_markdown
+    from robustbench_sf.analysis.tables import YOURS, build_table
+    from robustbench_sf.protocol.conditions import SharedAttr, read_current
 
-    if fmt != "md":
-        raise SfbenchError("--reference prints Markdown; drop --format")
     ref, ref_chosen = read_current(reference, conditions_file)
     if ref.empty:
         raise SfbenchError(f"no reference records in {reference}")
@@ -161,21 +161,40 @@ def _with_reference(frame, chosen: dict, reference: Path, task: Optional[str], k
         ref_ckpt = {p: c for (t, p), c in ref_chosen["checkpoints"].items() if t == name}
         mine = mine[[ref_ckpt.get(p) != c for p, c in zip(mine["policy"], mine["checkpoint"])]].copy()
         clash = mine["policy"].isin(set(theirs["policy"]))  # the same method, your own checkpoint
-        mine.loc[clash, "policy"] = mine.loc[clash, "policy"] + "-yours"
+        renamed = set(mine.loc[clash, "policy"])
+        mine.loc[clash, "policy"] = mine.loc[clash, "policy"] + YOURS
         new = sorted(set(mine["policy"]))
         if not new:
             raise SfbenchError(f"every policy of yours on {name} is already a reference row with the same "
                                f"checkpoint; nothing new to compare")
         mine = mine[mine["policy"].isin(new) & mine["condition"].isin(set(theirs["condition"]))]
-        matched, summary = match(mine, theirs)
-        console.print(f"### {name}: reference rows and yours ({', '.join(new)})", markup=False, highlight=False)
-        emit(to_markdown(build_table(pd.concat([theirs, mine], ignore_index=True), name, kind,
-                                     conditions_file=str(conditions_file) if conditions_file else None), ci=True))
-        console.print(summary_line(summary), markup=False, highlight=False, soft_wrap=True)
-        if summary["matched"]:
+        matched, summary = pairing.match(mine, theirs)
+        both = pd.concat([theirs, mine], ignore_index=True)
+        configs = {**ref.attrs.get("configs", {}), **{(t, p + YOURS if p in renamed else p): c for (t, p), c
+                                                       in frame.attrs.get("configs", {}).items() if t == name}}
+        both.attrs["configs"] = SharedAttr(configs)  # your rows' steps come from your checkpoints
+        table = build_table(both, name, kind, conditions_file=str(conditions_file) if conditions_file else None)
+        rows = pairing.against_reference_rows(theirs, matched, name, new) if summary["matched"] else []
+        if fmt == "json":
+            emit(json.dumps({"table": json.loads(to_json(table)), "fingerprints": summary, "renamed": {
+                p: p + YOURS for p in sorted(renamed)}, "comparisons": [
+                {k: v for k, v in r.items()} for r in rows]}, indent=1, default=float))
+            continue
+        head = {"md": "###", "latex": "%", "csv": "#"}[fmt]
+        console.print(f"{head} {name}: reference rows and yours ({', '.join(new)})", markup=False, highlight=False)
+        emit({"md": lambda: to_markdown(table, ci=True), "latex": lambda: to_latex(table, ci=True),
+              "csv": lambda: to_csv(table)}[fmt]())
+        console.print(f"{head} " + pairing.summary_line(summary), markup=False, highlight=False, soft_wrap=True)
+        if renamed:
+            console.print(f"{head} your {', '.join(sorted(renamed))} (also a reference row, with another checkpoint) "
+                          f"is shown as {', '.join(p + YOURS for p in sorted(renamed))}", markup=False,
+                          highlight=False, soft_wrap=True)
+        if rows:
             console.print("", markup=False)
-            emit(against_reference_markdown(theirs, matched, name, new))
+            emit({"md": pairing.against_reference_markdown, "latex": pairing.against_reference_latex,
+                  "csv": pairing.against_reference_csv}[fmt](rows))
         yours = dict(zip(mine["policy"], mine["checkpoint"]))
-        console.print("checkpoints: reference " + ", ".join(f"{p}={c}" for p, c in sorted(ref_ckpt.items()))
+        lead = head + " " if fmt != "md" else ""
+        console.print(f"{lead}checkpoints: reference " + ", ".join(f"{p}={c}" for p, c in sorted(ref_ckpt.items()))
                       + "; yours " + ", ".join(f"{p}={c}" for p, c in sorted(yours.items())),
                       markup=False, style="dim", soft_wrap=True)
