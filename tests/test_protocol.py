@@ -88,3 +88,27 @@ def test_an_unknown_protocol_is_one_line_and_exit_2(monkeypatch):
     monkeypatch.setenv("SFBENCH_PROTOCOL", "")
     res = CliRunner().invoke(app, ["--protocol", "nope", "list"])
     assert res.exit_code == 2 and "unknown protocol 'nope'" in res.output
+
+
+def test_a_protocol_files_own_conditions_are_known_to_every_command_run_with_it(tmp_path, monkeypatch):
+    """[conditions.X] in the protocol TOML: `list`, `run`, `table` and `expert` know it without
+    --conditions-file."""
+    proto = tmp_path / "lab.toml"
+    proto.write_text(LAB.replace('conditions = ["level0", "level2"]', 'conditions = ["level0", "lab_joints"]')
+                     .replace('["level2", "Shifted"]', '["lab_joints", "Joints"]')
+                     + '\n[conditions.lab_joints]\ndescription = "joints only"\n'
+                       'perturbations = [{name = "init_joints", std = 0.05}]\n')
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("SFBENCH_PROTOCOL", str(proto))
+    cli = CliRunner()
+    listed = cli.invoke(app, ["--protocol", str(proto), "list"])
+    assert listed.exit_code == 0 and "lab_joints" in listed.output, listed.output
+    res = cli.invoke(app, ["--protocol", str(proto), "run", "--task", "pick_cube", "--policy", "random",
+                           "-c", "lab_joints", "--episodes", "1", "--seeds", "42", "--profile", "test",
+                           "--results", "runs"])
+    assert res.exit_code == 0, res.output
+    table = cli.invoke(app, ["--protocol", str(proto), "table", "--task", "pick_cube", "--results", "runs"])
+    assert table.exit_code == 0 and "Joints" in table.output, table.output
+    expert = cli.invoke(app, ["--protocol", str(proto), "expert", "--task", "pick_cube", "-c", "lab_joints",
+                              "--episodes", "1"])
+    assert expert.exit_code == 0, expert.output

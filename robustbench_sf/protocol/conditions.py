@@ -131,8 +131,14 @@ def load_toml(path: str | Path) -> dict[str, Condition]:
 
 
 def all_conditions(extra_file: str | Path | None = None) -> dict[str, Condition]:
+    """Built-in conditions, the current protocol file's ``[conditions.*]`` and ``extra_file``'s."""
+    from robustbench_sf.protocol.definition import current
+
     table = builtin_conditions()
-    if extra_file:
+    own = current().conditions_file
+    if own:
+        table.update(load_toml(own))
+    if extra_file and (not own or Path(extra_file).resolve() != Path(own).resolve()):
         table.update(load_toml(extra_file))
     return table
 

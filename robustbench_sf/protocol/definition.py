@@ -55,6 +55,9 @@ class Protocol:
     level_name: str | None = None
     """``--level N`` means the condition ``level_name.format(n=N)`` (None: no such shorthand)."""
     description: str = ""
+    conditions_file: str | None = None
+    """The protocol TOML itself when it defines ``[conditions.*]``: every command that takes
+    ``--protocol`` knows them, as if passed as ``--conditions-file``."""
 
     def level(self, n: int) -> str:
         if self.level_name is None:
@@ -153,7 +156,11 @@ def load_toml(path: str | Path) -> Protocol:
         [overrides.quick.a2a]                    # optional: profile -> policy -> config fields
         feat_dim = 64
 
-    Conditions are the registered ones (and those of a ``--conditions-file``)."""
+        [conditions.lab_joints]                  # optional: conditions, as in a conditions file
+        perturbations = [{name = "init_joints", std = 0.05}]
+
+    Conditions are the registered ones, the file's own ``[conditions.*]`` (known to every command
+    run with ``--protocol FILE``) and those of a ``--conditions-file``."""
     try:
         doc = tomllib.loads(read_text(path, "protocol file"))
     except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
@@ -188,7 +195,8 @@ def load_toml(path: str | Path) -> Protocol:
         summary=_pairs([summary], f"{where} summary")[0] if summary is not None else None,
         latency_baseline=head.get("latency_baseline"), overrides=overrides,
         default_task=head.get("default_task"), level_name=head.get("level_name"), expert=head.get("expert"),
-        description=str(head.get("description", "")))
+        description=str(head.get("description", "")),
+        conditions_file=str(path) if doc.get("conditions") else None)
 
 
 def builtin_layouts() -> dict[str, TableLayout]:
