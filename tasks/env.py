@@ -140,8 +140,26 @@ class SfEnv:
         bad_qacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
         return bool(bad_qacc or not np.all(np.isfinite(self.data.qpos)))
 
+    VIEW_SIZE = 256
+    """Side (px) of ``view``: what a person watches in a video, whatever the policy's input size."""
+
+    def view(self, mark: bool = False) -> np.ndarray:
+        """uint8 (VIEW_SIZE, VIEW_SIZE, 3): the policy's camera rendered at a viewing size (a second
+        renderer, made on first use; the policy's images are untouched). ``mark``: a red border, for
+        the step at which a mid-rollout perturbation acted."""
+        if getattr(self, "_view_camera", None) is None:
+            self._view_camera = Camera(self.model, self.data, self.config.camera, self.VIEW_SIZE, self.VIEW_SIZE)
+        image, _ = self._view_camera.render(None)
+        if mark:
+            image = image.copy()
+            image[:6], image[-6:], image[:, :6], image[:, -6:] = (220, 30, 30), (220, 30, 30), (220, 30, 30), \
+                (220, 30, 30)
+        return image
+
     def close(self) -> None:
         self.camera.close()
+        if getattr(self, "_view_camera", None) is not None:
+            self._view_camera.close()
         self.scene.close()
 
     # ----- robot ------------------------------------------------------------------------

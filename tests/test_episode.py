@@ -78,3 +78,18 @@ def test_same_key_same_record(envs):
     a = run_episode(envs["pick_cube"], Spy(), streams(3), [])
     b = run_episode(envs["pick_cube"], Spy(), streams(3), [])
     assert a["params"] == b["params"] and a["steps"] == b["steps"]
+
+
+def test_videos_are_rendered_at_a_viewing_size_and_mark_the_mid_rollout_step(envs):
+    """--record frames: 256 px whatever the policy's input size (64 px here), the step at which the
+    displacement acted framed in red, and the records the same as without recording."""
+    env = envs["pick_cube"]
+    move = [Displacement(distance=0.1, trigger_step=3)]
+    rec = run_episode(env, ExpertPolicy(), streams(condition="displace_10cm"), move, record=True)
+    plain = run_episode(env, ExpertPolicy(), streams(condition="displace_10cm"), move)
+    frames = rec.pop("frames")
+    assert frames[0].shape == (env.VIEW_SIZE, env.VIEW_SIZE, 3) and env.config.image_size != env.VIEW_SIZE
+    red = [i for i, f in enumerate(frames) if f[:3, :, 0].mean() > 200 and f[:3, :, 1].mean() < 60]
+    assert red == [3]
+    timing = ("wall_s", "infer_ms_mean", "infer_ms_p90")
+    assert {k: v for k, v in rec.items() if k not in timing} == {k: v for k, v in plain.items() if k not in timing}

@@ -93,7 +93,7 @@ class Rollout:
         self.images = deque([obs["image"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
         self.states = deque([obs["state"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
         self.history = deque([policy.pad_action(obs["state"])] * policy.history_steps, maxlen=policy.history_steps)
-        self.frames = [obs["image"]] if self.record_frames else None
+        self.frames = [self._view_frame(obs, False)] if self.record_frames else None
 
     def advance(self) -> dict | None:
         """Step the env until the policy must be asked for a new chunk (returns the window) or the
@@ -113,6 +113,8 @@ class Rollout:
                 if changed:  # the scene changed: the latest frame must show it
                     obs = env.observe(privileged=False)
                     self.images[-1], self.states[-1] = obs["image"], obs["state"]
+                    if self.frames is not None:  # and the video marks the step
+                        self.frames[-1] = self._view_frame(obs, True)
             if self.chunk is None or self.k >= min(policy.n_action_steps, len(self.chunk)):
                 return {"images": np.stack(self.images), "states": np.stack(self.states),
                         "history": np.stack(self.history)}
@@ -120,6 +122,11 @@ class Rollout:
         return None
 
     _stepped_hooks = False
+
+    def _view_frame(self, obs: dict, mark: bool) -> np.ndarray:
+        """A video frame: the env's viewing-size render (``view``) when it has one, else the policy's image."""
+        view = getattr(self.env, "view", None)
+        return view(mark) if view is not None else obs["image"]
 
     def give(self, chunk, infer_ms: float = float("nan")) -> None:
         """The policy's answer to the last window: a (T_p, 7) chunk, or the exception it raised."""
@@ -151,7 +158,7 @@ class Rollout:
         self.images.append(obs["image"])
         self.states.append(obs["state"])
         if self.frames is not None:
-            self.frames.append(obs["image"])
+            self.frames.append(self._view_frame(obs, False))
         if env.is_success():
             self.success = True
             if self.stop_on_success:
