@@ -304,3 +304,16 @@ def test_a_malformed_array_or_an_absurd_max_batch_is_refused_in_one_line():
     assert reply["ok"] is False and "malformed array" in reply["error"]
     with pytest.raises(SfbenchError, match="--max-batch must be in"):
         PolicyServer(RandomPolicy(), max_batch=100_000)
+
+
+def test_a_stateful_policy_that_cannot_be_copied_is_refused_in_one_line_saying_what_to_change():
+    import threading
+
+    class Holding(RandomPolicy):
+        name = "holding"
+
+        def __init__(self):
+            self.lock = threading.Lock()  # like a websocket client: no copy
+
+    with pytest.raises(SfbenchError, match="cannot be copied .*give it a __deepcopy__"):
+        PolicyServer(Holding())

@@ -212,6 +212,15 @@ class PolicyServer:
         self.policy, self.meta = policy, metadata_of(policy, checkpoint)
         self.lock = threading.Lock()
         self.shared = kind_of(policy).batches  # stateless: one object serves every episode
+        if not self.shared:
+            try:  # a stateful policy gets one copy per episode: one that cannot be copied is refused now
+                copy.deepcopy(policy)
+            except Exception as exc:  # noqa: BLE001  (whatever the object's copy raises)
+                raise SfbenchError(
+                    f"policy '{policy.name}' keeps per-episode state (Kind.batches is false), so the server "
+                    f"copies it per episode, and it cannot be copied ({type(exc).__name__}: {exc}); give it a "
+                    "__deepcopy__ (e.g. one that opens its own connection), or set batches = True if it keeps "
+                    "no per-episode state") from None
         if not 1 <= int(max_batch) <= MAX_BATCH:
             raise SfbenchError(f"--max-batch must be in [1, {MAX_BATCH}], got {max_batch}")
         self.max_batch, self.max_wait_s, self.max_episodes = int(max_batch), float(max_wait_s), max_episodes
