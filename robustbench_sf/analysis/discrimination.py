@@ -146,7 +146,7 @@ def summary_counts(frame: pd.DataFrame, task: str, conditions) -> dict:
 def flag_lines(frame: pd.DataFrame, task: str, conditions) -> list[str]:
     """Short lines for ``sfbench table``: each flagged column and how many columns rank."""
     cols = columns(frame, task, conditions)
-    if not cols or not any(c.rates for c in cols):
+    if not cols or not any(c.pairs for c in cols):  # fewer than two methods: nothing to rank
         return []
     out = [f"columns that rank the methods: {sum(c.ranks for c in cols)} of {len(cols)}"]
     for c in cols:
