@@ -92,7 +92,7 @@ def test_run_then_table(tmp_path):
     assert res.exit_code == 0, res.output
     assert "| random | 0 |" in res.output and "n=1" in res.output
     res = runner.invoke(app, ["table", "--task", "pick_cube", "--results", str(tmp_path), "--costs"])
-    assert res.exit_code == 0 and "| random | level1 | 1 | +0 [" in res.output, res.output
+    assert res.exit_code == 0 and "| random | level1 | 1 | 0 [" in res.output, res.output
     res = runner.invoke(app, ["table", "--results", str(tmp_path)])  # no --task: every task in the store
     assert res.exit_code == 0, res.output
     assert "### pick_cube" in res.output and "close_box" not in res.output
