@@ -1,0 +1,50 @@
+"""Is a floor column's cause what the demos cover? One policy trained on two demo sets (the standard
+one and one recorded under a condition: `sfbench demos --condition`), both evaluated on the same
+scene keys, paired per condition.
+
+    python benchmarks/demo_coverage.py --task push_cube --policy score_unet \
+        --store standard=results/demo_coverage/push_cube_score_unet_standard \
+        --store joints=results/demo_coverage/push_cube_score_unet_joints \
+        --conditions level0,joints --conditions-file examples/joints.toml
+
+Prints a Markdown table: per condition each demo set's success [Wilson 95 %] and the second paired
+against the first (discordant pairs, Tango's interval, McNemar's exact p).
+"""
+from __future__ import annotations
+
+import argparse
+
+from robustbench_sf.analysis.paired import join_pairs, outcomes, pair_counts
+from robustbench_sf.analysis.render import points_interval
+from robustbench_sf.analysis.stats import mcnemar_exact, paired_difference, wilson
+from robustbench_sf.protocol.conditions import read_current
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--task", default="push_cube")
+    ap.add_argument("--policy", default="score_unet")
+    ap.add_argument("--store", action="append", required=True, help="LABEL=STORE (two)")
+    ap.add_argument("--conditions", default="level0")
+    ap.add_argument("--conditions-file", default=None)
+    args = ap.parse_args()
+    (la, pa), (lb, pb) = [s.split("=", 1) for s in args.store[:2]]
+    fa, _ = read_current(pa, args.conditions_file, task=args.task)
+    fb, _ = read_current(pb, args.conditions_file, task=args.task)
+    print(f"{args.policy} on {args.task}, trained on the `{la}` and the `{lb}` demo set, the same scene keys\n")
+    print(f"| condition | {la} demos | {lb} demos | {lb}-only / {la}-only | {lb} - {la} [95 %] | p |\n"
+          "|---|---|---|---|---|---|")
+    for cond in args.conditions.split(","):
+        a = outcomes(fa[fa["condition"] == cond], args.policy)
+        b = outcomes(fb[fb["condition"] == cond], args.policy)
+        n = pair_counts(join_pairs(b, a))
+        cells = []
+        for s in (a, b):
+            lo, hi = wilson(int(s.sum()), len(s))
+            cells.append(f"{100 * s.mean():.0f} [{100 * lo:.0f}-{100 * hi:.0f}] n={len(s)}")
+        print(f"| {cond} | {cells[0]} | {cells[1]} | {n['only_a']} / {n['only_b']} | "
+              f"{points_interval(paired_difference(**n))} | {mcnemar_exact(n['only_a'], n['only_b']):.2g} |")
+
+
+if __name__ == "__main__":
+    main()
