@@ -181,12 +181,13 @@ def _with_reference(frame, chosen: dict, reference: Path, task: Optional[str], k
                 {k: v for k, v in r.items()} for r in rows]}, indent=1, default=float))
             continue
         head = {"md": "###", "latex": "%", "csv": "#"}[fmt]
+        lead = head + " " if fmt != "md" else ""  # comment lines in LaTeX and CSV; plain lines in Markdown
         console.print(f"{head} {name}: reference rows and yours ({', '.join(new)})", markup=False, highlight=False)
         emit({"md": lambda: to_markdown(table, ci=True), "latex": lambda: to_latex(table, ci=True),
               "csv": lambda: to_csv(table)}[fmt]())
-        console.print(f"{head} " + pairing.summary_line(summary), markup=False, highlight=False, soft_wrap=True)
+        console.print(lead + pairing.summary_line(summary), markup=False, highlight=False, soft_wrap=True)
         if renamed:
-            console.print(f"{head} your {', '.join(sorted(renamed))} (also a reference row, with another checkpoint) "
+            console.print(f"{lead}your {', '.join(sorted(renamed))} (also a reference row, with another checkpoint) "
                           f"is shown as {', '.join(p + YOURS for p in sorted(renamed))}", markup=False,
                           highlight=False, soft_wrap=True)
         if rows:
@@ -194,7 +195,6 @@ def _with_reference(frame, chosen: dict, reference: Path, task: Optional[str], k
             emit({"md": pairing.against_reference_markdown, "latex": pairing.against_reference_latex,
                   "csv": pairing.against_reference_csv}[fmt](rows))
         yours = dict(zip(mine["policy"], mine["checkpoint"]))
-        lead = head + " " if fmt != "md" else ""
         console.print(f"{lead}checkpoints: reference " + ", ".join(f"{p}={c}" for p, c in sorted(ref_ckpt.items()))
                       + "; yours " + ", ".join(f"{p}={c}" for p, c in sorted(yours.items())),
                       markup=False, style="dim", soft_wrap=True)
