@@ -130,10 +130,10 @@ def bytes_hash(data: bytes) -> str:
 def file_hash(path: str | Path) -> str:
     """``bytes_hash`` of a file's content; remembered per (path, size, mtime) for the life of the
     process, so planning a run again (every ``--until-decided`` round) does not re-read checkpoints."""
-    st = Path(path).stat()
-    return _file_hash(str(Path(path).resolve()), st.st_size, st.st_mtime_ns)
+    st = Path(path).stat()  # an atomic replace is a new inode: the key changes even within one mtime tick
+    return _file_hash(str(Path(path).resolve()), st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
 
 
 @functools.lru_cache(maxsize=256)
-def _file_hash(path: str, size: int, mtime_ns: int) -> str:
+def _file_hash(path: str, inode: int, size: int, mtime_ns: int, ctime_ns: int) -> str:
     return bytes_hash(Path(path).read_bytes())
