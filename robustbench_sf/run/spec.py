@@ -3,7 +3,6 @@ the worker blocks and the Ray backend."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import cached_property
 
 from robustbench_sf.store.results import EpisodeKey, ResultsStore
 
@@ -44,10 +43,11 @@ class RunSpec:
     whole, so records are the same for any worker count and after a resume; each record notes
     its ``batch``. Batched arithmetic may differ from batch 1 in float rounding (~1e-6)."""
 
-    @cached_property
+    @property
     def store(self) -> ResultsStore:
-        """The results store at ``results``: made here once and passed down the run path (runner,
-        blocks, Ray, the summary, adaptive markers, videos); nothing else rebuilds it from the path."""
+        """The results store at ``results``, the one place the run path makes it from the path
+        (runner, blocks, Ray, the summary, adaptive markers and videos all take it from here). A
+        property, not a cached field: ``RunSpec(**spec.__dict__)`` and pickling see only the fields."""
         return ResultsStore(self.results)
 
 
