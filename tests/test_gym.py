@@ -26,9 +26,13 @@ def test_a_condition_at_make_time_gives_the_runners_episode():
     env = gymnasium.make("sfbench/PickCube-v0", image_size=32, condition="level2")
     obs, info = env.reset(seed=42, options={"episode": 3})
     sim = make_task("pick_cube", image_size=32).make_env()
+    from robustbench_sf.rollout.episode import PerturbedEpisode
+    start = PerturbedEpisode(sim, EpisodeStreams(42, "pick_cube", "level2", 3), get_condition("level2").build())
+    first = start.start()  # the runner's first observation of that episode (its videos render at 256 px)
+    start.end()
+    np.testing.assert_array_equal(obs["image"], first["image"])
     rec = run_episode(sim, RandomPolicy(), EpisodeStreams(42, "pick_cube", "level2", 3),
-                      get_condition("level2").build(), record=True)
-    np.testing.assert_array_equal(obs["image"], rec["frames"][0])
+                      get_condition("level2").build())
     assert info["params"]["lighting"] == rec["params"]["lighting"] and info["episode"] == 3
     _, nxt = env.reset()  # no seed: the next episode index of the same seed
     assert nxt["seed"] == 42 and nxt["episode"] == 4 and nxt["params"] != info["params"]
