@@ -37,6 +37,8 @@ class OpenpiPolicy(Policy):
     name = "openpi"
     remote: ClassVar[bool] = True
     """The runner asks the server who it is (``handshake``) instead of reading a checkpoint file."""
+    wire: ClassVar[str] = "openpi"
+    """The protocol it speaks: ``sfbench serve --wire openpi``, or openpi's own server."""
 
     def __init__(self, address: str, timeout: float = 60.0, instruction: str = ""):
         self.address, self.timeout, self.instruction = address, timeout, instruction

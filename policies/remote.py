@@ -20,6 +20,8 @@ class RemotePolicy(Policy):
     name = "remote"
     remote: ClassVar[bool] = True
     """The runner asks the server who it is (``handshake``) instead of reading a checkpoint file."""
+    wire: ClassVar[str] = "sfbench"
+    """The protocol it speaks: ``sfbench serve --wire sfbench``."""
 
     def __init__(self, address: str, timeout: float = 60.0):
         self.client = PolicyClient(address, timeout)

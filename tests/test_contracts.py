@@ -52,10 +52,13 @@ def test_every_registered_policy_honours_the_contract():
         if cls.privileged:
             assert callable(getattr(cls, "bind", None)), f"{name} is privileged without bind"
             continue
-        if cls.remote:  # the adapter, talking to a served scripted policy
+        if cls.remote:  # the adapter, talking to a scripted policy served on the wire it speaks
             from robustbench_sf.policies.base import RandomPolicy
+            from robustbench_sf.run.openpi_wire import OpenpiServer
             from robustbench_sf.run.remote import PolicyServer
-            policy = cls(PolicyServer(RandomPolicy()).start().address)
+            servers = {"sfbench": PolicyServer, "openpi": OpenpiServer}
+            assert cls.wire in servers, f"{name} speaks an unknown wire {cls.wire!r}"
+            policy = cls(servers[cls.wire](RandomPolicy()).start().address)
         else:
             policy = cls(**prof.policy_overrides(cls)) if cls.trainable else cls()
         n = policy.n_obs_steps
