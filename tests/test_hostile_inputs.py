@@ -469,3 +469,46 @@ def test_store_declare_refuses_bad_threads_and_a_cpu_that_would_break_the_page(t
     one_line_error(base + ["--threads", "-5"], "--threads must be a positive number of torch threads, got -5")
     one_line_error(base + ["--cpu", "A|B|C"], "--cpu must be a CPU model name on one line")
     assert (ref / "manifest.json").read_text() == before
+
+
+def _link_seed_dir(root, outside):
+    """Move a seed directory's records outside the store and leave a link in its place."""
+    import shutil
+    seed = next(p for p in root.rglob("seed42") if p.is_dir())
+    shutil.move(str(seed), str(outside))
+    seed.symlink_to(outside, target_is_directory=True)
+
+
+def _link_record(root, outside):
+    ep0 = next(root.rglob("ep00000.parquet"))
+    outside.mkdir()
+    (outside / ep0.name).write_bytes(ep0.read_bytes())
+    ep0.unlink()
+    ep0.symlink_to(outside / ep0.name)
+
+
+def _link_current(root, outside):
+    outside.mkdir()
+    (outside / "hostname").write_text("deadbeef\n")
+    current = next(p for p in (root / ".current").glob("*/*"))
+    current.unlink()
+    current.symlink_to(outside / "hostname")
+
+
+@pytest.mark.parametrize("link", [_link_seed_dir, _link_record, _link_current])
+@pytest.mark.parametrize("command", ["table", "run", "compact"])
+def test_a_store_never_reads_or_writes_through_a_link(small_store, tmp_path, link, command):
+    """A link below a store's root (a seed directory, a record, ``.current``) is refused in one
+    line by a read (``table``, ``store compact``) and by a run, and nothing is written through it."""
+    import shutil
+    root, outside = tmp_path / "runs", tmp_path / "elsewhere"
+    shutil.copytree(small_store, root, symlinks=True)
+    link(root, outside)
+    before = sorted((p.name, p.stat().st_size) for p in outside.rglob("*"))
+    args = {"table": ["table", "--task", "pick_cube", "--results", str(root)],
+            "run": ["run", "--task", "pick_cube", "--policy", "random", "--profile", "test", "--episodes", "3",
+                    "--seeds", "42", "--results", str(root), "--workers", "1"],
+            "compact": ["store", "compact", "--results", str(root), "--out", str(tmp_path / "c.parquet")]}[command]
+    one_line_error(args, "is a link; a results store reads and writes only real paths inside")
+    assert sorted((p.name, p.stat().st_size) for p in outside.rglob("*")) == before
+    assert not (tmp_path / "c.parquet").exists()

@@ -41,8 +41,27 @@ class EpisodeKey:
 
 
 class ResultsStore:
+    """Every file under ``root`` is read and written here, and only real paths inside it: a link
+    anywhere below the root (a ``seed42/`` pointing elsewhere, a record or ``.current`` file that is
+    a symlink) is refused in one line, so the store never writes or reads through one. The root
+    itself may be a link."""
+
     def __init__(self, root: str | Path = "results/runs"):
         self.root = Path(root)
+
+    def inside(self, path: Path) -> Path:
+        """``path`` (under the root) if no existing component of it below the root is a link; a
+        one-line ``SfbenchError`` otherwise."""
+        rel = path.relative_to(self.root)
+        probe = self.root
+        for part in rel.parts:
+            probe = probe / part
+            if probe.is_symlink():
+                raise SfbenchError(f"{probe} is a link; a results store reads and writes only real paths inside "
+                                   f"{self.root} (replace the link with a directory or file)")
+            if not probe.exists():
+                break
+        return path
 
     @property
     def videos(self) -> Path:
@@ -51,11 +70,11 @@ class ResultsStore:
 
     def sequential_marker(self, task: str, condition: str, rule: str) -> Path:
         """Where ``run --until-decided`` / ``--until-halfwidth`` says what stopped a cell."""
-        return self.root / ".sequential" / task / condition / (rule.replace(":", "__") + ".json")
+        return self.inside(self.root / ".sequential" / task / condition / (rule.replace(":", "__") + ".json"))
 
     def sequential_markers(self, task: str) -> list[Path]:
         base = self.root / ".sequential" / task
-        return sorted(base.glob("*/*.json")) if base.is_dir() else []
+        return [self.inside(p) for p in sorted(base.glob("*/*.json"))] if base.is_dir() else []
 
     def path(self, key: EpisodeKey) -> Path:
         """Where ``key``'s record lives; every key field that becomes a path component must be a
@@ -66,13 +85,13 @@ class ResultsStore:
                 raise SfbenchError(f"record key {field} {value!r} is not a valid name (letters, digits, _ . : -)")
         if not all(isinstance(getattr(key, f), numbers.Integral) and getattr(key, f) >= 0 for f in ("seed", "episode")):
             raise SfbenchError(f"record key seed/episode must be non-negative integers: {key.seed!r}/{key.episode!r}")
-        return (self.root / key.task / key.condition / key.definition / key.policy.replace(":", "_") / key.checkpoint
-                / f"seed{key.seed}" / f"ep{key.episode:05d}.parquet")
+        return self.inside(self.root / key.task / key.condition / key.definition / key.policy.replace(":", "_")
+                           / key.checkpoint / f"seed{key.seed}" / f"ep{key.episode:05d}.parquet")
 
     def name_current(self, task: str, policy: str, checkpoint: str) -> None:
         """Say explicitly that ``checkpoint`` is ``policy``'s current one on ``task`` (the newest run
         names it; ``select_current`` keeps it): ``<root>/.current/<task>/<policy>`` holds the id."""
-        atomic_write_text(self.root / ".current" / task / policy.replace(":", "_"), checkpoint + "\n")
+        atomic_write_text(self.inside(self.root / ".current" / task / policy.replace(":", "_")), checkpoint + "\n")
 
     def note_config(self, checkpoint: str, config: dict) -> None:
         """Keep the config of checkpoint ``checkpoint`` (its header's) beside the records
@@ -80,13 +99,15 @@ class ResultsStore:
         whatever the policy class's defaults are today."""
         if not _COMPONENT.match(checkpoint):
             return
-        atomic_write_text(self.root / ".configs" / f"{checkpoint}.json", json.dumps(config, sort_keys=True))
+        note = self.inside(self.root / ".configs" / f"{checkpoint}.json")
+        atomic_write_text(note, json.dumps(config, sort_keys=True))
 
     def noted_configs(self) -> dict[str, dict]:
         """checkpoint id -> the config ``note_config`` kept (unreadable notes are skipped)."""
         out = {}
         base = self.root / ".configs"
         for path in sorted(base.glob("*.json")) if base.is_dir() else []:
+            self.inside(path)
             try:
                 doc = json.loads(path.read_text())
             except (OSError, ValueError, RecursionError):
@@ -101,7 +122,7 @@ class ResultsStore:
         base = self.root / ".current"
         if base.is_dir():
             for path in base.glob("*/*"):
-                if path.is_file() and not path.name.startswith("."):
+                if not path.name.startswith(".") and self.inside(path).is_file():
                     out[path.parent.name, path.name] = path.read_text().strip()
         return out
 
@@ -136,7 +157,7 @@ class ResultsStore:
     def quarantine(self, key: EpisodeKey) -> Path:
         """Move a corrupt record aside to ``<root>/.corrupt/...`` (never deleted) so it is re-run."""
         path = self.path(key)
-        dest = self.root / ".corrupt" / path.relative_to(self.root)
+        dest = self.inside(self.root / ".corrupt" / path.relative_to(self.root))
         dest.parent.mkdir(parents=True, exist_ok=True)
         os.replace(path, dest.with_name(f"{dest.stem}.{int(time.time())}{dest.suffix}"))
         return dest
@@ -151,8 +172,16 @@ class ResultsStore:
         return atomic_write(self.path(key), lambda tmp: pq.write_table(table, tmp))
 
     def files(self) -> Iterable[Path]:
-        return sorted(p for p in self.root.rglob("*.parquet")
-                      if p.is_file() and not any(part.startswith(".") for part in p.relative_to(self.root).parts))
+        """Every record file (``*.parquet`` outside dot-directories), walked without following
+        links: a linked directory or file below the root is refused (``inside``), never skipped."""
+        found = []
+        for top, dirs, names in os.walk(self.root):
+            dirs[:] = sorted(d for d in dirs if not d.startswith("."))
+            for name in dirs + names:  # the walk reached ``top`` through real directories only
+                if os.path.islink(os.path.join(top, name)):
+                    self.inside(Path(top) / name)  # raises, naming the link
+            found += [Path(top) / n for n in names if n.endswith(".parquet") and not n.startswith(".")]
+        return sorted(p for p in found if p.is_file())
 
     def _check_rows(self, path: Path, rows: list[dict]) -> None:
         """A record's content must agree with where it lies: an episode file holds the one episode
