@@ -512,3 +512,22 @@ def test_a_store_never_reads_or_writes_through_a_link(small_store, tmp_path, lin
     one_line_error(args, "is a link; a results store reads and writes only real paths inside")
     assert sorted((p.name, p.stat().st_size) for p in outside.rglob("*")) == before
     assert not (tmp_path / "c.parquet").exists()
+
+
+def test_a_gl_backend_that_cannot_render_is_one_line_before_any_episode(tmp_path):
+    """MUJOCO_GL=osmesa on a machine without OSMesa: exit 2 and one line, no record written (not a
+    recorded 'scene setup failed' fault per episode)."""
+    import ctypes.util
+    import os
+    import subprocess
+    import sys
+    if ctypes.util.find_library("OSMesa"):
+        pytest.skip("OSMesa is installed here: the osmesa backend renders")
+    env = {**os.environ, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"}
+    res = subprocess.run([sys.executable, "-m", "robustbench_sf", "run", "--task", "pick_cube", "--policy", "random",
+                          "--profile", "test", "--episodes", "1", "--seeds", "42", "--workers", "1",
+                          "--results", str(tmp_path / "runs")], capture_output=True, text=True, env=env, timeout=300)
+    out = (res.stdout + res.stderr).strip()
+    assert res.returncode == 2 and "MUJOCO_GL=osmesa cannot render on this machine" in out, out
+    assert "Traceback" not in out and len(out.splitlines()) == 1, out
+    assert not list((tmp_path / "runs").rglob("*.parquet"))

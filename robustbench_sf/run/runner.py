@@ -21,6 +21,7 @@ from robustbench_sf.run.tally import worker_fault_record
 from robustbench_sf.run.workers import Fault, SupervisedPool
 from robustbench_sf.store.claims import ClaimGate
 from robustbench_sf.util.progress import CountBar
+from robustbench_sf.util.provenance import check_rendering
 
 STALE_WITHOUT_TIMEOUT_S = 6 * 3600.0
 """With no episode timeout (``--episode-timeout 0``), another host's claim is taken over after this
@@ -195,6 +196,8 @@ def run(spec: RunSpec, workers: int = 1, progress: bool = True, backend: str = "
         elif status == "fault":
             recorded_faults += 1
     work = blocks(spec, jobs, todo)
+    if work and backend == "local":
+        check_rendering()  # the episodes render on this machine (on Ray, the cluster's workers do)
     timeout = default_episode_timeout(spec.task) if spec.episode_timeout is None else spec.episode_timeout
     gate = ClaimGate(store, spec.task, work, lambda status: _to_run(status, spec),
                      stale_s=2 * timeout + 300 if timeout else STALE_WITHOUT_TIMEOUT_S)

@@ -15,6 +15,8 @@ import subprocess
 from functools import lru_cache
 from pathlib import Path
 
+from robustbench_sf.errors import SfbenchError
+
 PACKAGE_DIRS = {"robustbench_sf": "robustbench_sf", "robustbench_sf.tasks": "tasks",
                 "robustbench_sf.perturbations": "perturbations", "robustbench_sf.policies": "policies",
                 "robustbench_sf.protocols": "protocols"}
@@ -77,6 +79,31 @@ def gl_renderer() -> str | None:
         return None
     mesa = version.split("Mesa ", 1)[1].split()[0] if "Mesa " in version else None
     return f"{name}, Mesa {mesa}" if mesa else name
+
+
+def check_rendering() -> None:
+    """One-line ``SfbenchError`` if no OpenGL context can be made with this process's MUJOCO_GL
+    (OSMesa or EGL absent): a machine that cannot draw a camera image is an error before any
+    episode, never a recorded policy fault."""
+    import gc
+    import os
+    import sys
+
+    reason = None
+    hook, sys.unraisablehook = sys.unraisablehook, lambda unraisable: None  # a half-made context's __del__
+    try:
+        import mujoco
+
+        mujoco.GLContext(1, 1).free()
+    except Exception as exc:  # noqa: BLE001 - the backend's own error names what is missing
+        reason = str(exc).split(". ")[0].strip() or type(exc).__name__
+    finally:
+        gc.collect()
+        sys.unraisablehook = hook
+    if reason is not None:
+        backend = os.environ.get("MUJOCO_GL", "(unset)")
+        raise SfbenchError(f"MUJOCO_GL={backend} cannot render on this machine ({reason}); "
+                           f"MUJOCO_GL=egl works headless where EGL is installed") from None
 
 
 def machine() -> dict:
