@@ -531,3 +531,25 @@ def test_a_gl_backend_that_cannot_render_is_one_line_before_any_episode(tmp_path
     assert res.returncode == 2 and "MUJOCO_GL=osmesa cannot render on this machine" in out, out
     assert "Traceback" not in out and len(out.splitlines()) == 1, out
     assert not list((tmp_path / "runs").rglob("*.parquet"))
+
+
+def test_an_outcome_edited_without_its_trajectory_is_refused(small_store, tmp_path):
+    """The same scene and the same executed actions under another policy's key, with the success
+    flipped: the outcome disagrees with the trajectory, and ``table`` refuses in one line."""
+    import shutil
+
+    import pyarrow.parquet as pq
+    root = tmp_path / "runs"
+    shutil.copytree(small_store, root)
+    ep0 = next(root.rglob("ep00000.parquet"))
+    policy_dir = ep0.parents[2]
+    twin = policy_dir.parent / "twin" / ep0.relative_to(policy_dir)
+    twin.parent.mkdir(parents=True)
+    shutil.copy(ep0, twin)
+    success = pq.read_table(ep0).column("success")[0].as_py()
+    _edit_record(twin, policy="twin")
+    res = runner.invoke(app, ["table", "--task", "pick_cube", "--results", str(root)])
+    assert res.exit_code == 0, res.output  # the same outcome: a deterministic twin is consistent
+    _edit_record(twin, success=not success)
+    one_line_error(["table", "--task", "pick_cube", "--results", str(root)],
+                   "two records of one scene with the same executed actions disagree on the outcome")

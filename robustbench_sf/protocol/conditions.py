@@ -182,6 +182,8 @@ def read_current(results: str | Path, extra_file: str | Path | None = None, chec
 
     store = ResultsStore(results)
     frame = store.read(**filters)
+    from robustbench_sf.store.digest import check_outcomes
+    check_outcomes(frame, str(results))
     manifest = read_manifest(results)
     if manifest:  # a compacted store: its records must be the ones its manifest sealed
         from robustbench_sf.store.digest import verify_store

@@ -65,6 +65,29 @@ def verify(frame: pd.DataFrame, manifest: dict | None, where: str) -> int:
     return checked
 
 
+def check_outcomes(frame: pd.DataFrame, where: str) -> None:
+    """A record's outcome agrees with its trajectory: two records of one scene (task, condition,
+    definition, scene fingerprint) whose executed actions are the same (``actions_digest``) must
+    have the same success and steps, whoever the policy was (the simulation is deterministic).
+    One-line SfbenchError naming both otherwise (an outcome edited without its trajectory)."""
+    cols = ["task", "condition", "definition", "scene_fingerprint", "actions_digest"]
+    if frame.empty or not set(cols) <= set(frame.columns):
+        return
+    known = frame[(frame["actions_digest"].fillna("") != "") & (frame["scene_fingerprint"].fillna("") != "")
+                  & (frame["failure"].fillna("") == "")]
+    if known.empty:
+        return
+    outcomes = known.groupby(cols)[["success", "steps"]].nunique()
+    bad = outcomes[(outcomes["success"] > 1) | (outcomes["steps"] > 1)]
+    if not bad.empty:
+        task, cond, _, _, _ = bad.index[0]
+        rows = known[(known[cols] == pd.Series(bad.index[0], index=cols)).all(axis=1)]
+        said = "; ".join(f"{r.policy} seed {r.seed} episode {r.episode}: success={bool(r.success)} steps={r.steps}"
+                         for r in rows.head(2).itertuples())
+        raise SfbenchError(f"{where}: {task}/{cond}: two records of one scene with the same executed actions "
+                           f"disagree on the outcome ({said}): a record was altered")
+
+
 def verify_store(store, manifest: dict | None) -> int:
     """``verify`` each task's compacted file (``<store>/<task>.parquet``) against ``manifest``;
     remembered per file (size, mtime) within a process. Returns the cells checked."""
