@@ -553,3 +553,27 @@ def test_an_outcome_edited_without_its_trajectory_is_refused(small_store, tmp_pa
     _edit_record(twin, success=not success)
     one_line_error(["table", "--task", "pick_cube", "--results", str(root)],
                    "two records of one scene with the same executed actions disagree on the outcome")
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"task": "../../../../elsewhere/PWNED"}, "is not a valid name"),
+    ({"condition": "a/b"}, "is not a valid name"),
+    ({"batch": "ten"}, "batch 'ten' is not a positive integer"),
+])
+@pytest.mark.parametrize("command", ["table", "report"])
+def test_a_compacted_record_with_a_forged_name_or_batch_is_one_line_before_any_file(small_store, tmp_path, changes,
+                                                                                 message, command):
+    """Names read from records reach paths and plot files (``report``): a compacted file whose rows
+    carry a traversal path or a non-integer batch is refused before anything is written."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    root = tmp_path / "runs"
+    root.mkdir()
+    rows = pq.read_table(next(small_store.rglob("ep00000.parquet"))).to_pylist()
+    for r in rows:
+        r.update(changes)
+    pq.write_table(pa.Table.from_pylist(rows), root / "pick_cube.parquet")
+    out = tmp_path / "report"
+    args = {"table": ["table", "--task", "pick_cube"], "report": ["report", "--out", str(out)]}[command]
+    one_line_error(args + ["--results", str(root)], message)
+    assert not out.exists() and not (tmp_path / "elsewhere").exists()

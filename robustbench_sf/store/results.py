@@ -194,6 +194,15 @@ class ResultsStore:
             if not isinstance(r.get("success"), bool) or not (integer(r.get("seed")) and integer(r.get("episode"))):
                 raise SfbenchError(f"{path}: a record without a boolean success or an integer seed and episode "
                                    f"(success={r.get('success')!r}, seed={r.get('seed')!r}); not one sfbench wrote")
+        for r in rows:
+            for field in ("task", "condition", "definition", "policy", "checkpoint"):
+                value = r.get(field)
+                if not isinstance(value, str) or not _COMPONENT.match(value):
+                    raise SfbenchError(f"{path}: a record whose {field} {value!r} is not a valid name (letters, "
+                                       "digits, _ . : -); not one sfbench wrote")
+            if r.get("batch") is not None and not (integer(r["batch"]) and r["batch"] >= 1):
+                raise SfbenchError(f"{path}: a record whose batch {r['batch']!r} is not a positive integer; "
+                                   "not one sfbench wrote")
         parts = path.relative_to(self.root).parts
         if len(parts) == 7:
             want = self.path(EpisodeKey(*(rows[0][k] for k in KEY))) if len(rows) == 1 else None
