@@ -84,3 +84,20 @@ class PoisonedHangingPolicy(_BatchingRandom):
 
     def fail(self):
         time.sleep(3600)
+
+
+class SlowBatchingPolicy(RandomPolicy):
+    """Random actions, stepped in lockstep blocks (``batches``), 20 ms a round; from the fifth
+    round on it touches ``$SFBENCH_TEST_BLOCK_MARK`` (when set): a test's signal then lands
+    mid-block. The signal-and-resume test's policy."""
+    name = "slow_batching"
+    batches = True
+    rounds = 0
+
+    def act_batch(self, windows, rngs):
+        time.sleep(0.02)
+        SlowBatchingPolicy.rounds += 1
+        mark = os.environ.get("SFBENCH_TEST_BLOCK_MARK")
+        if mark and SlowBatchingPolicy.rounds >= 5:
+            open(mark, "w").close()
+        return [self.act(w, r) for w, r in zip(windows, rngs)]

@@ -178,31 +178,3 @@ def test_workers_and_a_hanging_policy_die_with_their_parent(tmp_path, sig):
     proc.wait(timeout=60)
     gone, alive = psutil.wait_procs(workers, timeout=30)
     assert not alive, [p.pid for p in alive]
-
-
-@pytest.mark.parametrize("bad, reason, limits", [
-    ("faulty_policies:PoisonedAbortingPolicy", "worker died", {}),
-    ("faulty_policies:PoisonedHangingPolicy", "timed out after 45 s", {"episode_timeout": 45}),
-])
-def test_on_ray_a_crash_or_hang_at_the_default_batch_is_the_same_recorded_fault(tmp_path, monkeypatch, bad, reason,
-                                                                                 limits):
-    """The Ray backend contains faults like the local one: the block is cancelled or its worker
-    died, its episodes run again one per task, only the bad ones are recorded as faults."""
-    import os
-
-    pytest.importorskip("ray")  # Ray's default auth, as the other in-process Ray tests (one setting per process)
-    from faulty_policies import poisoned
-
-    import robustbench_sf.run.ray_backend as ray_backend
-    from robustbench_sf.rollout.seeding import EpisodeStreams
-
-    monkeypatch.setattr(ray_backend, "RAY_STARTUP_S", 120.0)
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([os.path.dirname(__file__), os.getcwd()]))
-    eps = 3  # episode 0 is poisoned: one block, then three episodes alone
-    bad_eps = {i for i in range(eps) if poisoned(EpisodeStreams(42, "pick_cube", "level0", i).policy())}
-    out = run(spec(tmp_path, (bad,), episodes=eps, batch=10, **limits), workers=2, backend="ray", progress=False)
-    assert out["ran"] == eps and out["failures"] == len(bad_eps)
-    rows = ResultsStore(tmp_path).read()
-    faulted = rows[rows["failure"] != ""]
-    assert set(faulted["episode"]) == bad_eps, list(faulted["failure"])
-    assert faulted["failure"].str.contains(reason).all(), list(faulted["failure"])

@@ -106,7 +106,8 @@ def test_on_a_real_head_an_aborting_and_a_hanging_policy_at_the_default_batch_ar
     """Both bad policies in one run at the CLI's default batch: each one's lockstep block dies or
     is cancelled, its episodes run again one per task, and only the poisoned episodes are recorded
     as faults (the others are the random policy's records); the run exits 3 (faults), in about
-    two limits of the hanging one (its block, then its poisoned episode alone)."""
+    two limits of the hanging one (its block, then its poisoned episode alone). The suite's one
+    check of Ray's fault containment (the local backend's is tests/test_faults.py)."""
     import time
 
     from faulty_policies import poisoned

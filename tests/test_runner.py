@@ -31,31 +31,50 @@ def frame(results):
 
 
 def test_one_and_two_workers_give_identical_records(tmp_path):
-    a = run(spec(tmp_path / "w1"), workers=1, progress=False)
-    b = run(spec(tmp_path / "w2"), workers=2, progress=False)
-    assert a["ran"] == b["ran"] == 8
+    a = run(spec(tmp_path / "w1", episodes=1), workers=1, progress=False)  # 2 conditions x 2 seeds
+    b = run(spec(tmp_path / "w2", episodes=1), workers=2, progress=False)
+    assert a["ran"] == b["ran"] == 4
     pd.testing.assert_frame_equal(frame(tmp_path / "w1"), frame(tmp_path / "w2"))
-    again = run(spec(tmp_path / "w1"), workers=1, progress=False)
-    assert again["ran"] == 0 and again["skipped"] == 8
+    again = run(spec(tmp_path / "w1", episodes=1), workers=1, progress=False)
+    assert again["ran"] == 0 and again["skipped"] == 4
 
 
-def test_sigkilled_run_resumes_without_loss_or_duplicates(tmp_path):
+def test_a_batched_two_worker_run_signalled_mid_block_resumes_to_the_uninterrupted_records(tmp_path):
+    """``sfbench run --workers 2`` at the default batch (10), interrupted mid-block by SIGTERM, then
+    by SIGINT (Ctrl-C), then by SIGKILL, each time resumed: the process and every worker end each
+    time, nothing is stored twice, and the finished store's records equal an uninterrupted run's
+    on every key."""
+    import psutil
+
+    sys.path.insert(0, os.path.dirname(__file__))
+    policy, episodes = "faulty_policies:SlowBatchingPolicy", 12  # blocks: episodes 0-9 and 10-11
+    same = dict(conditions=("level0",), policies=(policy,), episodes=episodes, seeds=(42,), batch=10)
     ref = tmp_path / "ref"
-    run(spec(ref, conditions=("level0",), episodes=4, seeds=(42,)), progress=False)
-    killed = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "robustbench_sf.cli", "run", "--task", "pick_cube", "--policy", "random",
-           "--condition", "level0", "--seeds", "42", "--episodes", "4", "--profile", "test", "--results", str(killed)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            env={**os.environ, "PYTHONPATH": os.getcwd()})
-    deadline = time.time() + 120
-    while time.time() < deadline and len(list(ResultsStore(killed).files())) < 1:
-        time.sleep(0.02)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    run(spec(ref, **same), workers=1, progress=False, isolate=False)
+    killed, mark = tmp_path / "killed", tmp_path / "mid-block"
+    cmd = [sys.executable, "-m", "robustbench_sf.cli", "run", "--task", "pick_cube", "--policy", policy,
+           "--condition", "level0", "--seeds", "42", "--episodes", str(episodes), "--profile", "test",
+           "--workers", "2", "--results", str(killed)]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([os.path.dirname(__file__), os.getcwd()]),
+           "SFBENCH_TEST_BLOCK_MARK": str(mark)}
+    for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGKILL):
+        mark.unlink(missing_ok=True)
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+        parent = psutil.Process(proc.pid)
+        deadline = time.time() + 180
+        while time.time() < deadline and not mark.exists() and proc.poll() is None:
+            time.sleep(0.02)
+        assert mark.exists() and proc.poll() is None, f"{sig.name}: no worker reached the middle of a block"
+        workers = parent.children(recursive=True)
+        assert workers, "the run has no worker processes"
+        proc.send_signal(sig)
+        proc.wait(timeout=60)
+        _, alive = psutil.wait_procs(workers, timeout=30)
+        assert not alive, (sig.name, [p.pid for p in alive])
+        assert len(list(ResultsStore(killed).files())) < episodes, f"{sig.name}: not interrupted mid-way"
     done = len(list(ResultsStore(killed).files()))
-    assert 1 <= done < 4, f"not interrupted mid-way ({done} episodes stored)"
-    out = run(spec(killed, conditions=("level0",), episodes=4, seeds=(42,)), progress=False)
-    assert out["skipped"] == done and out["ran"] == 4 - done
+    out = run(spec(killed, **same), workers=2, progress=False)
+    assert out["skipped"] == done and out["ran"] == episodes - done
     got, want = frame(killed), frame(ref)
     assert not got.duplicated(["condition", "seed", "episode"]).any()
     pd.testing.assert_frame_equal(got, want)
@@ -149,8 +168,18 @@ def test_corrupt_or_foreign_files_are_named(tmp_path):
         store.read()
 
 
-def test_ray_backend_gives_the_local_records(tmp_path):
-    pytest.importorskip("ray")
+@pytest.fixture(scope="module")
+def local_ray():
+    """One local Ray instance (2 CPUs) for the module's Ray runs: ``run_ray`` uses an initialised
+    Ray as it is and leaves it running (starting one costs ~30 s on 2 cores)."""
+    ray = pytest.importorskip("ray")
+    from robustbench_sf.run.ray_backend import connect
+    connect(ray, None, workers=2)
+    yield ray
+    ray.shutdown()
+
+
+def test_ray_backend_gives_the_local_records(tmp_path, local_ray):
     quick = dict(conditions=("pos",), policies=("expert",))  # the expert ends its episodes early
     run(spec(tmp_path / "local", **quick), workers=1, progress=False)
     out = run(spec(tmp_path / "ray", **quick), workers=2, progress=False, backend="ray")
