@@ -122,3 +122,46 @@ def test_same_key_same_scene_bit_for_bit_other_index_other_draw(envs):
     assert ep_a.params == ep_b.params
     assert ep_a.params["background"] != ep_c.params["background"]
     assert ep_a.params["translation"] != ep_c.params["translation"]
+
+
+@pytest.mark.parametrize("name", TASK_NAMES)
+def test_camera_moves_the_view_not_the_scene_and_is_undone(envs, name):
+    from robustbench_sf.perturbations.camera import Camera
+    env = envs[name]
+    _, base, (qpos0, qvel0) = run_start(env, [])
+    ep, moved, (qpos1, qvel1) = run_start(env, [Camera(max_shift=0.05)])
+    np.testing.assert_array_equal(qpos0, qpos1)
+    np.testing.assert_array_equal(qvel0, qvel1)
+    drawn = ep.params["camera"]["model"]
+    assert np.all(np.abs(drawn["shift"]) <= 0.05) and 0 <= drawn["turn"] <= 0.05
+    assert not np.array_equal(moved["image"], base["image"])
+    ep.end()
+    _, restored, _ = run_start(env, [])
+    np.testing.assert_array_equal(restored["image"], base["image"])
+    ep, same, _ = run_start(env, [Camera(max_shift=0.0)])  # dose 0: the nominal camera, bit for bit
+    np.testing.assert_array_equal(same["image"], base["image"])
+    ep.end()
+
+
+def test_dynamics_scales_from_the_stored_model_never_compounding(envs):
+    from robustbench_sf.perturbations.dynamics import Dynamics
+    env = envs["push_cube"]
+    m = env.model
+    stored = (m.geom_friction.copy(), m.body_mass.copy(), m.body_inertia.copy(), m.dof_damping.copy())
+    _, _, (qpos0, _) = run_start(env, [])
+    plugin = Dynamics(spread=1.0)
+    bodies, geoms, dofs = plugin._ids(env)
+    for index in range(3):  # three episodes in a row on one env: each scaled from the stored values
+        ep, _, (qpos1, _) = run_start(env, [plugin], index=index)
+        f = ep.params["dynamics"]["model"]
+        assert all(0.5 <= f[k] <= 2.0 for k in ("friction", "mass", "damping"))
+        np.testing.assert_allclose(m.geom_friction[geoms, 0], stored[0][geoms, 0] * f["friction"], rtol=1e-12)
+        np.testing.assert_allclose(m.body_mass[bodies], stored[1][bodies] * f["mass"], rtol=1e-12)
+        np.testing.assert_allclose(m.dof_damping[dofs], stored[3][dofs] * f["damping"], rtol=1e-12)
+        others = np.setdiff1d(np.arange(m.nbody), bodies)
+        np.testing.assert_array_equal(m.body_mass[others], stored[1][others])
+        if index == 0:
+            np.testing.assert_array_equal(qpos0[env._arm_qpos], qpos1[env._arm_qpos])  # the start is untouched
+        ep.end()
+        for now, then in zip((m.geom_friction, m.body_mass, m.body_inertia, m.dof_damping), stored):
+            np.testing.assert_array_equal(now, then)

@@ -1,0 +1,15 @@
+"""sfbench's own conditions beyond the paper's five shifts (not in the paper's tables; its protocol is
+unchanged): a viewpoint shift and a dynamics shift, each at two doses. Registered through the
+``sfbench.conditions`` entry point, so every command knows them (``sfbench list``)."""
+from robustbench_sf.protocol.conditions import Condition
+
+CONDITIONS = {c.name: c for c in [
+    Condition("camera_5cm", "camera moved up to 5 cm per axis, turned up to 0.05 rad, zoomed up to 2.5 degrees",
+              (("camera", {"max_shift": 0.05}),)),
+    Condition("camera_10cm", "camera moved up to 10 cm per axis, turned up to 0.1 rad, zoomed up to 5 degrees",
+              (("camera", {"max_shift": 0.10}),)),
+    Condition("dynamics_50", "target friction and mass and arm damping each scaled within [1/1.5, 1.5]",
+              (("dynamics", {"spread": 0.5}),)),
+    Condition("dynamics_100", "target friction and mass and arm damping each scaled within [1/2, 2]",
+              (("dynamics", {"spread": 1.0}),)),
+]}
