@@ -210,7 +210,8 @@ class Perturbation:
     condition fails in one line before any episode runs."""
     changes: ClassVar[tuple[str, ...] | None] = None
     """What it may change, of ``image``, ``arm`` (joint positions), ``target`` (the task's object
-    pose), ``others`` (every other object's pose); None: ``image`` alone, or all four when
+    pose), ``others`` (every other object's pose), ``timing`` (when the policy's actions take
+    effect: ``delay_steps``); None: ``image`` alone, or the four scene observables when
     ``changes_physics``. ``sfbench selftest`` checks it changes these and nothing else."""
     dose: ClassVar[str | None] = None
     """The numeric parameter that sets how strong it is (``sfbench sweep`` varies it); 0 must be
@@ -271,6 +272,12 @@ class Perturbation:
 
     def on_step(self, env, t: int, rng: np.random.Generator) -> dict:
         return {}
+
+    def delay_steps(self) -> int:
+        """Control steps the env advances, holding the last executed action, each time the policy
+        is asked for a new chunk (an inference delay: the scene moves on while the model
+        computes). 0 for every perturbation that does not delay; the episode adds them up."""
+        return 0
 
     def undo(self, env) -> None:
         return None

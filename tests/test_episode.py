@@ -93,3 +93,24 @@ def test_videos_are_rendered_at_a_viewing_size_and_mark_the_mid_rollout_step(env
     assert red == [3]
     timing = ("wall_s", "infer_ms_mean", "infer_ms_p90")
     assert {k: v for k, v in rec.items() if k not in timing} == {k: v for k, v in plain.items() if k not in timing}
+
+
+def test_an_inference_delay_holds_the_last_action_before_each_chunk(envs):
+    """With ``inference_delay(steps=2)``, each chunk's 3 actions run after 2 held steps: the
+    policy is asked every 5 steps, and the history shows the held (repeated) actions."""
+    from robustbench_sf.perturbations.inference_delay import InferenceDelay
+    env = envs["pick_cube"]
+    spy = Spy()
+    rec = run_episode(env, spy, streams(), [InferenceDelay(steps=2)])
+    assert rec["steps"] == env.config.horizon and rec["failure"] is None
+    assert len(spy.windows) == -(-env.config.horizon // 5)
+    first, second = spy.windows[0], spy.windows[1]
+    pad = np.concatenate([first["states"][-1][:6], [-1.0]])
+    held = second["history"][-5:]  # 2 held pad actions, then the first chunk's 3
+    np.testing.assert_allclose(held[:2], np.tile(pad, (2, 1)), atol=1e-6)
+    np.testing.assert_allclose(held[2:, 2], first["states"][-1][2] + 0.001, atol=1e-6)
+    third = spy.windows[2]
+    np.testing.assert_allclose(third["history"][-5:-3], np.tile(held[-1], (2, 1)), atol=1e-6)  # then the last one
+    none = Spy()
+    same = run_episode(env, none, streams(), [InferenceDelay(steps=0)])  # dose 0: level 0's episode
+    assert same["actions_digest"] == run_episode(env, Spy(), streams(), [])["actions_digest"]

@@ -51,6 +51,11 @@ class PerturbedEpisode:
                 changed = True
         return changed
 
+    @property
+    def delay(self) -> int:
+        """Control steps held before each new chunk takes effect (the perturbations' ``delay_steps``)."""
+        return sum(int(p.delay_steps()) for p in self.perturbations)
+
     def end(self) -> None:
         for p in reversed(self.perturbations):
             p.undo(self.env)
@@ -74,6 +79,8 @@ class Rollout:
         self.t_start = time.perf_counter()
         self.done, self.success, self.failure, self.steps, self.infer = False, False, None, 0, []
         self.chunk, self.k, self.t, self.frames = None, 0, 0, None
+        self.hold = 0
+        """Steps still to hold the last action before the current chunk starts (an inference delay)."""
         self.actions, self.scene_fp = ActionDigest(), None
 
     def start(self) -> None:
@@ -92,7 +99,9 @@ class Rollout:
         policy.reset()
         self.images = deque([obs["image"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
         self.states = deque([obs["state"]] * policy.n_obs_steps, maxlen=policy.n_obs_steps)
-        self.history = deque([policy.pad_action(obs["state"])] * policy.history_steps, maxlen=policy.history_steps)
+        self.last_action = policy.pad_action(obs["state"])
+        """What a held step repeats: the last executed action (before the first: the pad action)."""
+        self.history = deque([self.last_action] * policy.history_steps, maxlen=policy.history_steps)
         self.frames = [self._view_frame(obs, False)] if self.record_frames else None
 
     def advance(self) -> dict | None:
@@ -115,6 +124,9 @@ class Rollout:
                     self.images[-1], self.states[-1] = obs["image"], obs["state"]
                     if self.frames is not None:  # and the video marks the step
                         self.frames[-1] = self._view_frame(obs, True)
+            if self.hold > 0:
+                self._step(hold=True)
+                continue
             if self.chunk is None or self.k >= min(policy.n_action_steps, len(self.chunk)):
                 return {"images": np.stack(self.images), "states": np.stack(self.states),
                         "history": np.stack(self.history)}
@@ -140,12 +152,18 @@ class Rollout:
             self._finish(failure)
             return
         self.chunk, self.k = chunk, 0
-        self._step()
+        self.hold = self.episode.delay
+        self._step(hold=self.hold > 0)
 
-    def _step(self) -> None:
+    def _step(self, hold: bool = False) -> None:
+        """One control step: the chunk's next action, or (``hold``) the last executed one again."""
         env = self.env
-        action = self.chunk[self.k]
-        self.k += 1
+        if hold:
+            action, self.hold = self.last_action, self.hold - 1
+        else:
+            action = self.chunk[self.k]
+            self.k += 1
+        self.last_action = action
         self.actions.update(action)
         obs = env.step(action, privileged=False)
         self.steps = self.t + 1

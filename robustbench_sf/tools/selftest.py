@@ -25,6 +25,9 @@ import numpy as np
 from robustbench_sf.errors import SfbenchError
 
 OBSERVABLES = ("image", "arm", "target", "others")
+CHANGES = (*OBSERVABLES, "timing")
+"""What a perturbation may declare: the scene's observables, or ``timing`` (``delay_steps``: seen
+in the expert's closed loop, never in the open-loop scene)."""
 EXPERT_MIN = 0.90
 
 
@@ -94,9 +97,9 @@ def selftest(name: str, task: str, episodes: int = 5, seed: int = 42) -> list[di
         raise SfbenchError(f"--episodes must be positive, got {episodes}")
     cls = PERTURBATIONS.get(name, allow_import=True)
     changes = set(getattr(cls, "changes", None) or (OBSERVABLES if cls.changes_physics else ("image",)))
-    unknown = changes - set(OBSERVABLES)
+    unknown = changes - set(CHANGES)
     if unknown:
-        raise SfbenchError(f"perturbation '{name}' declares unknown changes {sorted(unknown)}; valid: {OBSERVABLES}")
+        raise SfbenchError(f"perturbation '{name}' declares unknown changes {sorted(unknown)}; valid: {CHANGES}")
     default = cls()
     env = make_task(task, image_size=64).make_env()
     steps = int(getattr(env.config, "displace_step", 40)) + 5
@@ -111,7 +114,7 @@ def selftest(name: str, task: str, episodes: int = 5, seed: int = 42) -> list[di
             base_expert.append(_expert(env, k, []))
         identity = getattr(cls, "identity", None)
         if identity is None and getattr(cls, "dose", None):
-            identity = {cls.dose: 0.0}
+            identity = {cls.dose: type(getattr(default, cls.dose))(0)}  # an integer dose stays an integer
         if identity:
             ident = dataclasses.replace(default, **identity)
             bad = [i for i, k in enumerate(keys)
@@ -126,6 +129,8 @@ def selftest(name: str, task: str, episodes: int = 5, seed: int = 42) -> list[di
         seen: set[str] = set()
         for i, k in enumerate(keys):
             seen |= _differing(base[i], _open_loop(env, k, [default], steps, actions[i])[0])
+            if "timing" in changes and _trajectory(_expert(env, k, [default])) != _trajectory(base_expert[i]):
+                seen.add("timing")  # the expert's closed loop ran differently under the same scene
         extra, none = seen - changes, not (seen & changes)
         rows.append({"check": f"changes only what it declares ({', '.join(sorted(changes))})",
                      "ok": not extra and not none,
