@@ -1,5 +1,6 @@
 """sfbench's own conditions beyond the paper's five shifts (not in the paper's tables; its protocol is
-unchanged): a viewpoint shift, a dynamics shift and an inference delay, each at two doses. Registered through the
+unchanged): a viewpoint shift, a dynamics shift, sensor noise and an inference delay, each at two
+doses. Registered through the
 ``sfbench.conditions`` entry point, so every command knows them (``sfbench list``)."""
 from robustbench_sf.protocol.conditions import Condition
 
@@ -12,6 +13,11 @@ CONDITIONS = {c.name: c for c in [
               (("dynamics", {"spread": 0.5}),)),
     Condition("dynamics_100", "target friction and mass and arm damping each scaled within [1/2, 2]",
               (("dynamics", {"spread": 1.0}),)),
+    Condition("noise_8", "Gaussian pixel noise of std 8 (0-255) on every frame the policy sees",
+              (("sensor_noise", {"pixel_std": 8.0}),)),
+    Condition("noise_24", "Gaussian pixel noise of std 24 and +-20 % exposure flicker on every frame, "
+              "proprioceptive noise of std 5 mm / 5 mrad", (("sensor_noise", {"pixel_std": 24.0, "exposure": 0.2,
+                                                                             "state_std": 0.005}),)),
     Condition("delay_1", "the scene moves on 1 control step (50 ms) while the policy computes each chunk",
               (("inference_delay", {"steps": 1}),)),
     Condition("delay_2", "the scene moves on 2 control steps (100 ms) while the policy computes each chunk",

@@ -273,6 +273,13 @@ class Perturbation:
     def on_step(self, env, t: int, rng: np.random.Generator) -> dict:
         return {}
 
+    def on_observation(self, obs: dict, rng: np.random.Generator) -> dict:
+        """What the policy's sensors report: ``obs`` (``image`` uint8 (H, W, 3), ``state`` float32
+        (7,)) after rendering, before the policy sees it (sensor noise). Return the observation to
+        use (a new dict; never edit the arrays in place); the default changes nothing and draws
+        nothing. ``rng``: this perturbation's own observation stream for the episode."""
+        return obs
+
     def delay_steps(self) -> int:
         """Control steps the env advances, holding the last executed action, each time the policy
         is asked for a new chunk (an inference delay: the scene moves on while the model

@@ -114,3 +114,25 @@ def test_an_inference_delay_holds_the_last_action_before_each_chunk(envs):
     none = Spy()
     same = run_episode(env, none, streams(), [InferenceDelay(steps=0)])  # dose 0: level 0's episode
     assert same["actions_digest"] == run_episode(env, Spy(), streams(), [])["actions_digest"]
+
+
+def test_sensor_noise_changes_what_the_policy_sees_not_the_scene(envs):
+    """Pixel noise reaches the policy's windows with the declared std; the simulation (hence the
+    states and, for a state-driven policy, the actions) is untouched; dose 0 is level 0."""
+    from robustbench_sf.perturbations.sensor_noise import SensorNoise
+    env = envs["pick_cube"]
+    clean, noisy, none = Spy(), Spy(), Spy()
+    a = run_episode(env, clean, streams(), [])
+    b = run_episode(env, noisy, streams(), [SensorNoise(pixel_std=8.0)])
+    c = run_episode(env, none, streams(), [SensorNoise(pixel_std=0.0)])
+    assert a["actions_digest"] == b["actions_digest"] == c["actions_digest"]
+    for w0, w1, w2 in zip(clean.windows, noisy.windows, none.windows):
+        np.testing.assert_array_equal(w0["states"], w1["states"])
+        np.testing.assert_array_equal(w0["images"], w2["images"])
+    x = np.stack([w["images"][-1] for w in clean.windows]).astype(float)
+    y = np.stack([w["images"][-1] for w in noisy.windows]).astype(float)
+    inside = (x > 40) & (x < 215)  # away from the clip at 0 and 255
+    assert abs((y - x)[inside].std() / 8.0 - 1) < 0.1 and abs((y - x)[inside].mean()) < 0.5
+    again = Spy()
+    run_episode(env, again, streams(), [SensorNoise(pixel_std=8.0)])
+    assert all(np.array_equal(u["images"], v["images"]) for u, v in zip(noisy.windows, again.windows))

@@ -15,6 +15,7 @@ import numpy as np
 
 from robustbench_sf.api import (
     ACTION_DIM,  # noqa: E402
+    Perturbation,
     kind_of,
 )
 from robustbench_sf.rollout.fingerprint import ActionDigest, scene_fingerprint
@@ -29,6 +30,9 @@ class PerturbedEpisode:
         self.env, self.streams = env, streams
         self.perturbations = list(perturbations)
         self.rngs = {p.name: streams.perturbation(p.name) for p in self.perturbations}
+        self.sense_rngs = {p.name: streams.perturbation(f"{p.name}/observation") for p in self.perturbations
+                           if type(p).on_observation is not Perturbation.on_observation}
+        """Per-step observation noise draws from its own stream (the scene's draws never shift)."""
         self.params: dict = {}
 
     def start(self, privileged: bool = False) -> dict:
@@ -39,7 +43,14 @@ class PerturbedEpisode:
         self.params["scene"] = self.env.scene_params
         for p in self.perturbations:
             self.params[p.name]["reset"] = p.on_reset(self.env, self.rngs[p.name])
-        return self.env.observe(privileged=privileged)
+        return self.sense(self.env.observe(privileged=privileged))
+
+    def sense(self, obs: dict) -> dict:
+        """``obs`` as the policy's sensors report it (each perturbation's ``on_observation``)."""
+        for p in self.perturbations:
+            if p.name in self.sense_rngs:
+                obs = p.on_observation(obs, self.sense_rngs[p.name])
+        return obs
 
     def before_step(self, t: int) -> bool:
         """Run every on_step(t) hook and record what it drew. True if any changed something."""
@@ -120,7 +131,7 @@ class Rollout:
                     break
                 self._stepped_hooks = True
                 if changed:  # the scene changed: the latest frame must show it
-                    obs = env.observe(privileged=False)
+                    obs = self.episode.sense(env.observe(privileged=False))
                     self.images[-1], self.states[-1] = obs["image"], obs["state"]
                     if self.frames is not None:  # and the video marks the step
                         self.frames[-1] = self._view_frame(obs, True)
@@ -165,7 +176,7 @@ class Rollout:
             self.k += 1
         self.last_action = action
         self.actions.update(action)
-        obs = env.step(action, privileged=False)
+        obs = self.episode.sense(env.step(action, privileged=False))
         self.steps = self.t + 1
         self.t += 1
         self._stepped_hooks = False

@@ -31,9 +31,12 @@ in the expert's closed loop, never in the open-loop scene)."""
 EXPERT_MIN = 0.90
 
 
-def _observe(env) -> dict[str, np.ndarray]:
+def _observe(env, ep=None) -> dict[str, np.ndarray]:
+    """The observables; the image as the policy's sensors report it (``ep.sense``) when ``ep``."""
     target = env.task.target_object
     obs = env.observe(privileged=False)
+    if ep is not None:
+        obs = ep.sense(obs)
     others = [env.body_pose(o.name) for o in env.objects if o.name != target]
     return {"image": obs["image"], "arm": env.arm_qpos(), "target": env.body_pose(target),
             "others": np.concatenate(others) if others else np.zeros(0)}
@@ -49,13 +52,13 @@ def _open_loop(env, streams, perturbations, steps: int,
     ep = PerturbedEpisode(env, streams, perturbations)
     obs = ep.start()
     action = hold_action(obs["state"]) if action is None else action
-    seen = [_observe(env)]
+    seen = [_observe(env, ep)]
     try:
         for t in range(steps):
             if ep.before_step(t):
-                seen[-1] = _observe(env)
+                seen[-1] = _observe(env, ep)
             env.step(action, privileged=False)
-            seen.append(_observe(env))
+            seen.append(_observe(env, ep))
     finally:
         ep.end()
     return seen, action
