@@ -86,10 +86,11 @@ class SfbenchGymEnv(gym.Env):
             self._key = (self._key[0], self._key[1] + 1 if index is None else int(index))
         streams = EpisodeStreams(self._key[0], self.task.name, self.condition, self._key[1])
         self._episode = PerturbedEpisode(self.env, streams, self.perturbations)
-        self._episode.start(privileged=True)
-        self._episode.before_step(0)  # a step-0 change is visible in the first observation
+        first = self._episode.start(privileged=True)  # as the runner: the sensors' reading (``sense``)
+        if self._episode.before_step(0):  # a step-0 change is visible in the first observation
+            first = self._episode.sense(self.env.observe(privileged=True))
         self._clipped = 0
-        obs, info = self._split(self.env.observe(privileged=True))
+        obs, info = self._split(first)
         return obs, {**info, "scene": self.env.scene_params, "params": self._episode.params,
                      "seed": self._key[0], "episode": self._key[1]}
 
@@ -101,8 +102,10 @@ class SfbenchGymEnv(gym.Env):
         was_clipped = bool(np.any(clipped != action))
         self._clipped += was_clipped
         self.env.apply(clipped)
-        self._episode.before_step(self.env.t)  # the runner's hooks for the next control step
-        obs, info = self._split(self.env.observe(privileged=True))
+        seen = self._episode.sense(self.env.observe(privileged=True))
+        if self._episode.before_step(self.env.t):  # the runner's hooks for the next control step
+            seen = self._episode.sense(self.env.observe(privileged=True))
+        obs, info = self._split(seen)
         success = self.env.is_success()
         info.update(is_success=success, action_clipped=was_clipped, clipped_steps=self._clipped)
         return obs, float(success), success, False, info
