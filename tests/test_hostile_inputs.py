@@ -577,3 +577,29 @@ def test_a_compacted_record_with_a_forged_name_or_batch_is_one_line_before_any_f
     args = {"table": ["table", "--task", "pick_cube"], "report": ["report", "--out", str(out)]}[command]
     one_line_error(args + ["--results", str(root)], message)
     assert not out.exists() and not (tmp_path / "elsewhere").exists()
+
+
+@pytest.mark.parametrize("plant, args, message", [
+    (lambda root: (root / ".current" / "pick_cube").mkdir(parents=True, exist_ok=True) or
+     (root / ".current" / "pick_cube" / "random").write_bytes(b"\xff\xfe\x00bad"),
+     ["table", "--task", "pick_cube"], "is not a checkpoint id sfbench wrote (not text)"),
+    (lambda root: (root / ".sweeps").mkdir() or (root / ".sweeps" / "translation-max_offset.toml").write_text("[[[x"),
+     ["sweep", "--task", "pick_cube", "--policy", "random", "--perturbation", "translation", "--param",
+      "max_offset", "--values", "0,0.05", "--no-run"], "not a sweep file sfbench can read"),
+    (lambda root: None, ["sweep", "--task", "pick_cube", "--policy", "random", "--perturbation", "translation",
+                         "--param", "max_offset", "--values", "0,,0.07,", "--no-run"], "no records of these doses"),
+])
+def test_unreadable_store_side_files_are_one_line(small_store, tmp_path, plant, args, message):
+    """A non-UTF-8 ``.current`` file, a corrupt ``.sweeps`` TOML, ``sweep --no-run`` of doses never run:
+    one line, exit 2, no traceback."""
+    import shutil
+    root = tmp_path / "runs"
+    shutil.copytree(small_store, root)
+    plant(root)
+    one_line_error(args + ["--results", str(root)], message)
+
+
+def test_a_full_disk_under_table_out_is_one_line_not_a_traceback(small_store):
+    res = runner.invoke(app, ["table", "--task", "pick_cube", "--results", str(small_store), "--out", "/dev/full"])
+    assert res.exit_code == 2 and "Traceback" not in res.output, res.output
+    assert res.output.strip().splitlines()[-1] == "error: cannot read or write: No space left on device", res.output

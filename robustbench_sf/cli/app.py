@@ -3,6 +3,7 @@
 imports no command module."""
 from __future__ import annotations
 
+import errno
 import functools
 import os
 import sys
@@ -49,8 +50,21 @@ def user_errors(fn):
         except SfbenchError as exc:
             err_console.print(f"[red]error:[/red] {escape(str(exc))}", highlight=False, soft_wrap=True)
             raise typer.Exit(2)
+        except OSError as exc:
+            if exc.errno not in FILE_ERRNOS:
+                raise
+            where = escape(f" {exc.filename}" if exc.filename else "")
+            err_console.print(f"[red]error:[/red] cannot read or write{where}: {escape(exc.strerror or str(exc))}",
+                              highlight=False, soft_wrap=True)
+            raise typer.Exit(2)
 
     return wrapper
+
+
+FILE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EPERM, errno.EROFS, errno.EISDIR, errno.ENOTDIR,
+               errno.ENAMETOOLONG, errno.EEXIST, errno.ENOENT, errno.EIO, errno.ELOOP}
+"""File-system errors a command meets on a user's path (a full disk, a read-only or missing place):
+one line and exit 2, like bad input; any other OSError is a bug and keeps its traceback."""
 
 
 @app.callback()

@@ -47,6 +47,9 @@ def sweep(
                    batch=batch)
     done = run(spec, workers=workers) if run_missing else {"ran": 0, "skipped": "all"}
     frame, _ = read_current(results, toml, task=task, condition=names, policy=list(spec.policies))
+    if frame.empty:
+        raise SfbenchError(f"no records of these doses in {results} for {', '.join(spec.policies)} on {task}; "
+                           "run the sweep without --no-run first")
     table = dose_table(frame, task, names, doses, param)
     text = dose_markdown(table, param)
     emit(text)

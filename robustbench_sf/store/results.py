@@ -123,7 +123,11 @@ class ResultsStore:
         if base.is_dir():
             for path in base.glob("*/*"):
                 if not path.name.startswith(".") and self.inside(path).is_file():
-                    out[path.parent.name, path.name] = path.read_text().strip()
+                    try:
+                        out[path.parent.name, path.name] = path.read_text().strip()
+                    except UnicodeDecodeError:
+                        raise SfbenchError(f"{path} is not a checkpoint id sfbench wrote (not text); remove it "
+                                           "or name the checkpoint with --checkpoint") from None
         return out
 
     def has(self, key: EpisodeKey) -> bool:

@@ -61,7 +61,12 @@ def sweep_conditions(perturbation: str, param: str, values: list[float], results
     path = Path(results) / ".sweeps" / f"{registry_name}-{param}.toml"
     existing = {}
     if path.is_file():
-        existing = tomllib.loads(path.read_text()).get("conditions", {})
+        try:
+            existing = tomllib.loads(path.read_text()).get("conditions", {})
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise SfbenchError(f"{path}: not a sweep file sfbench can read ({exc}); move it aside") from None
+        if not isinstance(existing, dict):
+            raise SfbenchError(f"{path}: its [conditions] is not a table; move it aside")
     names = []
     for v in values:
         value = int(round(v)) if integer else float(v)
