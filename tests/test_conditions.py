@@ -7,8 +7,10 @@ PAPER = ["level0", "level1", "level2", "level3", "pos", "displace_5cm", "displac
 
 
 def test_paper_conditions_exist_and_build():
+    from robustbench_sf.protocol.definition import current
     table = builtin_conditions()
-    assert list(table) == PAPER
+    assert list(current().conditions) == PAPER  # the paper's protocol: its eight, in table order
+    assert [c for c in table if c in PAPER] == PAPER  # sfbench's own axes are built in beside them
     for cond in table.values():
         cond.build()
 
@@ -36,7 +38,7 @@ def test_toml_conditions(tmp_path):
 
 
 def test_bad_conditions_are_clear_errors(tmp_path):
-    with pytest.raises(SfbenchError, match="unknown condition 'level9'; valid: level0"):
+    with pytest.raises(SfbenchError, match="unknown condition 'level9'; valid: .*level0, level1"):
         get_condition("level9")
     f = tmp_path / "c.toml"
     f.write_text('[conditions.x]\nperturbations = [{name = "lighting", brightness = 2}]\n')

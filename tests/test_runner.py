@@ -59,8 +59,9 @@ def test_a_batched_two_worker_run_signalled_mid_block_resumes_to_the_uninterrupt
            "SFBENCH_TEST_BLOCK_MARK": str(mark)}
     for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGKILL):
         mark.unlink(missing_ok=True)
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
-        parent = psutil.Process(proc.pid)
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # as a shell's
+        parent = psutil.Process(proc.pid)  # child (a test runner's worker may ignore SIGINT, and children inherit it)
         deadline = time.time() + 180
         while time.time() < deadline and not mark.exists() and proc.poll() is None:
             time.sleep(0.02)

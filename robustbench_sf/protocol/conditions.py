@@ -182,8 +182,6 @@ def read_current(results: str | Path, extra_file: str | Path | None = None, chec
 
     store = ResultsStore(results)
     frame = store.read(**filters)
-    from robustbench_sf.store.digest import check_outcomes
-    check_outcomes(frame, str(results))
     manifest = read_manifest(results)
     if manifest:  # a compacted store: its records must be the ones its manifest sealed
         from robustbench_sf.store.digest import verify_store
@@ -191,6 +189,8 @@ def read_current(results: str | Path, extra_file: str | Path | None = None, chec
     defs, named = manifest_choices(manifest) if manifest else ({}, {})
     named = {**named, **store.named_current(), **(checkpoints or {})}  # the user's choice first
     frame, chosen = select_current(frame, {**defs, **current_definitions(frame, extra_file)}, named)
+    from robustbench_sf.store.digest import check_outcomes
+    check_outcomes(frame, str(results))  # one checkpoint per policy now: across policies, same actions, same outcome
     configs = {}
     for task, entry in (manifest or {}).get("tasks", {}).items():
         for pol, info in (entry.get("policies") or {}).items():
