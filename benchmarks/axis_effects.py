@@ -2,7 +2,7 @@
 whose policies ran level 0 and the axis's conditions on the same scene keys.
 
     python benchmarks/axis_effects.py --results results/axes/push_cube --task push_cube \
-        --compare slotflow,a2a [-c delay_1 -c delay_2]
+        [--compare slotflow,a2a] [-c delay_1 -c delay_2]
 
 Prints Markdown: success [Wilson 95 %] per policy and condition; each condition's paired change
 from level 0 per policy (Tango's 95 % interval, discordant pairs, McNemar's exact p); the two
@@ -39,7 +39,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--results", required=True)
     ap.add_argument("--task", default="push_cube")
-    ap.add_argument("--compare", default="slotflow,a2a")
+    ap.add_argument("--compare", default=None, help="A,B: two policies of the store, paired per condition")
     ap.add_argument("--control", default="level0")
     ap.add_argument("-c", "--condition", action="append", default=None)
     args = ap.parse_args()
@@ -61,15 +61,17 @@ def main() -> None:
         base = outcomes(rows[rows["condition"] == args.control], pol)
         for c in conditions:
             print(f"| {pol} | {c} | {paired(outcomes(rows[rows['condition'] == c], pol), base)} |")
-    a, b = args.compare.split(",")
-    print(f"\n## {a} against {b}, paired, per condition\n")
-    print(f"| condition | {a} - {b} [95 %] | only {a} / only {b} | McNemar p | pairs |")
-    print("|---|---|---|---|---|")
-    for c in [args.control, *conditions]:
-        rows = frame[frame["condition"] == c]
-        print(f"| {c} | {paired(outcomes(rows[rows['policy'] == a], a), outcomes(rows[rows['policy'] == b], b))} |")
-    print(f"\n## act() time on this machine ({args.control} episodes; one CPU thread per worker)\n")
-    print("| policy | act() ms, median of episode means | control steps it spans at 20 Hz |")
+    if args.compare:
+        a, b = args.compare.split(",")
+        print(f"\n## {a} against {b}, paired, per condition\n")
+        print(f"| condition | {a} - {b} [95 %] | only {a} / only {b} | McNemar p | pairs |")
+        print("|---|---|---|---|---|")
+        for c in [args.control, *conditions]:
+            rows = frame[frame["condition"] == c]
+            print(f"| {c} | {paired(outcomes(rows[rows['policy'] == a], a), outcomes(rows[rows['policy'] == b], b))} |")
+    print(f"\n## act() time as recorded ({args.control} episodes; one CPU thread per worker; at --batch > 1 one "
+          "call serves the block)\n")
+    print("| policy | infer_ms_mean, median over episodes | control steps it spans at 20 Hz |")
     print("|---|---|---|")
     for pol in policies:
         ms = frame[(frame["policy"] == pol) & (frame["condition"] == args.control)]["infer_ms_mean"].median()
