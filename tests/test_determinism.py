@@ -74,10 +74,14 @@ def test_policy_noise_and_perturbation_draws_do_not_depend_on_the_condition():
 def test_a_blind_policy_scores_the_same_under_a_visual_only_condition_episode_by_episode(demo_dir, tmp_path):  # noqa: F811
     blind = train_policy("a2a_blind", "pick_cube", "test", epochs=1, out=tmp_path / "blind.safetensors",
                          data=demo_dir, progress=False)
-    spec = RunSpec("pick_cube", ("level0", "level2"), ("a2a_blind",), seeds=(42,), episodes=3, profile="test",
+    visual = ("level2", "camera_10cm", "noise_8")  # the paper's visual shifts, a viewpoint, pixel noise
+    spec = RunSpec("pick_cube", ("level0", *visual), ("a2a_blind",), seeds=(42,), episodes=3, profile="test",
                    batch=10, checkpoints={"a2a_blind": str(blind)}, results=str(tmp_path / "r"))
     run(spec, workers=1, progress=False, isolate=False)
-    level0, level2 = _records(tmp_path / "r", "level0"), _records(tmp_path / "r", "level2")
+    level0 = _records(tmp_path / "r", "level0")
     cols = ["seed", "episode", "success", "steps", "actions_digest"]
-    pd.testing.assert_frame_equal(level0[cols], level2[cols])
+    for condition in visual:
+        other = _records(tmp_path / "r", condition)
+        pd.testing.assert_frame_equal(level0[cols], other[cols], obj=condition)
+    level2 = _records(tmp_path / "r", "level2")
     assert not np.array_equal(level0["params"], level2["params"])  # level2 did draw its lighting/background
