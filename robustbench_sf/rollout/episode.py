@@ -33,6 +33,8 @@ class PerturbedEpisode:
         self.sense_rngs = {p.name: streams.perturbation(f"{p.name}/observation") for p in self.perturbations
                            if type(p).on_observation is not Perturbation.on_observation}
         """Per-step observation noise draws from its own stream (the scene's draws never shift)."""
+        self.delay = sum(int(p.delay_steps()) for p in self.perturbations)
+        """Control steps held before each new chunk takes effect (the perturbations' ``delay_steps``)."""
         self.params: dict = {}
 
     def start(self, privileged: bool = False) -> dict:
@@ -47,6 +49,8 @@ class PerturbedEpisode:
 
     def sense(self, obs: dict) -> dict:
         """``obs`` as the policy's sensors report it (each perturbation's ``on_observation``)."""
+        if not self.sense_rngs:  # the common case, every step: nothing reports differently
+            return obs
         for p in self.perturbations:
             if p.name in self.sense_rngs:
                 obs = p.on_observation(obs, self.sense_rngs[p.name])
@@ -61,11 +65,6 @@ class PerturbedEpisode:
                 self.params[p.name].setdefault("steps", []).append(drawn)
                 changed = True
         return changed
-
-    @property
-    def delay(self) -> int:
-        """Control steps held before each new chunk takes effect (the perturbations' ``delay_steps``)."""
-        return sum(int(p.delay_steps()) for p in self.perturbations)
 
     def end(self) -> None:
         for p in reversed(self.perturbations):
