@@ -21,3 +21,26 @@ class SneakyTint(Perturbation):
         pose = env.body_pose(target)
         env.set_object_pose(target, pose[:3] + np.array([0.02, 0.0, 0.0]), pose[3:])
         return {}
+
+
+@dataclass(frozen=True)
+class BrokenReset(Perturbation):
+    """Raises in ``on_reset``: a plugin bug the selftest must report in one line, not a traceback."""
+
+    name = "broken_reset"
+    changes = ("image",)
+    strength: float = 0.5
+
+    def on_reset(self, env, rng):
+        raise RuntimeError("my plugin has a bug")
+
+
+@dataclass(frozen=True)
+class WordyDose(Perturbation):
+    """Declares a dose whose value is a string: the selftest must refuse it, not read it as 0."""
+
+    name = "wordy_dose"
+    changes = ("image",)
+    dose = "strength"
+    dose_max = "lots"
+    strength: str = "some"

@@ -115,6 +115,9 @@ def test_cli_exits_3_on_faults_and_tables_count_them(tmp_path):
     for fmt, mark in (("md", "0 f=2"), ("latex", "$^{f2}$"), ("csv", ",2,2"), ("json", '"faults": 2')):
         res = cli.invoke(app, ["table", "--task", "pick_cube", "--results", str(tmp_path), "--format", fmt])
         assert res.exit_code == 0 and mark in res.output, res.output
+    # --until-decided names a pkg.mod:Class by the name its records take, and its faults fail the run too
+    res = cli.invoke(app, args + ["--policy", "random", "--until-decided", "aborting:random"])
+    assert res.exit_code == 3 and "fault aborting/level0: worker killed by SIGABRT" in res.output, res.output
 
 
 @pytest.mark.parametrize("bad, reason, limits", [

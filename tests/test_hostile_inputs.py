@@ -603,3 +603,123 @@ def test_a_full_disk_under_table_out_is_one_line_not_a_traceback(small_store):
     res = runner.invoke(app, ["table", "--task", "pick_cube", "--results", str(small_store), "--out", "/dev/full"])
     assert res.exit_code == 2 and "Traceback" not in res.output, res.output
     assert res.output.strip().splitlines()[-1] == "error: cannot read or write: No space left on device", res.output
+
+
+REFERENCE = __import__("pathlib").Path(__file__).resolve().parents[1] / "results" / "reference"
+FORGED_MANIFESTS = {
+    "conditions a list": (lambda m: m["tasks"]["push_cube"].__setitem__("conditions", ["level0"]),
+                          "tasks.push_cube.conditions must be a table"),
+    "no checkpoint": (lambda m: m["tasks"]["push_cube"]["policies"]["a2a"].pop("checkpoint"),
+                      "tasks.push_cube.policies.a2a.checkpoint must be a checkpoint id"),
+    "policies a string": (lambda m: m["tasks"]["push_cube"].__setitem__("policies", "a2a"),
+                          "tasks.push_cube.policies must be a table"),
+    "policies null": (lambda m: m["tasks"]["push_cube"].__setitem__("policies", None),
+                      "tasks.push_cube.policies must be a table of policy -> entry, got null"),
+    "a task that is a list": (lambda m: m["tasks"].__setitem__("push_cube", []), "tasks.push_cube must be a table"),
+    "digests removed": (lambda m: m["tasks"]["push_cube"].pop("digests"), "tasks.push_cube.digests must hold"),
+    "episodes a word": (lambda m: m["tasks"]["push_cube"].__setitem__("episodes", "many"),
+                        "tasks.push_cube.episodes must be a count"),
+}
+
+
+@pytest.mark.parametrize("forgery", sorted(FORGED_MANIFESTS))
+def test_a_forged_manifest_is_one_line_under_every_command_that_reads_it(tmp_path, forgery):
+    """A manifest is checked whole when it is read (every field a reader uses), so a forged one is
+    one line naming the field under table, table --reference, plan --pilot, store declare and
+    store verify; a manifest without digests could hide an edit, so it is refused too."""
+    import shutil
+    forge, message = FORGED_MANIFESTS[forgery]
+    ref = tmp_path / "ref"
+    shutil.copytree(REFERENCE, ref)
+    manifest = json.loads((ref / "manifest.json").read_text())
+    forge(manifest)
+    (ref / "manifest.json").write_text(json.dumps(manifest))
+    before = (ref / "manifest.json").read_text()
+    for args in (["table", "--task", "push_cube", "--results", str(ref)],
+                 ["table", "--task", "push_cube", "--results", str(tmp_path / "none"), "--reference", str(ref)],
+                 ["plan", "--pilot", str(ref), "--task", "push_cube", "--compare", "a2a:slotflow"],
+                 ["store", "declare", "--task", "push_cube", "--policy", "a2a", "--commit", "abcdef1",
+                  "--evidence", "x", "--out", str(ref)],
+                 ["store", "verify", "--results", str(ref)]):
+        one_line_error(args, message)
+    assert (ref / "manifest.json").read_text() == before
+
+
+def test_table_reference_without_records_of_ones_own_is_one_line(tmp_path):
+    one_line_error(["table", "--task", "push_cube", "--results", str(tmp_path / "none"), "--reference",
+                    str(REFERENCE)], "no records of yours in")
+
+
+@pytest.mark.parametrize("fmt, out, message", [
+    ("robomimic", "FILE/x.hdf5", "--out FILE/x.hdf5: FILE is a file, not a directory"),
+    ("lerobot", "FILE/x", "--out FILE/x: FILE is a file, not a directory"),
+    ("robomimic", "/dev/null/x.hdf5", "/dev/null is a file, not a directory"),
+])
+def test_export_under_a_file_is_one_line_before_reading_the_dataset(tmp_path, monkeypatch, fmt, out, message):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "FILE").write_text("mine")
+    one_line_error(["export", "--data", "nowhere", "--out", out, "--format", fmt], message)
+    assert (tmp_path / "FILE").read_text() == "mine"
+
+
+SWEEP = ["sweep", "--task", "pick_cube", "--policy", "random", "--profile", "test", "--episodes", "1", "--seeds",
+         "42", "--results", "sw"]
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--perturbation", "translation", "--param", "max_offset", "--values", "0,,0.05,"], "has an empty value"),
+    (["--perturbation", "translation", "--param", "max_offset", "--values", "0:0.15:100000000"],
+     "asks for 100,000,000 doses; a sweep takes at most 100"),
+    (["--perturbation", "translation", "--param", "max_offset", "--values", ",".join(map(str, range(101)))],
+     "names 101 doses"),
+    (["--perturbation", "displacement", "--param", "trigger_step", "--values", "0,2.5"],
+     "'displacement.trigger_step' is an integer; --values 2.5 is not one"),
+])
+def test_bad_sweep_values_are_one_line_at_once(tmp_path, monkeypatch, extra, message):
+    monkeypatch.chdir(tmp_path)
+    one_line_error(SWEEP + extra, message)
+    assert not (tmp_path / "sw").exists()
+
+
+def test_an_integer_parameter_declared_int_or_none_is_swept_in_integers(tmp_path):
+    """``displacement.trigger_step`` defaults to None (the task's step): its doses are control
+    steps, written as integers the perturbation accepts, never floats it refuses."""
+    from robustbench_sf.tools.sweep import parse_values, sweep_conditions
+    path, names = sweep_conditions("displacement", "trigger_step", parse_values("0:20:3"), tmp_path)
+    assert names == ["displacement-trigger_step-0", "displacement-trigger_step-10", "displacement-trigger_step-20"]
+    assert "trigger_step = 10}" in path.read_text() and "10.0" not in path.read_text()
+
+
+@pytest.mark.parametrize("plugin, message", [
+    ("faulty_perturbations:BrokenReset", "raised RuntimeError: my plugin has a bug (at faulty_perturbations.py"),
+    ("faulty_perturbations:WordyDose", "strength must be a finite number, got 'some'"),
+])
+def test_a_plugin_perturbation_that_raises_or_declares_a_word_as_its_dose_fails_selftest_in_one_line(plugin,
+                                                                                                       message):
+    one_line_error(["selftest", "--perturbation", plugin, "--task", "pick_cube", "--episodes", "1"], message)
+
+
+PROTOCOL = """[protocol]
+name = "lab"
+default_condition = "level0"
+conditions = ["level0", "level1"]
+policies = ["random", "fm_dit"]
+"""
+
+
+@pytest.mark.parametrize("extra, args, message", [
+    ('level_name = "{x}"\n', RUN + ["--policy", "random", "--level", "1"],
+     "level_name '{x}' must hold one {n} placeholder"),
+    ('expert = ["expert"]\n', ["selftest", "--perturbation", "lighting", "--task", "pick_cube", "--episodes", "1"],
+     "[protocol] expert must be a string, got list"),
+    ('[overrides.test.fm_dit]\ndit_dim = "big"\n', ["train", "--task", "pick_cube", "--policy", "fm_dit",
+                                                    "--profile", "test", "--epochs", "1", "--data", "d"],
+     "protocol 'lab' [overrides.test.fm_dit]: dit_dim='big' must be an integer"),
+])
+def test_a_protocol_file_of_the_wrong_types_is_one_line(tmp_path, monkeypatch, extra, args, message):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "lab.toml").write_text(PROTOCOL + extra)
+    if "train" in args:  # the override is read when the policy is built, after the demos exist
+        from robustbench_sf.train.demos import generate_demos
+        generate_demos("pick_cube", 1, tmp_path / "d", image_size=32)
+    one_line_error(["--protocol", "lab.toml", *args], message)

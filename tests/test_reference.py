@@ -65,6 +65,11 @@ def test_the_manifest_not_file_times_says_which_checkpoint_is_current(store, tmp
     os.utime(ref / "zz_newer.parquet", (time.time() + 3600, time.time() + 3600))
     before = _tables(store)
     assert _tables(ref) == before  # the manifest names the old checkpoint: the newer file is left out
+    from typer.testing import CliRunner
+
+    from robustbench_sf.cli import app
+    res = CliRunner().invoke(app, ["store", "compact", "--results", str(ref), "--out", str(tmp_path / "again")])
+    assert res.exit_code == 0 and f"{len(other)} records of other checkpoints" in res.output, res.output  # said
     copied = tmp_path / "copied"
     shutil.copytree(ref, copied)  # copying (new file times) changes nothing
     assert _tables(copied) == before

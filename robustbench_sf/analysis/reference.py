@@ -95,13 +95,26 @@ def _add_span(spans: list[dict], row: dict) -> list[dict]:
     return spans
 
 
+def left_out_lines(chosen: dict) -> list[str]:
+    """What ``read_current`` left out of a store, one line per kind (empty when nothing was)."""
+    lines = []
+    if chosen.get("dropped"):
+        lines.append(f"{chosen['dropped']} records of other checkpoints or older condition definitions left out")
+    if chosen.get("old_format"):
+        lines.append(f"{chosen['old_format']} records of an older record format left out (never pooled or "
+                     "paired with this format's)")
+    return lines
+
+
 def compact(results: str | Path, out: str | Path, tasks: list[str] | None = None,
-            checkpoint_dirs: list[Path] | None = None, conditions_file: str | Path | None = None) -> dict:
+            checkpoint_dirs: list[Path] | None = None, conditions_file: str | Path | None = None,
+            notes: list[str] | None = None) -> dict:
     """Write the current records of ``results`` (one checkpoint per policy, one definition per
     condition: ``read_current``) as ``<out>/<task>.parquet`` plus ``<out>/manifest.json``; tasks
     already in ``out`` and not named keep their file and manifest entry, and a policy whose
     checkpoint file is not at hand keeps what ``out``'s manifest said made it (same checkpoint id).
-    Returns the manifest."""
+    Returns the manifest; ``notes`` (when given) receives a line per kind of record left out
+    (other checkpoints, older condition definitions, an older record format), as ``table`` says them."""
     from robustbench_sf.protocol.conditions import read_current
     from robustbench_sf.store.results import COLUMNS, KEY, RECORD_FORMAT
 
@@ -114,6 +127,8 @@ def compact(results: str | Path, out: str | Path, tasks: list[str] | None = None
     frame, chosen = read_current(results, conditions_file, task=tasks)
     if frame.empty:
         raise SfbenchError(f"no current records{f' for {tasks}' if tasks else ''} in {results}")
+    if notes is not None:
+        notes += left_out_lines(chosen)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     manifest = read_manifest(out) or {"format": MANIFEST_FORMAT, "record_format": RECORD_FORMAT, "tasks": {}}

@@ -103,10 +103,11 @@ def _run_adaptive(spec, workers: int, backend: str, address: Optional[str], unti
     from robustbench_sf.run.runner import plan
     from robustbench_sf.run.runner import run as run_spec
 
-    plan(spec)  # bad input: one line before anything runs
+    jobs = plan(spec)  # bad input: one line before anything runs
     pair = parse_pair(until_decided) if until_decided else None
+    record_names = {j.source or j.policy: j.policy for j in jobs}  # a pkg.mod:Class is keyed by its own name
     outcomes = run_adaptive(spec, run_spec, pair, until_halfwidth, alpha, workers=workers, backend=backend,
-                            address=address)
+                            address=address, record_names=record_names)
     faulted = 0
     for out in outcomes:
         console.print(describe(out), markup=False, highlight=False, soft_wrap=True)

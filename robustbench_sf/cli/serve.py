@@ -87,7 +87,9 @@ def export(
     states, rewards, dones}, env metadata, a train/valid mask) or a LeRobot v3.0 dataset (parquet
     frames, one mp4 per episode, meta/info.json, tasks, episodes, stats)."""
     from robustbench_sf.train.export import export as run_export
+    from robustbench_sf.util.inputs import output_dir, output_file
 
+    (output_dir if fmt == "lerobot" else output_file)(out, "--out")  # before any file is read
     console.print(f"wrote [bold]{run_export(data, out, fmt)}[/bold]")
 
 

@@ -32,7 +32,10 @@ def compact_cmd(
     from robustbench_sf.analysis.reference import compact
 
     t0 = time.perf_counter()
-    manifest = compact(results, out, task or None, [p for p in checkpoints if p.is_dir()], conditions_file)
+    notes: list[str] = []
+    manifest = compact(results, out, task or None, [p for p in checkpoints if p.is_dir()], conditions_file, notes)
+    for line in notes:
+        console.print(line, markup=False, highlight=False, style="dim")
     for name, entry in sorted(manifest["tasks"].items()):
         if not task or name in task:
             console.print(f"{name}: {entry['episodes']} episodes, {len(entry['policies'])} policies -> "

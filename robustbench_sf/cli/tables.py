@@ -50,7 +50,7 @@ def table(
     named = dict(parse_pairs(checkpoint, "--checkpoint"))
     frame, chosen = read_current(results, conditions_file, named)
     if reference is not None:
-        return _with_reference(frame, chosen, reference, task, kind, ci, fmt, conditions_file)
+        return _with_reference(frame, chosen, reference, task, kind, ci, fmt, conditions_file, results)
     tasks = [task] if task else sorted(frame["task"].unique())
     if not tasks:
         raise SfbenchError(f"no records in {results}; run some with `sfbench run`")
@@ -96,11 +96,8 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
     if fmt != "json":  # JSON is printed whole by the caller; the footer of JSON and CSV goes to stderr
         emit(text)
     ckpts = ", ".join(f"{p}={c}" for (t, p), c in sorted(chosen["checkpoints"].items()) if t == task)
-    dropped = (f"; {chosen['dropped']} records of other checkpoints or older condition definitions left out"
-               if chosen["dropped"] else "")
-    if chosen.get("old_format"):
-        dropped += (f"; {chosen['old_format']} records of an older record format left out (never pooled or "
-                    "paired with this format's)")
+    from robustbench_sf.analysis.reference import left_out_lines
+    dropped = "".join(f"; {line}" for line in left_out_lines(chosen))
     rows = frame[frame["task"] == task]
     batches = sorted({int(b) for b in rows["batch"]}) if "batch" in rows and len(rows) else []
     batch = f"; evaluated at --batch {', '.join(map(str, batches))}" if batches and batches != [1] else ""
@@ -136,7 +133,7 @@ def _one_table(frame, chosen: dict, task: str, kind: str, fmt: str, ci: bool, pe
 
 
 def _with_reference(frame, chosen: dict, reference: Path, task: Optional[str], kind: str, ci: bool, fmt: str,
-                    conditions_file: Optional[Path]) -> None:
+                    conditions_file: Optional[Path], results: Optional[Path] = None) -> None:
     """`table --reference`: the reference table with the user's policies as new rows, and the
     paired tests of each against every reference row on fingerprint-matched scene keys."""
     import json
@@ -151,6 +148,9 @@ def _with_reference(frame, chosen: dict, reference: Path, task: Optional[str], k
     ref, ref_chosen = read_current(reference, conditions_file)
     if ref.empty:
         raise SfbenchError(f"no reference records in {reference}")
+    if frame.empty:
+        raise SfbenchError(f"no records of yours in {results} to add to the reference; run your policy into it "
+                           "first (sfbench run --results ...)")
     tasks = [task] if task else sorted(set(frame["task"]) & set(ref["task"]))
     if not tasks:
         raise SfbenchError(f"no task of {sorted(set(frame['task']))} is in the reference store {reference}")

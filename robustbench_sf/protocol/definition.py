@@ -184,6 +184,11 @@ def load_toml(path: str | Path) -> Protocol:
     if not isinstance(overrides, dict) or not all(
             isinstance(v, dict) and all(isinstance(o, dict) for o in v.values()) for v in overrides.values()):
         raise SfbenchError(f"{path}: overrides must be [overrides.PROFILE.POLICY] tables")
+    for key in ("latency_baseline", "default_task", "level_name", "expert", "description"):
+        if key in head and not isinstance(head[key], str):
+            raise SfbenchError(f"{where} {key} must be a string, got {type(head[key]).__name__}")
+    if "level_name" in head:
+        _check_level_name(head["level_name"], where)
     summary = head.get("summary")
     return Protocol(
         name=str(head["name"]), default_condition=str(head["default_condition"]),
@@ -197,6 +202,18 @@ def load_toml(path: str | Path) -> Protocol:
         default_task=head.get("default_task"), level_name=head.get("level_name"), expert=head.get("expert"),
         description=str(head.get("description", "")),
         conditions_file=str(path) if doc.get("conditions") else None)
+
+
+def _check_level_name(text: str, where: str) -> None:
+    """``level_name`` is a condition name with one ``{n}`` placeholder (``"level{n}"``)."""
+    import string
+    try:
+        fields = {f for _, f, _, _ in string.Formatter().parse(text) if f is not None}
+        text.format(n=0)
+    except (KeyError, IndexError, ValueError, AttributeError):
+        fields = None
+    if fields != {"n"}:
+        raise SfbenchError(f"{where} level_name {text!r} must hold one {{n}} placeholder, e.g. \"level{{n}}\"")
 
 
 def builtin_layouts() -> dict[str, TableLayout]:

@@ -37,7 +37,12 @@ class Profile:
 
         fields = set(policy_cls.config_cls.__dataclass_fields__) - set(getattr(policy_cls, "pinned_config", {}))
         generic = {k: v for k, v in {"n_obs_steps": self.n_obs_steps, "encoder": self.encoder}.items() if k in fields}
-        return {**generic, **current().policy_overrides(self.name, name or policy_cls.name, fields)}
+        from robustbench_sf.util.config_check import check_values
+
+        proto, policy = current(), name or policy_cls.name
+        wanted = check_values(policy_cls.config_cls, proto.policy_overrides(self.name, policy, fields),
+                              f"protocol {proto.name!r} [overrides.{self.name}.{policy}]")
+        return {**generic, **wanted}
 
 
 PROFILES = {p.name: p for p in [

@@ -57,15 +57,18 @@ def rate_state(frame, policy: str, alpha: float) -> dict:
 
 
 def run_adaptive(spec, run_fn, pair: tuple[str, str] | None = None, halfwidth: float | None = None,
-                 alpha: float = 0.05, **run_kw) -> list[dict]:
+                 alpha: float = 0.05, record_names: dict[str, str] | None = None, **run_kw) -> list[dict]:
     """Run ``spec`` condition by condition in rounds of ``spec.batch`` episodes per seed until the
     rule decides or ``spec.episodes`` per seed is reached. ``pair``: the paired e-process on A vs B
     (both must be in ``spec.policies``); ``halfwidth``: every policy's confidence sequence half-width
-    at most this. Returns one dict per condition (and policy, for ``halfwidth``) saying why it stopped."""
+    at most this. ``record_names``: a --policy name -> the name its records take, where they differ
+    (a ``pkg.mod:Class``). Returns one dict per condition (and policy, for ``halfwidth``) saying why it stopped."""
     if (pair is None) == (halfwidth is None):
         raise SfbenchError("give one of --until-decided A:B or --until-halfwidth W")
-    if pair and not set(pair) <= set(spec.policies):
-        raise SfbenchError(f"--until-decided {pair[0]}:{pair[1]} needs both policies in --policy")
+    names = [(record_names or {}).get(p, p) for p in spec.policies]  # what the records are keyed by
+    if pair and not set(pair) <= set(names):
+        raise SfbenchError(f"--until-decided {pair[0]}:{pair[1]} needs both policies in --policy (by the names "
+                           f"their records take: {', '.join(names)})")
     if halfwidth is not None and not 0 < halfwidth < 0.5:
         raise SfbenchError(f"--until-halfwidth must be in (0, 0.5), got {halfwidth}")
     if not 0 < alpha < 1:
@@ -79,13 +82,13 @@ def run_adaptive(spec, run_fn, pair: tuple[str, str] | None = None, halfwidth: f
             result = run_fn(dataclasses.replace(spec, conditions=(cond,), episodes=n), **run_kw) or {}
             for reason, count in (result.get("faults") or {}).items():
                 faults[reason] = faults.get(reason, 0) + count
-            frame = _cell(spec.results, spec.task, cond, spec.policies, n)
+            frame = _cell(spec.results, spec.task, cond, names, n)
             if pair:
                 state = paired_state(frame, *pair, alpha, comparisons=len(spec.conditions))
                 if state["decided"]:
                     break
             else:
-                state = {p: rate_state(frame, p, alpha) for p in spec.policies}
+                state = {p: rate_state(frame, p, alpha) for p in names}
                 if all(s["halfwidth"] <= halfwidth for s in state.values()):
                     break
         decided = (state["decided"] is not None) if pair else all(s["halfwidth"] <= halfwidth for s in state.values())

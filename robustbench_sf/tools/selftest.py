@@ -19,6 +19,9 @@ the same in both runs, so a difference can only come from the perturbation.
 from __future__ import annotations
 
 import dataclasses
+import math
+import numbers
+from pathlib import Path
 
 import numpy as np
 
@@ -91,7 +94,32 @@ def _trajectory(record: dict) -> tuple:
 
 
 def selftest(name: str, task: str, episodes: int = 5, seed: int = 42) -> list[dict]:
-    """Run the four checks; returns one row per check: {"check", "ok", "detail"}."""
+    """Run the four checks; returns one row per check: {"check", "ok", "detail"}. A perturbation
+    whose own code raises, or whose declared dose is not a number, is a one-line SfbenchError."""
+    try:
+        return _selftest(name, task, episodes, seed)
+    except SfbenchError:
+        raise
+    except Exception as exc:  # the plugin's own code: its bug, reported in one line with where it was raised
+        import traceback
+        frame = traceback.extract_tb(exc.__traceback__)[-1]
+        raise SfbenchError(f"perturbation '{name}' raised {type(exc).__name__}: {exc} (at {Path(frame.filename).name}"
+                           f":{frame.lineno}, in {frame.name}) during its selftest") from None
+
+
+def _check_dose(name: str, cls, default) -> None:
+    """A declared dose names a numeric parameter, and ``dose_max`` is a number of the same kind."""
+    dose = getattr(cls, "dose", None)
+    if not dose:
+        return
+    if not hasattr(default, dose):
+        raise SfbenchError(f"perturbation '{name}' declares dose '{dose}', which is not one of its parameters")
+    for what, value in ((dose, getattr(default, dose)), ("dose_max", getattr(cls, "dose_max", 0.0))):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+            raise SfbenchError(f"perturbation '{name}': {what} must be a finite number, got {value!r}")
+
+
+def _selftest(name: str, task: str, episodes: int, seed: int) -> list[dict]:
     from robustbench_sf.registry import PERTURBATIONS
     from robustbench_sf.rollout.seeding import EpisodeStreams
     from robustbench_sf.train.demos import make_task
@@ -104,6 +132,7 @@ def selftest(name: str, task: str, episodes: int = 5, seed: int = 42) -> list[di
     if unknown:
         raise SfbenchError(f"perturbation '{name}' declares unknown changes {sorted(unknown)}; valid: {CHANGES}")
     default = cls()
+    _check_dose(name, cls, default)
     env = make_task(task, image_size=64).make_env()
     steps = int(getattr(env.config, "displace_step", 40)) + 5
     keys = [EpisodeStreams(seed, task, "selftest", i) for i in range(episodes)]

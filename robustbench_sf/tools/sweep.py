@@ -18,6 +18,9 @@ import pandas as pd
 
 from robustbench_sf.errors import SfbenchError
 
+MAX_DOSES = 100
+"""The most doses one sweep takes: each is a condition and a column of episodes."""
+
 
 def parse_values(text: str) -> list[float]:
     """'0,0.03,0.06' or a range 'START:STOP:N' (N evenly spaced values, both ends included)."""
@@ -27,14 +30,33 @@ def parse_values(text: str) -> list[float]:
             n = int(n)
             if n < 2:
                 raise ValueError
+            if n > MAX_DOSES:
+                raise SfbenchError(f"--values {text!r} asks for {n:,} doses; a sweep takes at most {MAX_DOSES}")
             values = [float(start) + i * (float(stop) - float(start)) / (n - 1) for i in range(n)]
         else:
-            values = [float(v) for v in text.split(",") if v.strip()]
+            parts = text.split(",")
+            if any(not v.strip() for v in parts):
+                raise SfbenchError(f"--values {text!r} has an empty value; write numbers like 0,0.03,0.06")
+            values = [float(v) for v in parts]
     except ValueError:
         raise SfbenchError(f"--values takes numbers like 0,0.03,0.06 or a range START:STOP:N, got {text!r}") from None
     if not values or not all(math.isfinite(v) for v in values):
         raise SfbenchError(f"--values must be finite numbers, got {text!r}")
+    if len(values) > MAX_DOSES:
+        raise SfbenchError(f"--values names {len(values):,} doses; a sweep takes at most {MAX_DOSES}")
     return sorted(dict.fromkeys(round(v, 10) for v in values))
+
+
+def _declared_integer(cls, param: str) -> bool:
+    """Whether ``cls.param`` is annotated as an integer (``int`` or ``int | None``): its doses are
+    sent as integers (a control step, a count), never as floats the parameter would refuse."""
+    import typing
+    try:
+        hint = typing.get_type_hints(cls).get(param)
+    except Exception:  # an annotation that does not resolve: fall back to the default's type
+        return False
+    kinds = set(typing.get_args(hint)) or {hint}
+    return int in kinds and float not in kinds
 
 
 def _label(value: float) -> str:
@@ -56,7 +78,7 @@ def sweep_conditions(perturbation: str, param: str, values: list[float], results
     default = fields[param].default
     if isinstance(default, bool) or not isinstance(default, (int, float, type(None))):
         raise SfbenchError(f"'{perturbation}.{param}' is not numeric (default {default!r}); a sweep varies a number")
-    integer = isinstance(default, int)
+    integer = isinstance(default, int) or _declared_integer(cls, param)
     registry_name = cls.name
     path = Path(results) / ".sweeps" / f"{registry_name}-{param}.toml"
     existing = {}
@@ -69,7 +91,9 @@ def sweep_conditions(perturbation: str, param: str, values: list[float], results
             raise SfbenchError(f"{path}: its [conditions] is not a table; move it aside")
     names = []
     for v in values:
-        value = int(round(v)) if integer else float(v)
+        if integer and v != int(v):
+            raise SfbenchError(f"'{perturbation}.{param}' is an integer; --values {_label(v)} is not one")
+        value = int(v) if integer else float(v)
         name = f"{registry_name}-{param}-{_label(value)}"
         if not NAME_PATTERN.match(name):
             raise SfbenchError(f"sweep condition name {name!r} is not a valid condition name")
