@@ -674,6 +674,8 @@ SWEEP = ["sweep", "--task", "pick_cube", "--policy", "random", "--profile", "tes
      "names 101 doses"),
     (["--perturbation", "displacement", "--param", "trigger_step", "--values", "0,2.5"],
      "'displacement.trigger_step' is an integer; --values 2.5 is not one"),
+    (["--perturbation", "faulty_perturbations:WordyDose", "--param", "strength", "--values", "0,1"],
+     "'faulty_perturbations:WordyDose.strength' is not numeric (default 'some')"),
 ])
 def test_bad_sweep_values_are_one_line_at_once(tmp_path, monkeypatch, extra, message):
     monkeypatch.chdir(tmp_path)

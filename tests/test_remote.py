@@ -317,3 +317,26 @@ def test_a_stateful_policy_that_cannot_be_copied_is_refused_in_one_line_saying_w
 
     with pytest.raises(SfbenchError, match="cannot be copied .*give it a __deepcopy__"):
         PolicyServer(Holding())
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+def test_serve_stops_within_two_seconds_on_sigterm_and_sigint_with_a_client_connected(sig):
+    """`sfbench serve` in its own process (SIGINT at its default, as in a terminal: a test runner's
+    workers inherit it ignored), a client connected and idle: the signal ends it within 2 s."""
+    import signal
+    proc = subprocess.Popen([sys.executable, "-m", "robustbench_sf.cli", "serve", "--policy", "random", "--port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        host, port = proc.stdout.readline().split()[-1].split(":")
+        with socket.create_connection((host, int(port)), timeout=5):
+            t0 = time.monotonic()
+            proc.send_signal(getattr(signal, sig))
+            code = proc.wait(timeout=10)
+            took = time.monotonic() - t0
+        assert took < 2.0 and code != 0, (took, code)
+        assert "Traceback" not in proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
