@@ -1,6 +1,6 @@
 """sfbench's own conditions beyond the paper's five shifts (not in the paper's tables; its protocol is
-unchanged): a viewpoint shift, a dynamics shift, sensor noise and an inference delay, each at two
-doses. Registered through the
+unchanged): a viewpoint shift, a dynamics shift, sensor noise, the target's appearance and an
+inference delay, each at two doses. Registered through the
 ``sfbench.conditions`` entry point, so every command knows them (``sfbench list``)."""
 from robustbench_sf.protocol.conditions import Condition
 
@@ -18,6 +18,10 @@ CONDITIONS = {c.name: c for c in [
     Condition("noise_24", "Gaussian pixel noise of std 24 and +-20 % exposure flicker on every frame, "
               "proprioceptive noise of std 5 mm / 5 mrad", (("sensor_noise", {"pixel_std": 24.0, "exposure": 0.2,
                                                                              "state_std": 0.005}),)),
+    Condition("appearance_50", "the target object's colour moved half-way toward a colour drawn per episode",
+              (("appearance", {"strength": 0.5}),)),
+    Condition("appearance_100", "the target object recoloured to a colour drawn per episode (parts keep their "
+              "contrast)", (("appearance", {"strength": 1.0}),)),
     Condition("delay_1", "the scene moves on 1 control step (50 ms) while the policy computes each chunk",
               (("inference_delay", {"steps": 1}),)),
     Condition("delay_2", "the scene moves on 2 control steps (100 ms) while the policy computes each chunk",

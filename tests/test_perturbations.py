@@ -143,6 +143,29 @@ def test_camera_moves_the_view_not_the_scene_and_is_undone(envs, name):
     ep.end()
 
 
+@pytest.mark.parametrize("name", TASK_NAMES)
+def test_appearance_recolours_only_the_target_and_is_undone(envs, name):
+    """Only the target's pixels change (its segmentation mask covers every changed pixel), the
+    scene's state does not, and dose 0 and the undo give the nominal image bit for bit."""
+    from robustbench_sf.perturbations.appearance import Appearance
+    env = envs[name]
+    _, base, (qpos0, qvel0) = run_start(env, [])
+    ep, moved, (qpos1, qvel1) = run_start(env, [Appearance(strength=1.0)])
+    np.testing.assert_array_equal(qpos0, qpos1)
+    np.testing.assert_array_equal(qvel0, qvel1)
+    changed = np.any(moved["image"] != base["image"], axis=-1)
+    assert changed.sum() > 0 and np.all(np.asarray(ep.params["appearance"]["model"]["colour"]) <= 1.0)
+    mask = base["target_mask"]
+    grown = mask | np.roll(mask, 1, 0) | np.roll(mask, -1, 0) | np.roll(mask, 1, 1) | np.roll(mask, -1, 1)
+    assert not np.any(changed & ~grown)  # (one pixel of antialiasing at the silhouette's edge)
+    ep.end()
+    _, restored, _ = run_start(env, [])
+    np.testing.assert_array_equal(restored["image"], base["image"])
+    ep, same, _ = run_start(env, [Appearance(strength=0.0)])
+    np.testing.assert_array_equal(same["image"], base["image"])
+    ep.end()
+
+
 def test_dynamics_scales_from_the_stored_model_never_compounding(envs):
     from robustbench_sf.perturbations.dynamics import Dynamics
     env = envs["push_cube"]
