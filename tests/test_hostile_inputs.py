@@ -622,11 +622,7 @@ FORGED_MANIFESTS = {
 }
 
 
-@pytest.mark.parametrize("forgery", sorted(FORGED_MANIFESTS))
-def test_a_forged_manifest_is_one_line_under_every_command_that_reads_it(tmp_path, forgery):
-    """A manifest is checked whole when it is read (every field a reader uses), so a forged one is
-    one line naming the field under table, table --reference, plan --pilot, store declare and
-    store verify; a manifest without digests could hide an edit, so it is refused too."""
+def _forged_reference(tmp_path, forgery):
     import shutil
     forge, message = FORGED_MANIFESTS[forgery]
     ref = tmp_path / "ref"
@@ -634,15 +630,31 @@ def test_a_forged_manifest_is_one_line_under_every_command_that_reads_it(tmp_pat
     manifest = json.loads((ref / "manifest.json").read_text())
     forge(manifest)
     (ref / "manifest.json").write_text(json.dumps(manifest))
+    return ref, message
+
+
+@pytest.mark.parametrize("forgery", sorted(FORGED_MANIFESTS))
+def test_a_forged_manifest_is_refused_naming_the_field_when_read(tmp_path, forgery):
+    """A manifest is checked whole when it is read (every field a reader uses); a manifest without
+    digests could hide an edit, so it is refused too."""
+    from robustbench_sf.store.manifest import read_manifest
+    ref, message = _forged_reference(tmp_path, forgery)
+    with pytest.raises(SfbenchError, match=__import__("re").escape(message)):
+        read_manifest(ref)
+
+
+def test_every_command_that_reads_a_manifest_refuses_a_forged_one_in_one_line(tmp_path):
+    ref, message = _forged_reference(tmp_path, "digests removed")
     before = (ref / "manifest.json").read_text()
     for args in (["table", "--task", "push_cube", "--results", str(ref)],
                  ["table", "--task", "push_cube", "--results", str(tmp_path / "none"), "--reference", str(ref)],
                  ["plan", "--pilot", str(ref), "--task", "push_cube", "--compare", "a2a:slotflow"],
                  ["store", "declare", "--task", "push_cube", "--policy", "a2a", "--commit", "abcdef1",
                   "--evidence", "x", "--out", str(ref)],
-                 ["store", "verify", "--results", str(ref)]):
+                 ["store", "verify", "--results", str(ref)],
+                 ["report", "--results", str(ref), "--out", str(tmp_path / "pages")]):
         one_line_error(args, message)
-    assert (ref / "manifest.json").read_text() == before
+    assert (ref / "manifest.json").read_text() == before and not (tmp_path / "pages").exists()
 
 
 def test_table_reference_without_records_of_ones_own_is_one_line(tmp_path):

@@ -1,0 +1,88 @@
+"""An sfbench policy served over each wire gives the in-process run's records, key by key.
+
+    python benchmarks/served_records_equality.py [--task push_cube] [--episodes 20] [--seeds 42,43,44]
+                                                 [--policy fm_dit] [--checkpoint FILE] [--profile test]
+
+Runs the same policy three ways on the same scene keys (seeds x episodes; 60 by default):
+in process, behind `sfbench serve`'s own TCP wire (``--policy remote``), and behind
+`sfbench serve --wire openpi` (``--policy openpi``, openpi's websocket + msgpack_numpy framing).
+The servers pass the episode's keyed noise stream as an extra key, so a served policy draws what
+the in-process one draws. Prints, per wire, how many keys agree on success, steps and the actions
+digest (the whole executed trajectory), and the first key that differs if any. Without
+``--checkpoint`` an untrained policy of the profile's sizes is saved and used (equality does not
+depend on the weights). Exits 1 when any key differs.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+import torch
+
+import robustbench_sf  # noqa: F401  (MUJOCO_GL=egl)
+from robustbench_sf.protocol.profiles import get_profile
+from robustbench_sf.registry import POLICIES
+from robustbench_sf.run.runner import RunSpec, run
+from robustbench_sf.store.results import ResultsStore
+from robustbench_sf.train.checkpoint import file_hash, load_policy, save_policy
+
+FIELDS = ["seed", "episode", "success", "steps", "actions_digest"]
+
+
+def records(root: Path):
+    return ResultsStore(root).read().sort_values(["seed", "episode"])[FIELDS].reset_index(drop=True)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--task", default="push_cube")
+    ap.add_argument("--episodes", type=int, default=20, help="episodes per seed")
+    ap.add_argument("--seeds", default="42,43,44")
+    ap.add_argument("--policy", default="fm_dit")
+    ap.add_argument("--checkpoint", type=Path)
+    ap.add_argument("--profile", default="test")
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    from robustbench_sf.run.openpi_wire import OpenpiServer
+    from robustbench_sf.run.remote import PolicyServer
+
+    tmp = Path(tempfile.mkdtemp(prefix="sfbench-equality-"))
+    ckpt = args.checkpoint
+    if ckpt is None:
+        torch.manual_seed(0)
+        prof = get_profile(args.profile)
+        cls = POLICIES.get(args.policy)
+        ckpt = save_policy(cls(**prof.policy_overrides(cls)), tmp / f"{args.policy}.safetensors",
+                           train_meta={"image_size": prof.image_size, "task": args.task})
+    seeds = tuple(int(s) for s in args.seeds.split(","))
+    common = dict(task=args.task, conditions=("level0",), seeds=seeds, episodes=args.episodes, profile=args.profile)
+    run(RunSpec(policies=(args.policy,), checkpoints={args.policy: str(ckpt)}, results=str(tmp / "local"), **common),
+        workers=args.workers)
+    base = records(tmp / "local")
+    failed = False
+    for wire, policy, server_cls in (("sfbench", "remote", PolicyServer), ("openpi", "openpi", OpenpiServer)):
+        server = server_cls(load_policy(ckpt), checkpoint=file_hash(ckpt)).start()
+        try:
+            run(RunSpec(policies=(policy,), checkpoints={policy: server.address}, results=str(tmp / wire), **common),
+                workers=args.workers)
+        finally:
+            server.shutdown()
+        got = records(tmp / wire)
+        same = (base == got).all(axis=1) if len(got) == len(base) else None
+        n = int(same.sum()) if same is not None else 0
+        print(f"{wire:8s} wire: {n} of {len(base)} keys equal the in-process records "
+              f"(success, steps, actions digest)")
+        if n != len(base):
+            failed = True
+            first = base[~same].iloc[0] if same is not None else None
+            print(f"  first difference: {dict(first) if first is not None else 'different key sets'}")
+    successes = int(base["success"].sum())
+    print(f"{args.policy} on {args.task}, {len(base)} keys ({len(seeds)} seeds x {args.episodes}); "
+          f"in-process success {successes}/{len(base)}; checkpoint {file_hash(ckpt)}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

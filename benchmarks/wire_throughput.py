@@ -1,0 +1,92 @@
+"""Requests per second through each wire `sfbench serve` speaks, with 1 and 4 clients, side by side.
+
+    python benchmarks/wire_throughput.py [--policy fm_dit] [--seconds 10] [--profile quick]
+
+The server is `sfbench serve` in its own process (one torch thread, default --max-batch), speaking
+sfbench's own TCP wire (``--policy remote`` is its client) or openpi's websocket wire
+(``--wire openpi``; sfbench's ``--policy openpi`` is its client, sending the keyed window as an
+extra key as sfbench does). Each client is its own process sending act requests back to back for
+``--seconds``; untrained weights of the profile's sizes (the time does not depend on them). Prints
+req/s per (wire, clients) and openpi's rate as a fraction of the native one, measured in one run.
+Run it on an idle machine.
+"""
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import robustbench_sf  # noqa: F401
+from robustbench_sf.protocol.profiles import get_profile
+from robustbench_sf.registry import POLICIES
+from robustbench_sf.train.checkpoint import save_policy
+
+
+def client(wire: str, address: str, size: int, seconds: float, out) -> None:
+    from robustbench_sf.tools.latency import random_window
+    if wire == "openpi":
+        from robustbench_sf.policies.openpi import OpenpiPolicy as Client
+    else:
+        from robustbench_sf.policies.remote import RemotePolicy as Client
+    policy = Client(address)
+    rng = np.random.default_rng(os.getpid())
+    window = random_window(policy, size, rng)
+    policy.act(window, rng)  # warm
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        policy.act(window, rng)
+        n += 1
+    out.put(n / (time.perf_counter() - t0))
+
+
+def measure(path: Path, name: str, wire: str, size: int, clients: int, seconds: float) -> float:
+    proc = subprocess.Popen([sys.executable, "-m", "robustbench_sf.cli", "serve", "--policy", name, "--checkpoint",
+                             str(path), "--port", "0", "--wire", wire], stdout=subprocess.PIPE, text=True,
+                            env={**os.environ, "OMP_NUM_THREADS": "1"})
+    try:
+        line = proc.stdout.readline()  # "serving NAME (CKPT) on ADDRESS[ (openpi wire)]"
+        address = line.split(" on ", 1)[1].split()[0]
+        ctx = mp.get_context("spawn")
+        out = ctx.Queue()
+        procs = [ctx.Process(target=client, args=(wire, address, size, seconds, out)) for _ in range(clients)]
+        for p in procs:
+            p.start()
+        rates = [out.get() for _ in procs]
+        for p in procs:
+            p.join()
+        return float(sum(rates))
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--policy", default="fm_dit")
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--profile", default="quick")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    prof = get_profile(args.profile)
+    cls = POLICIES.get(args.policy)
+    torch.manual_seed(0)
+    path = save_policy(cls(**prof.policy_overrides(cls)), Path(tempfile.mkdtemp()) / f"{args.policy}.safetensors",
+                       train_meta={"image_size": prof.image_size})
+    print(f"{args.policy}, profile {args.profile} ({prof.image_size} px), {args.seconds:g} s per cell, req/s")
+    print(f"{'clients':>7s} {'sfbench wire':>13s} {'openpi wire':>12s} {'openpi/sfbench':>15s}")
+    for n in (1, 4):
+        native = measure(path, args.policy, "sfbench", prof.image_size, n, args.seconds)
+        openpi = measure(path, args.policy, "openpi", prof.image_size, n, args.seconds)
+        print(f"{n:7d} {native:13.1f} {openpi:12.1f} {openpi / native:15.2f}")
+
+
+if __name__ == "__main__":
+    main()
