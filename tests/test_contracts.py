@@ -1,6 +1,7 @@
 """The core owns the contracts and imports no plugin: every task, policy and perturbation reaches it
 through a registry; contract checks iterate the registries, not hand-written lists."""
 import ast
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +45,16 @@ def test_every_registered_policy_honours_the_contract():
     from robustbench_sf.protocol.profiles import get_profile
     prof = get_profile("test")
     rng = np.random.default_rng(0)
+    started = []
+    try:
+        _check_every_policy(prof, rng, started)
+    finally:
+        for proc in started:  # only the servers this test started, by pid
+            proc.kill()
+            proc.wait()
+
+
+def _check_every_policy(prof, rng, started):
     for name, cls in POLICIES.items():
         assert issubclass(cls, Policy), name
         assert kind_of(cls).trainable == issubclass(cls, TrainablePolicy), f"{name}: trainable is TrainablePolicy"
@@ -57,8 +68,17 @@ def test_every_registered_policy_honours_the_contract():
             from robustbench_sf.run.openpi_wire import OpenpiServer
             from robustbench_sf.run.remote import PolicyServer
             servers = {"sfbench": PolicyServer, "openpi": OpenpiServer}
-            assert cls.wire in servers, f"{name} speaks an unknown wire {cls.wire!r}"
-            policy = cls(servers[cls.wire](RandomPolicy()).start().address)
+            if cls.wire == "vla-eval":  # vla-eval's own server, in its own process, when the test extra has it
+                import importlib.util
+                if importlib.util.find_spec("vla_eval") is None:
+                    continue
+                from test_vla_eval import start_vla_eval_server
+                proc, address = start_vla_eval_server(Path(tempfile.mkdtemp()) / "seen.jsonl")
+                started.append(proc)
+                policy = cls(address)
+            else:
+                assert cls.wire in servers, f"{name} speaks an unknown wire {cls.wire!r}"
+                policy = cls(servers[cls.wire](RandomPolicy()).start().address)
         else:
             policy = cls(**prof.policy_overrides(cls)) if cls.trainable else cls()
         n = policy.n_obs_steps
