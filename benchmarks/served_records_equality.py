@@ -2,6 +2,7 @@
 
     python benchmarks/served_records_equality.py [--task push_cube] [--episodes 20] [--seeds 42,43,44]
                                                  [--policy fm_dit] [--checkpoint FILE] [--profile test]
+                                                 [--store DIR]
 
 Runs the same policy three ways on the same scene keys (seeds x episodes; 60 by default):
 in process, behind `sfbench serve`'s own TCP wire (``--policy remote``), and behind
@@ -44,12 +45,16 @@ def main() -> int:
     ap.add_argument("--checkpoint", type=Path)
     ap.add_argument("--profile", default="test")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--store", type=Path, help="where the three runs' records go (a rerun resumes them) "
+                    "[default: a new temporary directory]")
     args = ap.parse_args()
     from robustbench_sf.run.openpi_wire import OpenpiServer
     from robustbench_sf.run.remote import PolicyServer
 
-    tmp = Path(tempfile.mkdtemp(prefix="sfbench-equality-"))
-    ckpt = args.checkpoint
+    tmp = args.store or Path(tempfile.mkdtemp(prefix="sfbench-equality-"))
+    tmp.mkdir(parents=True, exist_ok=True)
+    ckpt = args.checkpoint or (tmp / f"{args.policy}.safetensors" if (tmp / f"{args.policy}.safetensors").is_file()
+                               else None)
     if ckpt is None:
         torch.manual_seed(0)
         prof = get_profile(args.profile)

@@ -102,8 +102,18 @@ class PolicyServer:
 
     def serve_forever(self) -> None:
         while True:
-            conn, _ = self.sock.accept()
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:
+                if getattr(self, "_closed", False):  # shutdown(): stop accepting, quietly
+                    return
+                raise
             threading.Thread(target=self._handle, args=(conn,), daemon=True).start()
+
+    def shutdown(self) -> None:
+        """Stop accepting connections (those open finish on their own daemon threads)."""
+        self._closed = True
+        self.sock.close()
 
     def start(self) -> "PolicyServer":
         """Serve from a daemon thread (for tests and notebooks)."""
