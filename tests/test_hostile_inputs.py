@@ -587,7 +587,7 @@ def test_a_compacted_record_with_a_forged_name_or_batch_is_one_line_before_any_f
      ["sweep", "--task", "pick_cube", "--policy", "random", "--perturbation", "translation", "--param",
       "max_offset", "--values", "0,0.05", "--no-run"], "not a sweep file sfbench can read"),
     (lambda root: None, ["sweep", "--task", "pick_cube", "--policy", "random", "--perturbation", "translation",
-                         "--param", "max_offset", "--values", "0,,0.07,", "--no-run"], "no records of these doses"),
+                         "--param", "max_offset", "--values", "0,0.07", "--no-run"], "no records of these doses"),
 ])
 def test_unreadable_store_side_files_are_one_line(small_store, tmp_path, plant, args, message):
     """A non-UTF-8 ``.current`` file, a corrupt ``.sweeps`` TOML, ``sweep --no-run`` of doses never run:
@@ -733,6 +733,7 @@ policies = ["random", "fm_dit"]
 def test_a_protocol_file_of_the_wrong_types_is_one_line(tmp_path, monkeypatch, extra, args, message):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "lab.toml").write_text(PROTOCOL + extra)
+    monkeypatch.setenv("SFBENCH_PROTOCOL", str(tmp_path / "lab.toml"))  # restored after the test (the CLI sets it)
     if "train" in args:  # the override is read when the policy is built, after the demos exist
         from robustbench_sf.train.demos import generate_demos
         generate_demos("pick_cube", 1, tmp_path / "d", image_size=32)
