@@ -37,6 +37,14 @@ def _cell(results: str, task: str, condition: str, policies, max_episode: int):
     return frame[frame["episode"] < max_episode]
 
 
+def _recorded_faults(frame, condition: str) -> dict[str, int]:
+    """"policy/condition: reason" -> episodes, of the cell's records that are faults."""
+    if frame is None or frame.empty or "failure" not in frame:
+        return {}
+    bad = frame[frame["failure"].fillna("").astype(str) != ""]
+    return {f"{p}/{condition}: {reason}": int(len(g)) for (p, reason), g in bad.groupby(["policy", "failure"])}
+
+
 def paired_state(frame, a: str, b: str, alpha: float, comparisons: int = 1) -> dict:
     """The paired e-process of ``a`` against ``b`` on the keys both ran, in key order (episode, then
     seed: every round of the run adds a prefix of it), held to ``comparisons``/alpha."""
@@ -76,12 +84,10 @@ def run_adaptive(spec, run_fn, pair: tuple[str, str] | None = None, halfwidth: f
     step = max(1, spec.batch)
     outcomes = []
     for cond in spec.conditions:
-        n, state, faults = 0, None, {}
+        n, state = 0, None
         while n < spec.episodes:
             n = min(spec.episodes, n + step)
-            result = run_fn(dataclasses.replace(spec, conditions=(cond,), episodes=n), **run_kw) or {}
-            for reason, count in (result.get("faults") or {}).items():
-                faults[reason] = faults.get(reason, 0) + count
+            run_fn(dataclasses.replace(spec, conditions=(cond,), episodes=n), **run_kw)
             frame = _cell(spec.results, spec.task, cond, names, n)
             if pair:
                 state = paired_state(frame, *pair, alpha, comparisons=len(spec.conditions))
@@ -91,6 +97,7 @@ def run_adaptive(spec, run_fn, pair: tuple[str, str] | None = None, halfwidth: f
                 state = {p: rate_state(frame, p, alpha) for p in names}
                 if all(s["halfwidth"] <= halfwidth for s in state.values()):
                     break
+        faults = _recorded_faults(frame, cond)  # this run's and any recorded before on these keys
         decided = (state["decided"] is not None) if pair else all(s["halfwidth"] <= halfwidth for s in state.values())
         out = {"task": spec.task, "condition": cond, "rule": f"decided:{pair[0]}:{pair[1]}" if pair
                else f"halfwidth:{halfwidth}", "alpha": alpha, "episodes_per_seed": n, "cap_per_seed": spec.episodes,
