@@ -29,11 +29,14 @@ from robustbench_sf.registry import POLICIES
 from robustbench_sf.train.checkpoint import save_policy
 
 
-def client(address: str, size: int, seconds: float, out) -> None:
-    from robustbench_sf.policies.remote import RemotePolicy
+def client(address: str, size: int, seconds: float, out, wire: str = "sfbench") -> None:
     from robustbench_sf.tools.latency import random_window
+    if wire == "openpi":
+        from robustbench_sf.policies.openpi import OpenpiPolicy as Client
+    else:
+        from robustbench_sf.policies.remote import RemotePolicy as Client
 
-    policy = RemotePolicy(address)
+    policy = Client(address)
     rng = np.random.default_rng(os.getpid())
     window = random_window(policy, size, rng)
     policy.act(window, rng)  # warm
@@ -44,15 +47,18 @@ def client(address: str, size: int, seconds: float, out) -> None:
     out.put(n / (time.perf_counter() - t0))
 
 
-def measure(path: Path, name: str, size: int, clients: int, max_batch: int, seconds: float) -> float:
+def measure(path: Path, name: str, size: int, clients: int, max_batch: int, seconds: float,
+            wire: str = "sfbench") -> float:
+    """Total req/s of ``clients`` client processes against `sfbench serve --wire WIRE` in its own process."""
     proc = subprocess.Popen([sys.executable, "-m", "robustbench_sf.cli", "serve", "--policy", name, "--checkpoint",
-                             str(path), "--port", "0", "--max-batch", str(max_batch)], stdout=subprocess.PIPE,
-                            text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+                             str(path), "--port", "0", "--max-batch", str(max_batch), "--wire", wire],
+                            stdout=subprocess.PIPE, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
     try:
-        address = proc.stdout.readline().split()[-1]
+        line = proc.stdout.readline()  # "serving NAME (CKPT) on ADDRESS[ (openpi wire)]"
+        address = line.split(" on ", 1)[1].split()[0]
         ctx = mp.get_context("spawn")
         out = ctx.Queue()
-        procs = [ctx.Process(target=client, args=(address, size, seconds, out)) for _ in range(clients)]
+        procs = [ctx.Process(target=client, args=(address, size, seconds, out, wire)) for _ in range(clients)]
         for p in procs:
             p.start()
         rates = [out.get() for _ in procs]

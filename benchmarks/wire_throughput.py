@@ -13,59 +13,20 @@ Run it on an idle machine.
 from __future__ import annotations
 
 import argparse
-import multiprocessing as mp
-import os
-import subprocess
-import sys
+import inspect
 import tempfile
-import time
 from pathlib import Path
 
-import numpy as np
 import torch
+from server_throughput import measure  # noqa: E402  (this script's folder is on sys.path)
 
 import robustbench_sf  # noqa: F401
 from robustbench_sf.protocol.profiles import get_profile
 from robustbench_sf.registry import POLICIES
+from robustbench_sf.run.remote import PolicyServer
 from robustbench_sf.train.checkpoint import save_policy
 
-
-def client(wire: str, address: str, size: int, seconds: float, out) -> None:
-    from robustbench_sf.tools.latency import random_window
-    if wire == "openpi":
-        from robustbench_sf.policies.openpi import OpenpiPolicy as Client
-    else:
-        from robustbench_sf.policies.remote import RemotePolicy as Client
-    policy = Client(address)
-    rng = np.random.default_rng(os.getpid())
-    window = random_window(policy, size, rng)
-    policy.act(window, rng)  # warm
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        policy.act(window, rng)
-        n += 1
-    out.put(n / (time.perf_counter() - t0))
-
-
-def measure(path: Path, name: str, wire: str, size: int, clients: int, seconds: float) -> float:
-    proc = subprocess.Popen([sys.executable, "-m", "robustbench_sf.cli", "serve", "--policy", name, "--checkpoint",
-                             str(path), "--port", "0", "--wire", wire], stdout=subprocess.PIPE, text=True,
-                            env={**os.environ, "OMP_NUM_THREADS": "1"})
-    try:
-        line = proc.stdout.readline()  # "serving NAME (CKPT) on ADDRESS[ (openpi wire)]"
-        address = line.split(" on ", 1)[1].split()[0]
-        ctx = mp.get_context("spawn")
-        out = ctx.Queue()
-        procs = [ctx.Process(target=client, args=(wire, address, size, seconds, out)) for _ in range(clients)]
-        for p in procs:
-            p.start()
-        rates = [out.get() for _ in procs]
-        for p in procs:
-            p.join()
-        return float(sum(rates))
-    finally:
-        proc.kill()
-        proc.wait()
+MAX_BATCH = inspect.signature(PolicyServer).parameters["max_batch"].default  # `sfbench serve`'s default
 
 
 def main() -> None:
@@ -83,8 +44,8 @@ def main() -> None:
     print(f"{args.policy}, profile {args.profile} ({prof.image_size} px), {args.seconds:g} s per cell, req/s")
     print(f"{'clients':>7s} {'sfbench wire':>13s} {'openpi wire':>12s} {'openpi/sfbench':>15s}")
     for n in (1, 4):
-        native = measure(path, args.policy, "sfbench", prof.image_size, n, args.seconds)
-        openpi = measure(path, args.policy, "openpi", prof.image_size, n, args.seconds)
+        native = measure(path, args.policy, prof.image_size, n, MAX_BATCH, args.seconds)
+        openpi = measure(path, args.policy, prof.image_size, n, MAX_BATCH, args.seconds, wire="openpi")
         print(f"{n:7d} {native:13.1f} {openpi:12.1f} {openpi / native:15.2f}")
 
 
