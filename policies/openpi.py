@@ -11,7 +11,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from robustbench_sf.api import Policy
+from robustbench_sf.policies.websocket_policy import WebsocketPolicy
 from robustbench_sf.registry import POLICIES
 from robustbench_sf.run.openpi_wire import OBSERVATION, RNG, WINDOW, identity, packb, unpackb
 from robustbench_sf.run.remote import rng_state, validate_metadata
@@ -33,31 +33,16 @@ def _connect(address: str, timeout: float):
 
 
 @POLICIES.register("openpi")
-class OpenpiPolicy(Policy):
+class OpenpiPolicy(WebsocketPolicy):
     name = "openpi"
-    remote: ClassVar[bool] = True
-    """The runner asks the server who it is (``handshake``) instead of reading a checkpoint file."""
     wire: ClassVar[str] = "openpi"
     """The protocol it speaks: ``sfbench serve --wire openpi``, or openpi's own server."""
+    connect = staticmethod(_connect)
 
     def __init__(self, address: str, timeout: float = 60.0, instruction: str = ""):
-        self.address, self.timeout, self.instruction = address, timeout, instruction
-        self.ws, self.meta = _connect(address, timeout)
-        for key in ("n_obs_steps", "history_steps", "horizon", "n_action_steps"):
-            setattr(self, key, self.meta[key])
-        self.train_meta = {"image_size": self.meta.get("image_size")}
+        super().__init__(address, timeout, instruction)
         self.keyed = self.meta.get("noise") == "keyed"
         """An sfbench server draws from the episode's stream; a foreign one from its own."""
-
-    @classmethod
-    def from_checkpoint(cls, address: str) -> "OpenpiPolicy":
-        return cls(address)
-
-    @classmethod
-    def handshake(cls, address: str) -> dict:
-        ws, meta = _connect(address, 10.0)
-        ws.close()
-        return meta
 
     def reset(self) -> None:  # one connection per episode: the server's per-episode buffers start over
         self.ws.close()

@@ -28,7 +28,7 @@ from typing import ClassVar
 import msgpack
 import numpy as np
 
-from robustbench_sf.api import Policy
+from robustbench_sf.policies.websocket_policy import WebsocketPolicy
 from robustbench_sf.registry import POLICIES
 from robustbench_sf.run.remote import validate_metadata
 
@@ -101,30 +101,15 @@ def _connect(address: str, timeout: float):
 
 
 @POLICIES.register("vla-eval")
-class VlaEvalPolicy(Policy):
+class VlaEvalPolicy(WebsocketPolicy):
     name = "vla-eval"
-    remote: ClassVar[bool] = True
-    """The runner asks the server who it is (``handshake``) instead of reading a checkpoint file."""
     wire: ClassVar[str] = "vla-eval"
     """The protocol it speaks: vla-eval's model-server websocket protocol."""
+    connect = staticmethod(_connect)
 
     def __init__(self, address: str, timeout: float = 60.0, instruction: str = ""):
-        self.address, self.timeout, self.instruction = address, timeout, instruction
-        self.ws, self.meta = _connect(address, timeout)
-        for key in ("n_obs_steps", "history_steps", "horizon", "n_action_steps"):
-            setattr(self, key, self.meta[key])
-        self.train_meta = {"image_size": self.meta.get("image_size")}
+        super().__init__(address, timeout, instruction)
         self.seq, self.in_episode = 0, False
-
-    @classmethod
-    def from_checkpoint(cls, address: str) -> "VlaEvalPolicy":
-        return cls(address)
-
-    @classmethod
-    def handshake(cls, address: str) -> dict:
-        ws, meta = _connect(address, 10.0)
-        ws.close()
-        return meta
 
     def _send(self, kind: str, payload: dict) -> int:
         self.seq += 1
