@@ -16,11 +16,18 @@ if TYPE_CHECKING:
 _CACHE: dict = {}
 
 
+WORKER_PRELOAD = ("robustbench_sf.rollout.episode",
+                  "robustbench_sf.train.checkpoint",  # torch, safetensors
+                  "robustbench_sf.train.demos")  # mujoco, robosuite through the task registry
+"""A worker's slow imports: the fork server makes them once for every worker of the run."""
+
+
 def warm_worker() -> None:
-    """A new worker's slow imports, before its first episode's clock starts."""
-    import robustbench_sf.rollout.episode  # noqa: F401
-    import robustbench_sf.train.checkpoint  # noqa: F401  (torch, safetensors)
-    import robustbench_sf.train.demos  # noqa: F401  (mujoco, robosuite through the task registry)
+    """A new worker's slow imports not preloaded, before its first episode's clock starts."""
+    import importlib
+
+    for name in WORKER_PRELOAD:
+        importlib.import_module(name)
 
 
 def _policy_for(job: Job, device: str = "cpu"):

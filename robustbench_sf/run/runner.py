@@ -14,7 +14,7 @@ import math
 
 from robustbench_sf.api import kind_of
 from robustbench_sf.errors import SfbenchError
-from robustbench_sf.run.block import run_block, warm_worker
+from robustbench_sf.run.block import WORKER_PRELOAD, run_block, warm_worker
 from robustbench_sf.run.spec import MAX_JOBS, Job, RunSpec
 from robustbench_sf.run.tally import account as _account
 from robustbench_sf.run.tally import worker_fault_record
@@ -251,7 +251,7 @@ def _supervised(spec: RunSpec, work: list, gate, workers: int, timeout: float, m
     blocks to run alone, then the failure count."""
     recycle = -(-spec.recycle_after // max(len(b) for b, _ in work)) if spec.recycle_after else None
     pool = SupervisedPool(run_block, workers, timeout_s=timeout or None, memory_mb=memory or None,
-                          recycle_after=recycle, warm=warm_worker)
+                          recycle_after=recycle, warm=warm_worker, preload=WORKER_PRELOAD)
     alone, failures = [], 0
     for index, outs in pool.imap_unordered([(spec, block, write) for block, write in work], admit=gate.admit_args):
         if isinstance(outs, Fault):

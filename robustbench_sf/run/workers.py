@@ -1,7 +1,8 @@
 """Supervised worker processes: a fault inside a policy stays inside its episode.
 
-Each worker is a ``spawn``-ed process that runs one job at a time and sends the result back over
-its own pipe. The parent watches every busy worker and kills and replaces one that
+Each worker is a process forked from a warm fork server (``util/processes.py``) that runs one job
+at a time and sends the result back over its own pipe. The parent watches every busy worker and
+kills and replaces one that
 
 - dies (``os.abort()``, a segfault, the OOM killer): the job's fault names the signal or exit code;
 - runs one job longer than ``timeout_s`` seconds (a hang in ``act()``);
@@ -12,7 +13,6 @@ that was running comes back as a :class:`Fault`; the other jobs are unaffected.
 """
 from __future__ import annotations
 
-import multiprocessing as mp
 import os
 import signal
 import time
@@ -22,6 +22,7 @@ from multiprocessing.connection import wait
 from typing import Any, Callable, Iterator, Sequence
 
 from robustbench_sf.errors import SfbenchError
+from robustbench_sf.util.processes import parent_alive, worker_context, worker_started
 
 
 @dataclass(frozen=True)
@@ -33,21 +34,26 @@ class Fault:
 def die_with_parent(parent_pid: int) -> None:
     """Have the kernel SIGKILL this process when its parent dies (Linux ``PR_SET_PDEATHSIG``), so a
     ``kill -9`` of ``sfbench run`` never leaves a worker, or the policy hanging in it, running; if
-    the parent is already gone, exit now."""
+    the run (``parent_pid``) is already gone, exit now. The kernel's parent is the fork server,
+    which exits when the run does (its pipe from the run closes), and takes its workers with it."""
     try:
         import ctypes
         ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # 1 = PR_SET_PDEATHSIG
     except (OSError, AttributeError):  # not Linux: the parent's own cleanup is all there is
         pass
-    if os.getppid() != parent_pid:
+    if os.getppid() == 1 or not parent_alive(parent_pid):
         os._exit(1)
 
 
-def _serve(conn, fn: Callable, warm: Callable | None, parent_pid: int | None = None) -> None:
-    """Worker loop: run ``warm()`` (slow imports), send ("ready", None), then receive argument
-    tuples and send ("ok", result) / ("user_error" | "error", text)."""
+def _serve(conn, fn: Callable, warm: Callable | None, parent_pid: int | None = None,
+           env: dict[str, str] | None = None) -> None:
+    """Worker loop: take the parent's environment ``env``, run ``warm()`` (slow imports not
+    preloaded), send ("ready", None), then receive argument tuples and send ("ok", result) /
+    ("user_error" | "error", text)."""
     if parent_pid is not None:
         die_with_parent(parent_pid)
+    if env is not None:
+        worker_started(env)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     if warm is not None:
         warm()
@@ -91,7 +97,7 @@ def resident_mb(pid: int) -> float:
 class _Worker:
     def __init__(self, ctx, fn: Callable, warm: Callable | None):
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_serve, args=(child, fn, warm, os.getpid()), daemon=True)
+        self.proc = ctx.Process(target=_serve, args=(child, fn, warm, os.getpid(), dict(os.environ)), daemon=True)
         self.proc.start()
         child.close()
         self.index: int | None = None
@@ -122,12 +128,14 @@ class SupervisedPool:
     """``workers`` supervised processes running ``fn(*args)`` for each argument tuple."""
 
     def __init__(self, fn: Callable, workers: int, timeout_s: float | None = None, memory_mb: float | None = None,
-                 recycle_after: int | None = None, poll_s: float = 0.1, warm: Callable | None = None):
-        """``warm``: run once in each new worker before its first job (imports); the timeout
-        counts from when the worker is warm and has the job."""
+                 recycle_after: int | None = None, poll_s: float = 0.1, warm: Callable | None = None,
+                 preload: Sequence[str] = ()):
+        """``preload``: modules the fork server imports once for every worker; ``warm``: run once
+        in each new worker before its first job (imports); the timeout counts from when the worker
+        is warm and has the job."""
         self.fn, self.n, self.warm = fn, workers, warm
         self.timeout_s, self.memory_mb, self.recycle_after, self.poll_s = timeout_s, memory_mb, recycle_after, poll_s
-        self.ctx = mp.get_context("spawn")  # MuJoCo's render contexts and fork do not mix
+        self.ctx = worker_context(preload)  # forked from a server with no render context (see processes.py)
         self.replaced = 0
 
     def imap_unordered(self, items: Sequence[tuple],

@@ -53,12 +53,15 @@ def train_all(policies: Sequence[str], task: str, profile: str, jobs: int = 2, p
             timings[name] = time.perf_counter() - t
             log(f"trained {name}: {default_checkpoint(task, name, profile)} ({timings[name]:.0f} s)")
         return timings
-    import multiprocessing as mp
+    import os
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    from robustbench_sf.util.processes import worker_context, worker_started
 
     log(f"training {len(policies)} policies on {task}, {jobs} jobs at a time (one thread each)")
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
+    with ProcessPoolExecutor(jobs, mp_context=worker_context(["robustbench_sf.train.training"]),
+                             initializer=worker_started, initargs=(dict(os.environ),)) as pool:
         pending = {pool.submit(_train_one, name, task, profile): name for name in policies}
         while pending:
             done, _ = wait(pending, timeout=30 if progress else None, return_when=FIRST_COMPLETED)

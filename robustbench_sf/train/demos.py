@@ -19,6 +19,7 @@ from robustbench_sf.registry import PERTURBATIONS, TASKS
 from robustbench_sf.rollout.episode import PerturbedEpisode
 from robustbench_sf.rollout.seeding import EpisodeStreams
 from robustbench_sf.train.data import Episode, check_dataset_target, write_dataset
+from robustbench_sf.util.processes import worker_context, worker_started
 from robustbench_sf.util.progress import progress_bar
 from robustbench_sf.util.provenance import blas_core, cpu_model, gl_renderer
 from robustbench_sf.util.versions import software_versions
@@ -93,8 +94,10 @@ def _demo_perturbations(condition: tuple[str, str | None] | None) -> list:
     return get_condition(*condition).build() if condition else []
 
 
-def _demo_worker(task_name: str, overrides: dict, condition=None) -> None:
+def _demo_worker(task_name: str, overrides: dict, condition=None, env: dict | None = None) -> None:
     global _WORKER_ENV
+    if env is not None:
+        worker_started(env)
     _WORKER_ENV = (task_name, make_task(task_name, **overrides).make_env(), _demo_perturbations(condition))
 
 
@@ -111,7 +114,7 @@ def _record_attempt(env, task_name: str, seed: int, attempt: int, perturbations=
 
 def _attempts(task_name: str, overrides: dict, seed: int, limit: int, workers: int, condition=None):
     """Expert outcomes of attempts 0, 1, ... (at most ``limit``), in attempt order. With
-    ``workers`` > 1 they run in that many spawned processes, a few attempts ahead of the consumer;
+    ``workers`` > 1 they run in that many worker processes, a few attempts ahead of the consumer;
     each attempt is a function of its key alone, so the outcomes are the same either way."""
     if workers <= 1:
         env = make_task(task_name, **overrides).make_env()
@@ -122,12 +125,12 @@ def _attempts(task_name: str, overrides: dict, seed: int, limit: int, workers: i
         finally:
             env.close()
         return
-    import multiprocessing as mp
+    import os
     from collections import deque
     from concurrent.futures import ProcessPoolExecutor
 
-    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_demo_worker,
-                             initargs=(task_name, overrides, condition)) as pool:
+    with ProcessPoolExecutor(workers, mp_context=worker_context([__name__]), initializer=_demo_worker,
+                             initargs=(task_name, overrides, condition, dict(os.environ))) as pool:
         ahead = deque()
         try:
             for attempt in range(limit):
