@@ -4,6 +4,15 @@ import pytest
 import robustbench_sf  # noqa: F401  (MUJOCO_GL=egl)
 from robustbench_sf.registry import TASKS
 
+
+def pytest_configure(config):
+    """One torch thread per test process: the suite runs several test files at once on two cores,
+    and torch's default (one thread per core in every process) oversubscribes them. Evaluation
+    workers use one thread whatever this says (``run/block.py``)."""
+    import torch
+
+    torch.set_num_threads(1)
+
 TASK_NAMES = ["close_box", "pick_cube", "push_cube"]
 
 

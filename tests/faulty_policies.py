@@ -44,11 +44,12 @@ class LeakingPolicy(RandomPolicy):
 
 
 class SlowPolicy(RandomPolicy):
-    """A healthy random policy that takes 50 ms per act() call (for concurrent-run tests)."""
+    """A healthy random policy that takes ``$SFBENCH_TEST_SLOW_S`` seconds (default 0.02) per act()
+    call (for concurrent-run tests); its records do not depend on the delay."""
     name = "slow"
 
     def act(self, window, rng):
-        time.sleep(0.05)
+        time.sleep(float(os.environ.get("SFBENCH_TEST_SLOW_S", "0.02")))
         return super().act(window, rng)
 
 

@@ -33,11 +33,13 @@ def cli_run(results: Path, summary: Path) -> subprocess.Popen:
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
-def test_two_concurrent_runs_split_the_episodes_and_record_what_one_run_would(tmp_path):
+def test_two_concurrent_runs_split_the_episodes_and_record_what_one_run_would(tmp_path, monkeypatch):
     alone = tmp_path / "alone"
+    monkeypatch.setenv("SFBENCH_TEST_SLOW_S", "0")  # alone, in this process: no need to be slow
     run(RunSpec("pick_cube", ("level0",), ("faulty_policies:SlowPolicy",), (42, 43), EPISODES, "test",
                 results=str(alone), batch=1), progress=False, isolate=False)
     shared = tmp_path / "shared"
+    monkeypatch.delenv("SFBENCH_TEST_SLOW_S")  # the concurrent runs are slow, so that they overlap
     procs = [cli_run(shared, tmp_path / f"summary{i}.json") for i in range(2)]
     outs = [p.communicate(timeout=600)[0] for p in procs]
     assert all(p.returncode == 0 for p in procs), outs

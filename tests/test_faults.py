@@ -33,8 +33,8 @@ def healthy(tmp_path_factory):
 @pytest.mark.parametrize("bad, reason, limits", [
     ("faulty_policies:AbortingPolicy", "worker killed by SIGABRT", {}),
     ("faulty_policies:SegfaultingPolicy", "worker killed by SIGSEGV", {}),
-    ("faulty_policies:HangingPolicy", "timed out after 30 s", {"episode_timeout": 30}),  # 15 s: a healthy
-    # episode beside two busy jobs on 2 cores once went past it
+    ("faulty_policies:HangingPolicy", "timed out after 20 s", {"episode_timeout": 20}),  # 15 s: a healthy
+    # episode beside two busy jobs on 2 cores once went past it (its worker was spawned then, not forked)
     ("faulty_policies:LeakingPolicy", "over the 1500 MB ceiling", {"worker_memory_mb": 1500}),
 ])
 def test_a_bad_policy_costs_its_own_episodes_only(tmp_path, healthy, bad, reason, limits):

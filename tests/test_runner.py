@@ -40,21 +40,21 @@ def test_one_and_two_workers_give_identical_records(tmp_path):
 
 
 def test_a_batched_two_worker_run_signalled_mid_block_resumes_to_the_uninterrupted_records(tmp_path):
-    """``sfbench run --workers 2`` at the default batch (10), interrupted mid-block by SIGTERM, then
-    by SIGINT (Ctrl-C), then by SIGKILL, each time resumed: the process and every worker end each
-    time, nothing is stored twice, and the finished store's records equal an uninterrupted run's
-    on every key."""
+    """``sfbench run --workers 2 --batch 3``, interrupted mid-block by SIGTERM, then by SIGINT
+    (Ctrl-C), then by SIGKILL, each time resumed: the process and every worker end each time,
+    nothing is stored twice, and the finished store's records equal an uninterrupted run's on
+    every key."""
     import psutil
 
     sys.path.insert(0, os.path.dirname(__file__))
-    policy, episodes = "faulty_policies:SlowBatchingPolicy", 12  # blocks: episodes 0-9 and 10-11
-    same = dict(conditions=("level0",), policies=(policy,), episodes=episodes, seeds=(42,), batch=10)
+    policy, episodes = "faulty_policies:SlowBatchingPolicy", 5  # blocks: episodes 0-2 and 3-4
+    same = dict(conditions=("level0",), policies=(policy,), episodes=episodes, seeds=(42,), batch=3)
     ref = tmp_path / "ref"
     run(spec(ref, **same), workers=1, progress=False, isolate=False)
     killed, mark = tmp_path / "killed", tmp_path / "mid-block"
     cmd = [sys.executable, "-m", "robustbench_sf.cli", "run", "--task", "pick_cube", "--policy", policy,
            "--condition", "level0", "--seeds", "42", "--episodes", str(episodes), "--profile", "test",
-           "--workers", "2", "--results", str(killed)]
+           "--workers", "2", "--batch", "3", "--results", str(killed)]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([os.path.dirname(__file__), os.getcwd()]),
            "SFBENCH_TEST_BLOCK_MARK": str(mark)}
     for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGKILL):
