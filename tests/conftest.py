@@ -8,10 +8,12 @@ from robustbench_sf.registry import TASKS
 def pytest_configure(config):
     """One torch thread per test process: the suite runs several test files at once on two cores,
     and torch's default (one thread per core in every process) oversubscribes them. Evaluation
-    workers use one thread whatever this says (``run/block.py``)."""
+    workers use one thread whatever this says (``run/block.py``). And the file order below."""
     import torch
 
     torch.set_num_threads(1)
+    if hasattr(config.option, "loadscopereorder"):  # xdist: take files in SLOW_FIRST's order, not by test count
+        config.option.loadscopereorder = False
 
 TASK_NAMES = ["close_box", "pick_cube", "push_cube"]
 
@@ -29,11 +31,15 @@ def rng(seed: int = 0) -> np.random.Generator:
     return np.random.default_rng(seed)
 
 
-SLOW_FIRST = ["test_faults.py", "test_cli.py", "test_runner.py", "test_ray_cluster.py", "test_claims.py",
-              "test_batched_eval.py", "test_plugins.py", "test_sequential.py", "test_reference.py",
-              "test_slotflow.py", "test_protocol.py", "test_determinism.py", "test_remote.py"]
-"""Test files that took longest (``--durations``; 20-400 s each on 2 cores), started first: with
-``-n 2 --dist loadfile`` a long file started last is the suite's tail on one core."""
+SLOW_FIRST = ["test_faults.py", "test_ray_cluster.py", "test_cli.py", "test_runner.py", "test_determinism.py",
+              "test_policies.py", "test_pairing.py", "test_plugins.py", "test_training.py", "test_claims.py",
+              "test_batched_eval.py", "test_hostile_inputs.py", "test_sequential.py", "test_remote.py",
+              "test_slotflow.py", "test_reference.py", "test_openpi.py", "test_episode.py", "test_perturbations.py",
+              "test_gym.py", "test_protocol.py", "test_data.py", "test_selftest.py", "test_replay.py"]
+"""Test files by their measured time (``--durations=0`` summed per file, 20-380 s each at ``-n 3``),
+longest first: with ``--dist loadfile`` a long file started last is the suite's tail on one
+core. xdist's own reordering (by test count) is turned off in ``pytest_configure`` so that this
+order is the one the workers take files in."""
 
 
 def pytest_collection_modifyitems(session, config, items):

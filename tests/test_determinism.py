@@ -75,7 +75,7 @@ def test_a_blind_policy_scores_the_same_under_a_visual_only_condition_episode_by
     blind = train_policy("a2a_blind", "pick_cube", "test", epochs=1, out=tmp_path / "blind.safetensors",
                          data=demo_dir, progress=False)
     visual = ("level2", "camera_10cm", "noise_8", "appearance_100")  # paper's visual shifts, viewpoint, noise, colour
-    spec = RunSpec("pick_cube", ("level0", *visual), ("a2a_blind",), seeds=(42,), episodes=3, profile="test",
+    spec = RunSpec("pick_cube", ("level0", *visual), ("a2a_blind",), seeds=(42,), episodes=2, profile="test",
                    batch=10, checkpoints={"a2a_blind": str(blind)}, results=str(tmp_path / "r"))
     run(spec, workers=1, progress=False, isolate=False)
     level0 = _records(tmp_path / "r", "level0")

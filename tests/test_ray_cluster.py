@@ -1,5 +1,6 @@
-"""Against a real Ray head (`ray start --head` in its own processes, not `ray.init()` in this one):
-`sfbench run --backend ray --address HOST:PORT` records what the local backend records, the
+"""Against a real Ray head (`ray start --head` in its own processes, not `ray.init()` in this one; the
+suite's one Ray instance): `sfbench run --backend ray --address HOST:PORT`, and `run(backend="ray")`
+called in-process, record what the local backend records, the
 videos its workers record come back to the driver, and a policy that aborts or hangs at the
 default batch is the same recorded fault as on the local backend, within the documented limit."""
 import os
@@ -14,6 +15,8 @@ from robustbench_sf.store.results import ResultsStore
 
 DETERMINISTIC = ["condition", "policy", "seed", "episode", "success", "steps", "failure", "params"]
 RAY_CLI = [sys.executable, "-c", "import sys; from ray.scripts.scripts import main; sys.exit(main())"]
+os.environ["RAY_AUTH_MODE"] = "disabled"  # the head's mode (Ray 2.61+ wants a token otherwise), for this
+# process's own driver too: Ray reads it once, when first imported, before any test of this module runs
 
 
 def free_port() -> int:
@@ -50,7 +53,7 @@ def stop_own_ray(temp_dir: str) -> None:
             proc.terminate()
         except psutil.Error:
             pass
-    _, alive = psutil.wait_procs(ours, timeout=15)
+    _, alive = psutil.wait_procs(ours, timeout=5)
     for proc in alive:
         try:
             proc.kill()
@@ -100,6 +103,42 @@ def test_a_real_head_records_what_the_local_backend_records_and_returns_videos(r
     assert client_run.returncode == 0, client_run.stdout + client_run.stderr
     pd.testing.assert_frame_equal(records(tmp_path / "client" / "runs"), records(tmp_path / "local" / "runs"))
     assert sorted(p.relative_to(tmp_path / "client") for p in (tmp_path / "client" / "videos").rglob("*.mp4")) == videos
+
+
+def test_the_ray_backend_called_in_process_gives_the_local_records_and_ships_checkpoints(ray_head, tmp_path):
+    """``run(backend="ray", address=...)`` from this process against the module's head (the one
+    Ray instance the suite starts) records what the local backend records."""
+    from robustbench_sf.protocol.profiles import get_profile
+    from robustbench_sf.registry import POLICIES
+    from robustbench_sf.run.runner import RunSpec, run
+    from robustbench_sf.train.checkpoint import save_policy
+
+    address, _, _ = ray_head
+    same = ["task", "condition", "definition", "policy", "checkpoint", "seed", "episode", "success", "success_end",
+            "steps", "failure", "params", "scene_fingerprint", "actions_digest"]
+
+    def spec(results, **kw):
+        return RunSpec(**{**dict(task="pick_cube", conditions=("pos",), policies=("expert",), seeds=(42, 43),
+                                 episodes=2, profile="test", results=str(results)), **kw})
+
+    def frame(results):
+        return ResultsStore(results).read().sort_values(["condition", "seed", "episode"])[same].reset_index(drop=True)
+
+    run(spec(tmp_path / "local"), workers=1, progress=False)  # the expert ends its episodes early
+    out = run(spec(tmp_path / "ray"), workers=2, progress=False, backend="ray", address=address)
+    assert out["ran"] == 4
+    pd.testing.assert_frame_equal(frame(tmp_path / "local"), frame(tmp_path / "ray"))
+    again = run(spec(tmp_path / "ray"), workers=2, progress=False, backend="ray", address=address)
+    assert again["ran"] == 0 and again["skipped"] == 4
+    # a checkpoint travels through Ray's object store (workers need no copy of the file) and is
+    # checked against the hash the driver planned with
+    cls = POLICIES.get("fm_dit")
+    ckpt = save_policy(cls(**get_profile("test").policy_overrides(cls)), tmp_path / "fm.safetensors",
+                       train_meta={"task": "pick_cube"})
+    trained = dict(conditions=("level0",), policies=("fm_dit",), seeds=(42,), checkpoints={"fm_dit": str(ckpt)})
+    run(spec(tmp_path / "local_fm", **trained), workers=1, progress=False)
+    run(spec(tmp_path / "ray_fm", **trained), workers=2, progress=False, backend="ray", address=address)
+    pd.testing.assert_frame_equal(frame(tmp_path / "local_fm"), frame(tmp_path / "ray_fm"))
 
 
 def test_on_a_real_head_an_aborting_and_a_hanging_policy_at_the_default_batch_are_recorded_faults(ray_head, tmp_path):

@@ -169,39 +169,6 @@ def test_corrupt_or_foreign_files_are_named(tmp_path):
         store.read()
 
 
-@pytest.fixture(scope="module")
-def local_ray():
-    """One local Ray instance (2 CPUs) for the module's Ray runs: ``run_ray`` uses an initialised
-    Ray as it is and leaves it running (starting one costs ~30 s on 2 cores)."""
-    ray = pytest.importorskip("ray")
-    from robustbench_sf.run.ray_backend import connect
-    connect(ray, None, workers=2)
-    yield ray
-    ray.shutdown()
-
-
-def test_ray_backend_gives_the_local_records(tmp_path, local_ray):
-    quick = dict(conditions=("pos",), policies=("expert",))  # the expert ends its episodes early
-    run(spec(tmp_path / "local", **quick), workers=1, progress=False)
-    out = run(spec(tmp_path / "ray", **quick), workers=2, progress=False, backend="ray")
-    assert out["ran"] == 4
-    pd.testing.assert_frame_equal(frame(tmp_path / "local"), frame(tmp_path / "ray"))
-    again = run(spec(tmp_path / "ray", **quick), workers=2, progress=False, backend="ray")
-    assert again["ran"] == 0 and again["skipped"] == 4
-    # a checkpoint travels through Ray's object store (workers need no copy of the file) and is
-    # checked against the hash the driver planned with
-    from robustbench_sf.protocol.profiles import get_profile
-    from robustbench_sf.registry import POLICIES
-    from robustbench_sf.train.checkpoint import save_policy
-    cls = POLICIES.get("fm_dit")
-    ckpt = save_policy(cls(**get_profile("test").policy_overrides(cls)), tmp_path / "fm.safetensors",
-                       train_meta={"task": "pick_cube"})
-    trained = dict(conditions=("level0",), policies=("fm_dit",), seeds=(42,), checkpoints={"fm_dit": str(ckpt)})
-    run(spec(tmp_path / "local_fm", **trained), workers=1, progress=False)
-    run(spec(tmp_path / "ray_fm", **trained), workers=2, progress=False, backend="ray")
-    pd.testing.assert_frame_equal(frame(tmp_path / "local_fm"), frame(tmp_path / "ray_fm"))
-
-
 def test_a_shipped_checkpoint_is_checked_against_the_planned_hash(tmp_path):
     from robustbench_sf.run.ray_backend import materialise_checkpoint
     from robustbench_sf.train.checkpoint import file_hash

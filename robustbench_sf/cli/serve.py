@@ -61,19 +61,21 @@ def serve(
             raise SfbenchError(f"cannot serve on {host}:{port}: {exc.strerror or exc}") from None
         console.print(f"serving {instance.name} ({server.meta['checkpoint']}) on {server.address} (openpi wire)",
                       markup=False, highlight=False)
-        try:
-            server.serve_forever()
-        except KeyboardInterrupt:
-            pass
+        _serve_until_interrupted(server)
         return
     server = PolicyServer(instance, host, port, checkpoint=file_hash(checkpoint) if checkpoint else "none",
                           max_batch=max_batch)
     console.print(f"serving {instance.name} ({server.meta['checkpoint']}) on {server.address}", markup=False,
                   highlight=False)
+    _serve_until_interrupted(server)
+
+
+def _serve_until_interrupted(server) -> None:
+    """Serve until Ctrl-C, then exit 130 (the shell's code for an interrupt), with no traceback."""
     try:
         server.serve_forever()
     except KeyboardInterrupt:
-        pass
+        raise typer.Exit(130) from None
 
 
 @app.command()
