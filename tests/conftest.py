@@ -15,6 +15,7 @@ def pytest_configure(config):
     if hasattr(config.option, "loadscopereorder"):  # xdist: take files in SLOW_FIRST's order, not by test count
         config.option.loadscopereorder = False
 
+
 TASK_NAMES = ["close_box", "pick_cube", "push_cube"]
 
 
@@ -36,7 +37,7 @@ SLOW_FIRST = ["test_faults.py", "test_ray_cluster.py", "test_cli.py", "test_runn
               "test_batched_eval.py", "test_hostile_inputs.py", "test_sequential.py", "test_remote.py",
               "test_slotflow.py", "test_reference.py", "test_openpi.py", "test_episode.py", "test_perturbations.py",
               "test_gym.py", "test_protocol.py", "test_data.py", "test_selftest.py", "test_replay.py"]
-"""Test files by their measured time (``--durations=0`` summed per file, 20-380 s each at ``-n 3``),
+"""Test files by their measured time (``--durations=0`` summed per file, 20-330 s each),
 longest first: with ``--dist loadfile`` a long file started last is the suite's tail on one
 core. xdist's own reordering (by test count) is turned off in ``pytest_configure`` so that this
 order is the one the workers take files in."""
