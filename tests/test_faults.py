@@ -135,7 +135,7 @@ def test_at_the_default_batch_only_the_bad_episodes_fault_and_within_the_limit(t
 
     from robustbench_sf.rollout.seeding import EpisodeStreams
 
-    eps = 4
+    eps = 3  # one poisoned episode (0) beside two healthy ones: each limit is waited out once, not twice
     bad_eps = {i for i in range(eps) if poisoned(EpisodeStreams(42, "pick_cube", "level0", i).policy())}
     assert 0 < len(bad_eps) < eps
     t0 = time.perf_counter()
