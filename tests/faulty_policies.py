@@ -88,17 +88,18 @@ class PoisonedHangingPolicy(_BatchingRandom):
 
 
 class SlowBatchingPolicy(RandomPolicy):
-    """Random actions, stepped in lockstep blocks (``batches``), 20 ms a round; from the fifth
-    round on it touches ``$SFBENCH_TEST_BLOCK_MARK`` (when set): a test's signal then lands
-    mid-block. The signal-and-resume test's policy."""
+    """Random actions, stepped in lockstep blocks (``batches``), 50 ms a round (a round is one
+    action chunk); from the second round on it touches ``$SFBENCH_TEST_BLOCK_MARK`` (when set): a
+    test's signal then lands mid-block (a 40-step episode is 5 rounds). The signal-and-resume
+    test's policy."""
     name = "slow_batching"
     batches = True
     rounds = 0
 
     def act_batch(self, windows, rngs):
-        time.sleep(0.02)
+        time.sleep(0.05)
         SlowBatchingPolicy.rounds += 1
         mark = os.environ.get("SFBENCH_TEST_BLOCK_MARK")
-        if mark and SlowBatchingPolicy.rounds >= 5:
+        if mark and SlowBatchingPolicy.rounds >= 2:
             open(mark, "w").close()
         return [self.act(w, r) for w, r in zip(windows, rngs)]

@@ -3,6 +3,7 @@ are recorded as faults with their reason, the healthy episodes of the same run a
 identical to a run without the bad policy, and a rerun does not retry faults unless asked."""
 import pandas as pd
 import pytest
+from short_tasks import SHORT_TASK
 
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.run.runner import RunSpec, run
@@ -12,7 +13,7 @@ DETERMINISTIC = ["condition", "policy", "seed", "episode", "success", "steps", "
 
 
 def spec(results, policies, **kw):
-    base = dict(task="pick_cube", conditions=("level0",), policies=policies, seeds=(42,), episodes=2,
+    base = dict(task=SHORT_TASK, conditions=("level0",), policies=policies, seeds=(42,), episodes=2,
                 profile="test", results=str(results))
     return RunSpec(**{**base, **kw})
 
@@ -33,8 +34,8 @@ def healthy(tmp_path_factory):
 @pytest.mark.parametrize("bad, reason, limits", [
     ("faulty_policies:AbortingPolicy", "worker killed by SIGABRT", {}),
     ("faulty_policies:SegfaultingPolicy", "worker killed by SIGSEGV", {}),
-    ("faulty_policies:HangingPolicy", "timed out after 20 s", {"episode_timeout": 20}),  # 15 s: a healthy
-    # episode beside two busy jobs on 2 cores once went past it (its worker was spawned then, not forked)
+    ("faulty_policies:HangingPolicy", "timed out after 10 s", {"episode_timeout": 10}),  # 5x a healthy
+    # 40-step episode beside two busy jobs on 2 cores
     ("faulty_policies:LeakingPolicy", "over the 1500 MB ceiling", {"worker_memory_mb": 1500}),
 ])
 def test_a_bad_policy_costs_its_own_episodes_only(tmp_path, healthy, bad, reason, limits):
@@ -79,7 +80,7 @@ def test_bad_perturbation_parameters_fail_before_any_episode(tmp_path, params, m
     toml.write_text(f'[conditions.bad]\nperturbations = [{{name = "translation", {params}}}]\n')
     with pytest.raises(SfbenchError, match=message):
         run(spec(tmp_path / "runs", ("random",), conditions=("bad",), conditions_file=str(toml)), progress=False)
-    assert not (tmp_path / "runs" / "pick_cube").exists()
+    assert not (tmp_path / "runs" / SHORT_TASK).exists()
 
 
 def test_a_corrupt_record_is_moved_aside_and_rerun(tmp_path, healthy):
@@ -105,7 +106,7 @@ def test_cli_exits_3_on_faults_and_tables_count_them(tmp_path):
 
     from robustbench_sf.cli import EXIT_FAULTS, app
     cli = CliRunner()
-    args = ["run", "--task", "pick_cube", "--profile", "test", "--seeds", "42", "--episodes", "2", "--results",
+    args = ["run", "--task", SHORT_TASK, "--profile", "test", "--seeds", "42", "--episodes", "2", "--results",
             str(tmp_path), "--policy", "faulty_policies:AbortingPolicy"]
     res = cli.invoke(app, args)
     assert res.exit_code == EXIT_FAULTS == 3, res.output
@@ -113,7 +114,7 @@ def test_cli_exits_3_on_faults_and_tables_count_them(tmp_path):
     res = cli.invoke(app, args)  # nothing re-run, but the recorded faults still fail the run
     assert res.exit_code == 3 and "2 more recorded before" in res.output, res.output
     for fmt, mark in (("md", "0 f=2"), ("latex", "$^{f2}$"), ("csv", ",2,2"), ("json", '"faults": 2')):
-        res = cli.invoke(app, ["table", "--task", "pick_cube", "--results", str(tmp_path), "--format", fmt])
+        res = cli.invoke(app, ["table", "--task", SHORT_TASK, "--results", str(tmp_path), "--format", fmt])
         assert res.exit_code == 0 and mark in res.output, res.output
     # --until-decided names a pkg.mod:Class by the name its records take, and its faults fail the run too
     res = cli.invoke(app, args + ["--policy", "random", "--until-decided", "aborting:random"])
@@ -122,7 +123,7 @@ def test_cli_exits_3_on_faults_and_tables_count_them(tmp_path):
 
 @pytest.mark.parametrize("bad, reason, limits", [
     ("faulty_policies:PoisonedAbortingPolicy", "worker killed by SIGABRT", {}),
-    ("faulty_policies:PoisonedHangingPolicy", "timed out after 20 s", {"episode_timeout": 20}),
+    ("faulty_policies:PoisonedHangingPolicy", "timed out after 10 s", {"episode_timeout": 10}),
 ])
 def test_at_the_default_batch_only_the_bad_episodes_fault_and_within_the_limit(tmp_path, bad, reason, limits):
     """A crash or hang in a batched call takes its whole lockstep block down; the block's episodes
@@ -135,18 +136,18 @@ def test_at_the_default_batch_only_the_bad_episodes_fault_and_within_the_limit(t
 
     from robustbench_sf.rollout.seeding import EpisodeStreams
 
-    eps = 3  # one poisoned episode (0) beside two healthy ones: each limit is waited out once, not twice
-    bad_eps = {i for i in range(eps) if poisoned(EpisodeStreams(42, "pick_cube", "level0", i).policy())}
+    seed, eps = 43, 2  # one poisoned episode (1) beside a healthy one: each limit is waited out once
+    bad_eps = {i for i in range(eps) if poisoned(EpisodeStreams(seed, SHORT_TASK, "level0", i).policy())}
     assert 0 < len(bad_eps) < eps
     t0 = time.perf_counter()
-    out = run(spec(tmp_path, (bad,), episodes=eps, batch=10, **limits), workers=1, progress=False)
+    out = run(spec(tmp_path, (bad,), seeds=(seed,), episodes=eps, batch=10, **limits), workers=1, progress=False)
     elapsed = time.perf_counter() - t0
     assert out["ran"] == eps and out["failures"] == len(bad_eps)
     rows = ResultsStore(tmp_path).read().sort_values("episode").reset_index(drop=True)
     faulted = set(rows[rows["failure"] != ""]["episode"])
     assert faulted == bad_eps and rows[rows["failure"] != ""]["failure"].str.contains(reason).all()
     healthy = tmp_path / "healthy"
-    run(spec(healthy, ("random",), episodes=eps, batch=10), progress=False, isolate=False)
+    run(spec(healthy, ("random",), seeds=(seed,), episodes=eps, batch=10), progress=False, isolate=False)
     ref = ResultsStore(healthy).read().sort_values("episode").reset_index(drop=True)
     ok = ~rows["episode"].isin(bad_eps)
     assert np.array_equal(rows[ok]["actions_digest"], ref[ok]["actions_digest"])
@@ -164,7 +165,7 @@ def test_workers_and_a_hanging_policy_die_with_their_parent(tmp_path, sig):
 
     import psutil
 
-    cmd = [sys.executable, "-m", "robustbench_sf.cli", "run", "--task", "pick_cube", "--policy",
+    cmd = [sys.executable, "-m", "robustbench_sf.cli", "run", "--task", SHORT_TASK, "--policy",
            "faulty_policies:HangingPolicy", "--seeds", "42", "--episodes", "1", "--profile", "test",
            "--results", str(tmp_path)]
     mark = tmp_path / "hanging"

@@ -10,6 +10,7 @@ import sys
 
 import pandas as pd
 import pytest
+from short_tasks import SHORT_TASK
 
 from robustbench_sf.store.results import ResultsStore
 
@@ -87,7 +88,7 @@ def ray_head():
 
 def test_a_real_head_records_what_the_local_backend_records_and_returns_videos(ray_head, tmp_path):
     address, client, env = ray_head
-    common = ["run", "--task", "pick_cube", "--policy", "expert", "-c", "pos", "--seeds", "42", "--episodes", "2",
+    common = ["run", "--task", SHORT_TASK, "--policy", "expert", "-c", "pos", "--seeds", "42", "--episodes", "2",
               "--profile", "test", "--record", "1", "--results", "runs"]  # relative: the workers' cwd is not ours
     local = sfbench(*common, env=env, cwd=tmp_path / "local")
     assert local.returncode == 0, local.stderr
@@ -118,7 +119,7 @@ def test_the_ray_backend_called_in_process_gives_the_local_records_and_ships_che
             "steps", "failure", "params", "scene_fingerprint", "actions_digest"]
 
     def spec(results, **kw):
-        return RunSpec(**{**dict(task="pick_cube", conditions=("pos",), policies=("expert",), seeds=(42, 43),
+        return RunSpec(**{**dict(task=SHORT_TASK, conditions=("pos",), policies=("expert",), seeds=(42, 43),
                                  episodes=2, profile="test", results=str(results)), **kw})
 
     def frame(results):
@@ -134,7 +135,7 @@ def test_the_ray_backend_called_in_process_gives_the_local_records_and_ships_che
     # checked against the hash the driver planned with
     cls = POLICIES.get("fm_dit")
     ckpt = save_policy(cls(**get_profile("test").policy_overrides(cls)), tmp_path / "fm.safetensors",
-                       train_meta={"task": "pick_cube"})
+                       train_meta={"task": SHORT_TASK})
     trained = dict(conditions=("level0",), policies=("fm_dit",), seeds=(42,), checkpoints={"fm_dit": str(ckpt)})
     run(spec(tmp_path / "local_fm", **trained), workers=1, progress=False)
     run(spec(tmp_path / "ray_fm", **trained), workers=2, progress=False, backend="ray", address=address)
@@ -154,12 +155,12 @@ def test_on_a_real_head_an_aborting_and_a_hanging_policy_at_the_default_batch_ar
     from robustbench_sf.rollout.seeding import EpisodeStreams
 
     address, _, env = ray_head
-    limit, eps = 30, 3
-    bad = {i for i in range(eps) if poisoned(EpisodeStreams(42, "pick_cube", "level0", i).policy())}
+    limit, seed, eps = 12, 43, 2  # one poisoned episode (1); 12 s: 5x a healthy 40-step one on a busy Ray worker
+    bad = {i for i in range(eps) if poisoned(EpisodeStreams(seed, SHORT_TASK, "level0", i).policy())}
     assert 0 < len(bad) < eps
     t0 = time.perf_counter()
-    out = sfbench("run", "--task", "pick_cube", "--policy", "faulty_policies:PoisonedAbortingPolicy", "--policy",
-                  "faulty_policies:PoisonedHangingPolicy", "-c", "level0", "--seeds", "42", "--episodes", str(eps),
+    out = sfbench("run", "--task", SHORT_TASK, "--policy", "faulty_policies:PoisonedAbortingPolicy", "--policy",
+                  "faulty_policies:PoisonedHangingPolicy", "-c", "level0", "--seeds", str(seed), "--episodes", str(eps),
                   "--profile", "test", "--episode-timeout", str(limit), "--results", "runs", "--backend", "ray",
                   "--address", address, env=env, cwd=tmp_path / "faults")
     elapsed = time.perf_counter() - t0

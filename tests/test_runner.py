@@ -7,6 +7,7 @@ import time
 
 import pandas as pd
 import pytest
+from short_tasks import SHORT_TASK
 
 from robustbench_sf.analysis.render import to_latex, to_markdown
 from robustbench_sf.analysis.tables import build_table, paired_comparison
@@ -20,7 +21,7 @@ DETERMINISTIC = ["task", "condition", "definition", "policy", "checkpoint", "see
 
 
 def spec(results, **kw):
-    base = dict(task="pick_cube", conditions=("level0", "pos"), policies=("random",), seeds=(42, 43), episodes=2,
+    base = dict(task=SHORT_TASK, conditions=("level0", "pos"), policies=("random",), seeds=(42, 43), episodes=2,
                 profile="test", results=str(results))
     return RunSpec(**{**base, **kw})
 
@@ -52,7 +53,7 @@ def test_a_batched_two_worker_run_signalled_mid_block_resumes_to_the_uninterrupt
     ref = tmp_path / "ref"
     run(spec(ref, **same), workers=1, progress=False, isolate=False)
     killed, mark = tmp_path / "killed", tmp_path / "mid-block"
-    cmd = [sys.executable, "-m", "robustbench_sf.cli", "run", "--task", "pick_cube", "--policy", policy,
+    cmd = [sys.executable, "-m", "robustbench_sf.cli", "run", "--task", SHORT_TASK, "--policy", policy,
            "--condition", "level0", "--seeds", "42", "--episodes", str(episodes), "--profile", "test",
            "--workers", "2", "--batch", "3", "--results", str(killed)]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([os.path.dirname(__file__), os.getcwd()]),
