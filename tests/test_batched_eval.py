@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
+from short_tasks import SHORT_TASK
 from test_policies import TRAINABLE, tiny, windows
 
 from robustbench_sf.policies.base import RandomPolicy
@@ -38,26 +39,26 @@ def test_a_policy_that_does_not_batch_is_refused_lockstep(envs):
 
 
 def test_blocks_are_fixed_by_episode_index_and_rerun_whole(checkpoint):
-    spec = RunSpec("pick_cube", ("level0",), ("fm_dit",), seeds=(42,), episodes=7, profile="test", batch=3,
+    spec = RunSpec(SHORT_TASK, ("level0",), ("fm_dit",), seeds=(42,), episodes=7, profile="test", batch=3,
                    checkpoints={"fm_dit": str(checkpoint)})
     jobs = plan(spec)
     assert [[j.episode for j in b] for b, _ in blocks(spec, jobs, set(range(7)))] == [[0, 1, 2], [3, 4, 5], [6]]
     (block, write), = blocks(spec, jobs, {4})
     assert [j.episode for j in block] == [3, 4, 5] and write == [False, True, False]
-    scripted = RunSpec("pick_cube", ("level0",), ("random",), seeds=(42,), episodes=3, profile="test", batch=3)
+    scripted = RunSpec(SHORT_TASK, ("level0",), ("random",), seeds=(42,), episodes=3, profile="test", batch=3)
     assert len(blocks(scripted, plan(scripted), {0, 1, 2})) == 3  # a policy that does not batch: blocks of one
 
 
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
-    """An untrained fm_dit (a batching policy) at the test profile's sizes, pinned to pick_cube."""
+    """An untrained fm_dit (a batching policy) at the test profile's sizes, pinned to the short task."""
     from robustbench_sf.protocol.profiles import get_profile
     from robustbench_sf.registry import POLICIES
     from robustbench_sf.train.checkpoint import save_policy
     cls = POLICIES.get("fm_dit")
     torch.manual_seed(0)
     path = tmp_path_factory.mktemp("ckpt") / "fm.safetensors"
-    save_policy(cls(**get_profile("test").policy_overrides(cls)), path, train_meta={"task": "pick_cube"})
+    save_policy(cls(**get_profile("test").policy_overrides(cls)), path, train_meta={"task": SHORT_TASK})
     return path
 
 
@@ -67,7 +68,7 @@ def _frame(results):
 
 def test_batched_records_are_identical_for_any_worker_count_and_after_a_resume(tmp_path, checkpoint):
     def spec(results):
-        return RunSpec("pick_cube", ("level0",), ("fm_dit",), seeds=(42,), episodes=5, profile="test",
+        return RunSpec(SHORT_TASK, ("level0",), ("fm_dit",), seeds=(42,), episodes=5, profile="test",
                        checkpoints={"fm_dit": str(checkpoint)}, results=str(results), batch=3)
 
     run(spec(tmp_path / "w1"), workers=1, progress=False, isolate=False)

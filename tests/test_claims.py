@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from short_tasks import SHORT_TASK
 
 from robustbench_sf.run.runner import RunSpec, plan, run
 from robustbench_sf.store.claims import HOST, Claims
@@ -25,9 +26,10 @@ def records(root):
 
 
 def cli_run(results: Path, summary: Path) -> subprocess.Popen:
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]),
+           "SFBENCH_TEST_SLOW_S": "0.2"}  # 1 s a 40-step episode: the two runs overlap
     return subprocess.Popen(
-        [sys.executable, "-m", "robustbench_sf", "run", "--task", "pick_cube", "--profile", "test",
+        [sys.executable, "-m", "robustbench_sf", "run", "--task", SHORT_TASK, "--profile", "test",
          "--policy", "faulty_policies:SlowPolicy", "--seeds", SEEDS, "--episodes", str(EPISODES),
          "--results", str(results), "--json", str(summary), "--batch", "1"],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -36,10 +38,9 @@ def cli_run(results: Path, summary: Path) -> subprocess.Popen:
 def test_two_concurrent_runs_split_the_episodes_and_record_what_one_run_would(tmp_path, monkeypatch):
     alone = tmp_path / "alone"
     monkeypatch.setenv("SFBENCH_TEST_SLOW_S", "0")  # alone, in this process: no need to be slow
-    run(RunSpec("pick_cube", ("level0",), ("faulty_policies:SlowPolicy",), (42, 43), EPISODES, "test",
+    run(RunSpec(SHORT_TASK, ("level0",), ("faulty_policies:SlowPolicy",), (42, 43), EPISODES, "test",
                 results=str(alone), batch=1), progress=False, isolate=False)
     shared = tmp_path / "shared"
-    monkeypatch.delenv("SFBENCH_TEST_SLOW_S")  # the concurrent runs are slow, so that they overlap
     procs = [cli_run(shared, tmp_path / f"summary{i}.json") for i in range(2)]
     outs = [p.communicate(timeout=600)[0] for p in procs]
     assert all(p.returncode == 0 for p in procs), outs

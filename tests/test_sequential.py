@@ -1,6 +1,7 @@
 """Evaluation that stops when the answer is known: the paired e-process keeps its false decision
 rate under alpha on null sequences (two copies of one policy), decides real differences early, and
 a run with --until-decided stops, says so in its table, and resumes like any run."""
+from short_tasks import SOLVABLE_TASK
 from typer.testing import CliRunner
 
 from robustbench_sf.analysis.sequential import paired_decision, paired_e_value, rate_confidence_sequence, simulate_null
@@ -37,13 +38,13 @@ def test_the_bet_is_predictable_so_the_e_process_is_a_martingale_under_the_null(
 
 def test_until_decided_stops_early_and_the_table_says_why(tmp_path):
     store = tmp_path / "runs"
-    args = ["run", "--task", "pick_cube", "--policy", "expert", "--policy", "random", "-c", "level0", "--seeds", "42",
+    args = ["run", "--task", SOLVABLE_TASK, "--policy", "expert", "--policy", "random", "-c", "level0", "--seeds", "42",
             "--episodes", "30", "--profile", "test", "--batch", "5", "--results", str(store),
             "--until-decided", "expert:random"]
     res = CliRunner().invoke(app, args)
     assert res.exit_code == 0, res.output
     assert "stopped at 10 episodes per policy of 30 planned, early: expert is better" in res.output
-    table = CliRunner().invoke(app, ["table", "--task", "pick_cube", "--results", str(store)])
+    table = CliRunner().invoke(app, ["table", "--task", SOLVABLE_TASK, "--results", str(store)])
     assert "adaptive: level0: decided:expert:random" in table.output
     again = CliRunner().invoke(app, args)  # resumable: nothing new to run, same decision
     assert again.exit_code == 0 and "stopped at 10 episodes per policy" in again.output
