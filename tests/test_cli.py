@@ -3,6 +3,7 @@
 import re
 
 import pytest
+from short_tasks import SHORT_TASK, SOLVABLE_TASK
 from typer.testing import CliRunner
 
 from robustbench_sf.cli import app
@@ -63,16 +64,16 @@ def test_preview_writes_a_grid(tmp_path):
 
 def test_train_then_run_end_to_end(tmp_path):
     ckpt = tmp_path / "a2a.safetensors"
-    res = runner.invoke(app, ["train", "--task", "pick_cube", "--policy", "a2a", "--profile", "test",
+    res = runner.invoke(app, ["train", "--task", SOLVABLE_TASK, "--policy", "a2a", "--profile", "test",
                               "--data", str(tmp_path / "demos"), "--out", str(ckpt), "--plot", str(tmp_path / "l.png")])
     assert res.exit_code == 0, res.output
     assert ckpt.exists() and (tmp_path / "l.png").exists()
-    res = runner.invoke(app, ["run", "--task", "pick_cube", "--policy", "a2a", "--profile", "test", "--seeds", "42",
+    res = runner.invoke(app, ["run", "--task", SOLVABLE_TASK, "--policy", "a2a", "--profile", "test", "--seeds", "42",
                               "--checkpoint", str(ckpt), "--episodes", "1", "--results", str(tmp_path / "runs"),
                               "--record", "1"])
     assert res.exit_code == 0, res.output
     assert "1 episodes run" in res.output
-    assert len(list((tmp_path / "videos" / "pick_cube" / "level0").glob("a2a_seed42_ep0_*.mp4"))) == 1
+    assert len(list((tmp_path / "videos" / SOLVABLE_TASK / "level0").glob("a2a_seed42_ep0_*.mp4"))) == 1
 
 
 def test_table_on_a_corrupt_store_is_one_line(tmp_path):
@@ -85,32 +86,32 @@ def test_table_on_a_corrupt_store_is_one_line(tmp_path):
 
 
 def test_run_then_table(tmp_path):
-    res = runner.invoke(app, ["run", "--task", "pick_cube", "--policy", "random", "--level", "0", "--level", "1",
+    res = runner.invoke(app, ["run", "--task", SHORT_TASK, "--policy", "random", "--level", "0", "--level", "1",
                               "--seeds", "42", "--episodes", "1", "--profile", "test", "--results", str(tmp_path)])
     assert res.exit_code == 0, res.output
-    res = runner.invoke(app, ["table", "--task", "pick_cube", "--results", str(tmp_path), "--ci"])
+    res = runner.invoke(app, ["table", "--task", SHORT_TASK, "--results", str(tmp_path), "--ci"])
     assert res.exit_code == 0, res.output
     assert "| random | 0 |" in res.output and "n=1" in res.output
-    res = runner.invoke(app, ["table", "--task", "pick_cube", "--results", str(tmp_path), "--costs"])
+    res = runner.invoke(app, ["table", "--task", SHORT_TASK, "--results", str(tmp_path), "--costs"])
     assert res.exit_code == 0 and "| random | level1 | 1 | 0 [" in res.output, res.output
     res = runner.invoke(app, ["table", "--results", str(tmp_path)])  # no --task: every task in the store
     assert res.exit_code == 0, res.output
-    assert "### pick_cube" in res.output and "close_box" not in res.output
+    assert f"### {SHORT_TASK}" in res.output and "close_box" not in res.output
 
 
 def test_reproduce_test_profile_end_to_end(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # demos and checkpoints go to the default paths under tmp
-    args = ["reproduce", "--task", "pick_cube", "--profile", "test", "-c", "level0", "-c", "pos", "--episodes", "1",
+    args = ["reproduce", "--task", SOLVABLE_TASK, "--profile", "test", "-c", "level0", "-c", "pos", "--episodes", "1",
             "--policy", "a2a", "--policy", "fm_dit", "--train-jobs", "2"]
     res = runner.invoke(app, args)
     assert res.exit_code == 0, res.output
-    assert (tmp_path / "results" / "pick_cube_test_main.md").exists()
-    assert (tmp_path / "results" / "pick_cube_test_success.png").exists()
-    text = (tmp_path / "results" / "pick_cube_test_main.md").read_text()
+    assert (tmp_path / "results" / f"{SOLVABLE_TASK}_test_main.md").exists()
+    assert (tmp_path / "results" / f"{SOLVABLE_TASK}_test_success.png").exists()
+    text = (tmp_path / "results" / f"{SOLVABLE_TASK}_test_main.md").read_text()
     for name in ("a2a", "fm_dit"):
         assert f"| {name} |" in text
     # the up-front estimate is reported beside what the evaluation took
-    found = re.search(r"evaluate (\d+), pick_cube: evaluate \(estimated upper bound\) (\d+)", res.output)
+    found = re.search(rf"evaluate (\d+), {SOLVABLE_TASK}: evaluate \(estimated upper bound\) (\d+)", res.output)
     assert found, res.output
     again = runner.invoke(app, args)  # everything is done: nothing is trained or run again
     assert again.exit_code == 0, again.output
@@ -129,7 +130,7 @@ def test_reproduce_test_profile_end_to_end(tmp_path, monkeypatch):
     test = {**proto.overrides["test"], "a2a": {**proto.overrides["test"]["a2a"], "latent_dim": 48}}
     changed = replace(proto, overrides={**proto.overrides, "test": test})
     monkeypatch.setattr(protocol_mod, "current", lambda: changed)
-    spec = RunSpec("pick_cube", ("level0",), ("a2a", "fm_dit"), (42,), 1, "test", results="results/runs")
+    spec = RunSpec(SOLVABLE_TASK, ("level0",), ("a2a", "fm_dit"), (42,), 1, "test", results="results/runs")
     line, _ = reproduce_mod.eta_line(spec, ["a2a", "fm_dit"], 1, 1, progress=False)
     assert "train 1 of 2 policies" in line, line  # the protocol changed a2a's config, not fm_dit's
 
@@ -146,12 +147,12 @@ def test_reproduce_defaults_are_the_protocol():
 def test_run_json_summary_has_every_cell_and_episode(tmp_path):
     import json
     out = tmp_path / "eval_info.json"
-    res = runner.invoke(app, ["run", "--task", "pick_cube", "--policy", "random", "-c", "level0", "-c", "pos",
+    res = runner.invoke(app, ["run", "--task", SHORT_TASK, "--policy", "random", "-c", "level0", "-c", "pos",
                               "--seeds", "42,43", "--episodes", "2", "--profile", "test",
                               "--results", str(tmp_path / "runs"), "--json", str(out)])
     assert res.exit_code == 0, res.output
     doc = json.loads(out.read_text())
-    assert doc["task"] == "pick_cube" and doc["config"]["episodes"] == 2 and "mujoco" in doc["versions"]
+    assert doc["task"] == SHORT_TASK and doc["config"]["episodes"] == 2 and "mujoco" in doc["versions"]
     cells = {c["condition"]: c for c in doc["cells"]}
     assert set(cells) == {"level0", "pos"}
     for c in cells.values():
@@ -188,15 +189,15 @@ def test_table_json_is_one_document_on_stdout(tmp_path):
 
 def test_gallery_collects_the_recorded_failures(tmp_path):
     results = tmp_path / "runs"
-    res = runner.invoke(app, ["run", "--task", "pick_cube", "--policy", "random", "-c", "level0", "--seeds", "42",
+    res = runner.invoke(app, ["run", "--task", SHORT_TASK, "--policy", "random", "-c", "level0", "--seeds", "42",
                               "--episodes", "2", "--profile", "test", "--results", str(results), "--record", "2"])
     assert res.exit_code == 0, res.output
-    videos = sorted((tmp_path / "videos" / "pick_cube" / "level0").glob("*.mp4"))
+    videos = sorted((tmp_path / "videos" / SHORT_TASK / "level0").glob("*.mp4"))
     assert len(videos) == 2 and all(v.name.endswith("_failure.mp4") for v in videos)  # random never picks
-    res = runner.invoke(app, ["gallery", "--task", "pick_cube", "--results", str(results)])
+    res = runner.invoke(app, ["gallery", "--task", SHORT_TASK, "--results", str(results)])
     assert res.exit_code == 0, res.output
-    page = (tmp_path / "videos" / "pick_cube" / "gallery.html").read_text()
+    page = (tmp_path / "videos" / SHORT_TASK / "gallery.html").read_text()
     assert page.count("<video") == 2 and "level0" in page
-    assert (tmp_path / "videos" / "pick_cube" / "gallery.png").stat().st_size > 1000
+    assert (tmp_path / "videos" / SHORT_TASK / "gallery.png").stat().st_size > 1000
     res = runner.invoke(app, ["gallery", "--task", "close_box", "--results", str(results)])
     assert res.exit_code == 2 and "no recorded failures" in res.output
