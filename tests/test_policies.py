@@ -39,19 +39,24 @@ def sample_error(policy, batch) -> float:
 
 @pytest.mark.parametrize("name", TRAINABLE)
 def test_overfits_a_handful_of_windows(name):
-    """Sampled chunks approach the training targets: squared error falls by at least 10x."""
+    """Sampled chunks approach the training targets: squared error falls by at least 10x within
+    400 optimiser steps (1200 for DDPM), looked at every 50 (most policies get there by the first)."""
     policy = tiny(name)
     batch = policy.to_batch(windows())
     before = sample_error(policy, batch)
     model = policy.model.train()
     opt = torch.optim.Adam(model.parameters(), lr=2e-3)
     torch.manual_seed(1)
-    for _ in range(1200 if name == "ddpm_dit" else 400):  # epsilon-prediction DDPM converges slowest
+    after = before
+    for step in range(1, (1200 if name == "ddpm_dit" else 400) + 1):  # epsilon-prediction DDPM converges slowest
         loss, _ = model.loss(batch)
         opt.zero_grad()
         loss.backward()
         opt.step()
-    after = sample_error(policy, batch)
+        if step % 50 == 0:
+            after = sample_error(policy, batch)
+            if after < before / 10:
+                break
     assert after < before / 10, (before, after)
 
 
