@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from short_tasks import SHORT_TASK
 
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.registry import Registry
@@ -17,7 +18,8 @@ EXAMPLE = ROOT / "examples" / "sfbench_example_plugin"
 
 
 def sfbench(*args, cwd=ROOT):
-    env = {**os.environ, "COLUMNS": "200"}
+    tests = str(Path(__file__).parent)  # the short task's entry point (tests/short_tasks.py)
+    env = {**os.environ, "COLUMNS": "200", "PYTHONPATH": os.pathsep.join([tests, os.environ.get("PYTHONPATH", "")])}
     return subprocess.run([sys.executable, "-m", "robustbench_sf.cli", *args], capture_output=True, text=True,
                           cwd=cwd, env=env)
 
@@ -36,13 +38,13 @@ def test_example_plugin_runs_through_run_and_table(installed, tmp_path):
     ckpt = tmp_path / "reacher.json"
     ckpt.write_text(json.dumps({"step": 0.005}))
     results = str(tmp_path / "runs")
-    common = ["--task", "pick_cube", "--seeds", "42", "--episodes", "1", "--profile", "test", "--results", results,
+    common = ["--task", SHORT_TASK, "--seeds", "42", "--episodes", "1", "--profile", "test", "--results", results,
               "--conditions-file", str(ROOT / "examples" / "conditions.toml"), "-c", "level0", "-c", "camera"]
     res = sfbench("run", "--policy", "example_reacher", "--checkpoint", str(ckpt), *common)
     assert res.returncode == 0, res.stderr
     res = sfbench("run", "--policy", "random", *common)
     assert res.returncode == 0, res.stderr
-    res = sfbench("table", "--task", "pick_cube", "--results", results)
+    res = sfbench("table", "--task", SHORT_TASK, "--results", results)
     assert res.returncode == 0, res.stderr
     assert "| example_reacher |" in res.stdout and "| random |" in res.stdout
     listing = sfbench("list").stdout
@@ -72,7 +74,7 @@ def test_example_task_plugin_runs_its_expert_and_tables(installed, tmp_path):
 
 
 def test_module_path_policy_without_registration(tmp_path):
-    res = sfbench("run", "--task", "pick_cube", "--policy", "sfbench_example.policy:ReacherAdapter", "--seeds", "42",
+    res = sfbench("run", "--task", SHORT_TASK, "--policy", "sfbench_example.policy:ReacherAdapter", "--seeds", "42",
                   "--episodes", "1", "--profile", "test", "--results", str(tmp_path))
     assert res.returncode == 0, res.stderr
     res = sfbench("run", "--task", "pick_cube", "--policy", "no_such_pkg:Policy", "--episodes", "1",

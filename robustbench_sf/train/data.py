@@ -15,7 +15,6 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
@@ -27,6 +26,7 @@ from PIL import Image
 
 from robustbench_sf.api import hold_action
 from robustbench_sf.errors import SfbenchError
+from robustbench_sf.util.atomic import atomic_dir
 
 FORMAT_VERSION = 1
 
@@ -85,25 +85,14 @@ def check_dataset_target(path: str | Path) -> None:
 
 
 def write_dataset(path: str | Path, episodes: Iterable[Episode], meta: dict) -> Path:
-    """Write episodes + meta atomically (to a temp dir, then rename). Returns the dataset path.
-    A full disk is a one-line error; the temp dir is removed and an old dataset stays intact."""
-    import shutil
-    import tempfile
-
+    """Write episodes + meta atomically (``atomic_dir``: a temp dir, then rename). Returns the dataset
+    path. A full disk is a one-line error; the temp dir is removed and an old dataset stays intact."""
     path = Path(path)
     check_dataset_target(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))  # ours alone:
-    try:  # a foreign sibling (``X.tmp/``) is never adopted nor deleted
-        return _write_dataset(path, tmp, episodes, meta)
-    except OSError as exc:
-        raise SfbenchError(f"could not write the dataset {path}: {exc.strerror or exc}") from None
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    return atomic_dir(path, lambda tmp: _write_dataset(tmp, episodes, meta), _remove_dataset, "the dataset")
 
 
-def _write_dataset(path: Path, tmp: Path, episodes: Iterable[Episode], meta: dict) -> Path:
-    tmp.mkdir(parents=True, exist_ok=True)
+def _write_dataset(tmp: Path, episodes: Iterable[Episode], meta: dict) -> None:
     cols: dict[str, list] = {k: [] for k in ("episode", "t", "state", "action", "object_poses", "image",
                                              "target_mask")}
     table = []
@@ -136,10 +125,6 @@ def _write_dataset(path: Path, tmp: Path, episodes: Iterable[Episode], meta: dic
     meta = {**meta, "format_version": FORMAT_VERSION, "episodes": table, "n_steps": offset,
             "digests": column_digests(tmp)}
     (tmp / "meta.json").write_text(json.dumps(meta, indent=1))
-    if path.exists():
-        _remove_dataset(path)
-    os.replace(tmp, path)
-    return path
 
 
 def _remove_dataset(path: Path) -> None:

@@ -1,8 +1,9 @@
-"""Atomic file replacement that only ever replaces a regular file, through a temp file of its own.
+"""Atomic replacement of a file (only ever a regular file) or a directory, through a temp of its own.
 
 ``replace_target(path)`` refuses (one line) a path that exists and is not a regular file (a device
 node such as /dev/null, a FIFO, a directory); ``temp_beside(path)`` makes a temp file with
-``mkstemp`` in the same directory, so a foreign ``.name.tmp`` is never truncated or adopted.
+``mkstemp`` in the same directory, so a foreign ``.name.tmp`` is never truncated or adopted;
+``atomic_dir`` does the same for a whole directory (a dataset).
 """
 from __future__ import annotations
 
@@ -48,6 +49,29 @@ def atomic_write(path: Path, write: Callable[[Path], None], errors: tuple[type[B
         raise SfbenchError(f"could not write {path}: {getattr(exc, 'strerror', None) or exc}") from None
     finally:
         tmp.unlink(missing_ok=True)
+    return path
+
+
+def atomic_dir(path: Path, write: Callable[[Path], None], remove_old: Callable[[Path], None],
+               what: str = "") -> Path:
+    """Write the directory ``path`` all at once: ``write(tmp)`` fills a new temp directory beside it
+    (``mkdtemp``, ours alone: a foreign ``.name.*.tmp`` sibling is never adopted nor deleted); then
+    ``remove_old(path)`` clears an existing ``path`` and the temp directory is renamed onto it. On any
+    failure the temp directory is removed; an ``OSError`` ends in one line (naming ``what`` it was)."""
+    import shutil
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    try:
+        write(tmp)
+        if path.exists():
+            remove_old(path)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise SfbenchError(f"could not write {what + ' ' if what else ''}{path}: {exc.strerror or exc}") from None
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
     return path
 
 
