@@ -1,6 +1,6 @@
 """sfbench's own conditions beyond the paper's five shifts (not in the paper's tables; its protocol is
-unchanged): a viewpoint shift, a dynamics shift, sensor noise, the target's appearance and an
-inference delay, each at two doses. Registered through the
+unchanged): a viewpoint shift, a dynamics shift, sensor noise, the target's appearance, an
+inference delay, the table's height and distractors, each at two doses. Registered through the
 ``sfbench.conditions`` entry point, so every command knows them (``sfbench list``)."""
 from robustbench_sf.protocol.conditions import Condition
 
@@ -22,6 +22,14 @@ CONDITIONS = {c.name: c for c in [
               (("appearance", {"strength": 0.5}),)),
     Condition("appearance_100", "the target object recoloured to a colour drawn per episode (parts keep their "
               "contrast)", (("appearance", {"strength": 1.0}),)),
+    Condition("table_4cm", "the table top (and everything on it) raised or lowered by up to 4 cm, the robot in place",
+              (("table_height", {"max_shift": 0.04}),)),
+    Condition("table_8cm", "the table top (and everything on it) raised or lowered by up to 8 cm, the robot in place",
+              (("table_height", {"max_shift": 0.08}),)),
+    Condition("distractors_2", "2 objects of drawn shape, size and colour on the table, clear of the task and the "
+              "arm's paths (visual only)", (("distractors", {"count": 2}),)),
+    Condition("distractors_4", "4 objects of drawn shape, size and colour on the table, clear of the task and the "
+              "arm's paths (visual only)", (("distractors", {"count": 4}),)),
     Condition("delay_1", "the scene moves on 1 control step (50 ms) while the policy computes each chunk",
               (("inference_delay", {"steps": 1}),)),
     Condition("delay_2", "the scene moves on 2 control steps (100 ms) while the policy computes each chunk",

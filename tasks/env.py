@@ -36,8 +36,8 @@ class SfEnv:
         self.config = task.config
         size = image_size or self.config.image_size
         self.objects = list(task.build_objects())
-        self.scene = TableScene(self.objects, task.build_markers(), control_freq=self.config.control_freq,
-                                horizon=10**6)
+        markers = list(task.build_markers())
+        self.scene = TableScene(self.objects, markers, control_freq=self.config.control_freq, horizon=10**6)
         self.model: mujoco.MjModel = self.scene.sim.model._model
         self.data: mujoco.MjData = self.scene.sim.data._data
         for obs in self.scene._observables.values():  # we read state directly; skip robosuite's sensors
@@ -56,6 +56,14 @@ class SfEnv:
         self._finger_qpos = np.array(robot._ref_gripper_joint_pos_indexes["right"])
         self._objects = {obj.name: obj for obj in self.objects}
         self._target_geoms = self.object_geoms(task.target_object)
+        tabletop = ["table", *(m.get("name") for m in markers if m.get("name"))]  # what sits on the table
+        self._table_bodies = np.array([self.model.body(b).id for b in tabletop], dtype=np.int32)
+        self._table_body_z = self.model.body_pos[self._table_bodies, 2].copy()
+        self.table_shift = 0.0
+        self.extra_geoms: list[dict] = []
+        """Visual-only geoms every camera draws (``set_extra_geoms``), e.g. distractors; none by default."""
+        self.camera.extra_geoms = self.extra_geoms
+        """How far (m) the table top and the task's markers stand above their built height (``shift_table``)."""
         self.t = 0
 
     def model_xml(self) -> str:
@@ -149,6 +157,7 @@ class SfEnv:
         the step at which a mid-rollout perturbation acted."""
         if getattr(self, "_view_camera", None) is None:
             self._view_camera = Camera(self.model, self.data, self.config.camera, self.VIEW_SIZE, self.VIEW_SIZE)
+            self._view_camera.extra_geoms = self.extra_geoms
         image, _ = self._view_camera.render(None)
         if mark:
             image = image.copy()
@@ -230,9 +239,25 @@ class SfEnv:
         self.data.qvel[vadr: vadr + 6] = 0.0
         self._forward()
 
+    def set_extra_geoms(self, geoms: list[dict]) -> None:
+        """Draw ``geoms`` (``Camera.add_extra_geoms``'s dicts) in every frame from now on, in the
+        policy's images and the videos alike; ``[]`` removes them. They have no physics."""
+        self.extra_geoms[:] = list(geoms)  # one list, shared by every camera of this env
+
+    def table_top_z(self) -> float:
+        """World z (m) of the table surface: ``TABLE_TOP_Z`` plus ``table_shift``."""
+        return TABLE_TOP_Z + self.table_shift
+
+    def shift_table(self, dz: float) -> None:
+        """Stand the table (and the task's markers on it) ``dz`` m above its built height, the robot
+        base where it is; objects placed after this (``rest_height``) rest on the moved top. Always
+        from the built height (never compounding); 0 restores the model exactly."""
+        self.table_shift = float(dz)
+        self.model.body_pos[self._table_bodies, 2] = self._table_body_z + self.table_shift
+
     def rest_height(self, name: str) -> float:
         """World z (m) of object ``name``'s root body when it rests on the table top."""
-        return TABLE_TOP_Z - float(self._objects[name].bottom_offset[2])
+        return self.table_top_z() - float(self._objects[name].bottom_offset[2])
 
     def object_geom_ids(self, name: str) -> np.ndarray:
         """Ids of every geom (collision and visual) of object ``name``."""

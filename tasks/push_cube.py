@@ -107,7 +107,7 @@ class PushCubeExpert(Expert):
         cube = pose[:3]
         d, remaining = self._leg(pose)
         behind = cube - d * (self.contact + 0.015)
-        behind[2] = TABLE_TOP_Z + self.push_z
+        behind[2] = env.table_top_z() + self.push_z
         speed = 0.025
         if self.phase == 0:  # above the standoff point
             goal = behind + [0.0, 0.0, 0.08]
@@ -125,12 +125,12 @@ class PushCubeExpert(Expert):
                 self.phase = 3
             advance = float(np.clip(remaining, 0.0, 0.03)) if lateral < 0.006 else 0.0
             goal = cube - d * self.contact + d * advance
-            goal[2] = TABLE_TOP_Z + self.push_z
+            goal[2] = env.table_top_z() + self.push_z
             speed = float(np.clip(0.3 * remaining, 0.004, self.speed))  # slow down near the target
         if self.phase == 3:  # leg done or off the line: lift, then line up again
             goal = eef.copy()
-            goal[2] = TABLE_TOP_Z + self.push_z + 0.09
-            if eef[2] > TABLE_TOP_Z + self.push_z + 0.07:
+            goal[2] = env.table_top_z() + self.push_z + 0.09
+            if eef[2] > env.table_top_z() + self.push_z + 0.07:
                 self.phase = 0
         target_pos = step_toward(eef, goal, speed)
         # Present the closed fingers' broad side to the face: fingers open across the push direction.

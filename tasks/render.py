@@ -55,6 +55,8 @@ class Camera:
         self.option.geomgroup[:] = 0
         self.option.geomgroup[RENDER_GROUP] = 1
         self.option.sitegroup[:] = 0
+        self.extra_geoms: list[dict] = []
+        """Visual-only geoms drawn into every frame (``add_extra_geoms``); not in the model."""
 
     @property
     def renderer(self) -> mujoco.Renderer:
@@ -74,6 +76,7 @@ class Camera:
     def render(self, mask_geoms: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
         """RGB (H, W, 3) uint8 and, if ``mask_geoms`` (geom ids) is given, a (H, W) bool mask of them."""
         self.renderer.update_scene(self.data, camera=self.camera, scene_option=self.option)
+        self.add_extra_geoms()
         rgb = self.renderer.render().copy()
         mask = None
         if mask_geoms is not None:
@@ -85,6 +88,20 @@ class Camera:
             is_geom = seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM
             mask = is_geom & np.isin(seg[..., 0], mask_geoms)
         return rgb, mask
+
+    def add_extra_geoms(self) -> None:
+        """Append ``extra_geoms`` to the scene just updated: each a dict of ``type`` (a
+        ``mjtGeom`` value), ``size`` (3,) m, ``pos`` (3,) m world, ``rgba`` (4,) 0-1. They are drawn
+        and lit like model geoms, are in no segmentation mask and have no physics."""
+        scene = self.renderer.scene
+        for geom in self.extra_geoms:
+            if scene.ngeom >= scene.maxgeom:
+                break
+            mujoco.mjv_initGeom(scene.geoms[scene.ngeom], int(geom["type"]), np.asarray(geom["size"], np.float64),
+                                np.asarray(geom["pos"], np.float64), np.eye(3).ravel(),
+                                np.asarray(geom["rgba"], np.float32))
+            scene.geoms[scene.ngeom].segid = -1  # (initGeom leaves it unset): no segmentation id
+            scene.ngeom += 1
 
     def upload_texture(self, texid: int) -> None:
         """Push ``model.tex_data`` of texture ``texid`` to the GPU context (the renderer caches textures)."""

@@ -166,6 +166,59 @@ def test_appearance_recolours_only_the_target_and_is_undone(envs, name):
     ep.end()
 
 
+@pytest.mark.parametrize("name", TASK_NAMES)
+def test_table_height_moves_the_table_with_its_objects_not_the_arm(envs, name):
+    """Every object starts ``dz`` higher (the table and markers too), the arm where it was; the
+    next episode (or dose 0) is the built scene again, bit for bit."""
+    from robustbench_sf.perturbations.table_height import TableHeight
+    env = envs[name]
+    target = env.task.target_object
+    _, base, (qpos0, _) = run_start(env, [])
+    pose0, table0 = env.body_pose(target), env.model.body("table").pos.copy()
+    ep, moved, (qpos1, _) = run_start(env, [TableHeight(max_shift=0.08)])
+    dz = ep.params["table_height"]["model"]["dz"]
+    assert 0.0 < abs(dz) <= 0.08
+    np.testing.assert_array_equal(qpos0[env._arm_qpos], qpos1[env._arm_qpos])
+    np.testing.assert_allclose(env.body_pose(target)[:3], pose0[:3] + [0.0, 0.0, dz], atol=1e-9)
+    np.testing.assert_allclose(env.model.body("table").pos, table0 + [0.0, 0.0, dz], atol=1e-12)
+    assert env.table_top_z() == pytest.approx(0.8 + dz)
+    assert not np.array_equal(moved["image"], base["image"])
+    ep.end()
+    _, restored, (qpos2, _) = run_start(env, [])
+    np.testing.assert_array_equal(restored["image"], base["image"])
+    np.testing.assert_array_equal(qpos2, qpos0)
+    ep, same, (qpos3, _) = run_start(env, [TableHeight(max_shift=0.0)])
+    np.testing.assert_array_equal(same["image"], base["image"])
+    np.testing.assert_array_equal(qpos3, qpos0)
+    ep.end()
+
+
+@pytest.mark.parametrize("name", TASK_NAMES)
+def test_distractors_draw_objects_clear_of_the_task_and_change_only_pixels(envs, name):
+    """Pixels change away from the target (its mask is the same), the simulation does not; every
+    distractor keeps its clearance from the task's objects; dose 0 and the undo give level 0's image."""
+    from robustbench_sf.perturbations.distractors import Distractors
+    env = envs[name]
+    _, base, (qpos0, qvel0) = run_start(env, [])
+    plugin = Distractors(count=4)
+    ep, moved, (qpos1, qvel1) = run_start(env, [plugin])
+    np.testing.assert_array_equal(qpos0, qpos1)
+    np.testing.assert_array_equal(qvel0, qvel1)
+    np.testing.assert_array_equal(moved["target_mask"], base["target_mask"])
+    drawn = ep.params["distractors"]["reset"]
+    assert drawn["placed"] == len(drawn["distractors"]) >= 3
+    for d in drawn["distractors"]:
+        for obj in env._objects:
+            assert np.linalg.norm(np.asarray(d["xy"]) - env.body_pose(obj)[:2]) >= plugin.clearance
+    assert np.any(moved["image"] != base["image"])
+    ep.end()
+    _, restored, _ = run_start(env, [])
+    np.testing.assert_array_equal(restored["image"], base["image"])
+    ep, same, _ = run_start(env, [Distractors(count=0)])
+    np.testing.assert_array_equal(same["image"], base["image"])
+    ep.end()
+
+
 def test_dynamics_scales_from_the_stored_model_never_compounding(envs):
     from robustbench_sf.perturbations.dynamics import Dynamics
     env = envs["push_cube"]
