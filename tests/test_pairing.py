@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from short_tasks import SOLVABLE_TASK as TASK
 from typer.testing import CliRunner
 
 from robustbench_sf.analysis.reference import compact
@@ -19,7 +20,8 @@ SHIPPED = ROOT / "results" / "reference"
 
 
 def _run(results, policies, conditions=("level0", "level2")):
-    spec = RunSpec("pick_cube", conditions, policies, seeds=(42,), episodes=3, profile="test", results=str(results))
+    """pick_cube cut to 100 steps (the expert still lifts the cube): pairing is not about the horizon."""
+    spec = RunSpec(TASK, conditions, policies, seeds=(42,), episodes=3, profile="test", results=str(results))
     run(spec, workers=1, progress=False, isolate=False)
 
 
@@ -33,7 +35,7 @@ def reference(tmp_path_factory):
 
 def test_a_new_policy_is_paired_with_every_reference_row(reference, tmp_path):
     _run(tmp_path / "mine", ("random",))
-    res = CliRunner().invoke(app, ["table", "--task", "pick_cube", "--results", str(tmp_path / "mine"),
+    res = CliRunner().invoke(app, ["table", "--task", TASK, "--results", str(tmp_path / "mine"),
                                    "--reference", str(reference)])
     assert res.exit_code == 0, res.output
     assert "| random |" in res.output and "| expert (privileged) |" in res.output
@@ -53,7 +55,7 @@ def test_a_changed_placement_is_refused_pairing_in_one_line(reference, tmp_path,
     monkeypatch.setattr(SfEnv, "reset", shifted)
     _run(tmp_path / "mine", ("random",))
     monkeypatch.undo()
-    res = CliRunner().invoke(app, ["table", "--task", "pick_cube", "--results", str(tmp_path / "mine"),
+    res = CliRunner().invoke(app, ["table", "--task", TASK, "--results", str(tmp_path / "mine"),
                                    "--reference", str(reference)])
     assert res.exit_code == 0, res.output
     line = next(ln for ln in res.output.splitlines() if ln.startswith("scene fingerprints"))
@@ -63,7 +65,7 @@ def test_a_changed_placement_is_refused_pairing_in_one_line(reference, tmp_path,
 
 
 def test_a_policy_already_in_the_reference_is_not_a_new_row(reference):
-    res = CliRunner().invoke(app, ["table", "--task", "pick_cube", "--results", str(reference),
+    res = CliRunner().invoke(app, ["table", "--task", TASK, "--results", str(reference),
                                    "--reference", str(reference)])
     assert res.exit_code == 2 and "already a reference row with the same checkpoint" in res.output
 
@@ -104,11 +106,11 @@ def test_the_reference_table_comes_in_every_format_with_holm_and_your_rows_steps
     cls = POLICIES.get("fm_dit")
     ckpt = tmp_path / "fm.safetensors"
     save_policy(cls(**{**get_profile("test").policy_overrides(cls), "steps": 3}), ckpt,
-                train_meta={"task": "pick_cube", "image_size": 32})
-    spec = RunSpec("pick_cube", ("level0",), ("random", "fm_dit"), seeds=(42,), episodes=3, profile="test",
+                train_meta={"task": TASK, "image_size": 32})
+    spec = RunSpec(TASK, ("level0",), ("random", "fm_dit"), seeds=(42,), episodes=3, profile="test",
                    checkpoints={"fm_dit": str(ckpt)}, results=str(tmp_path / "mine"))
     run(spec, workers=1, progress=False, isolate=False)
-    args = ["table", "--task", "pick_cube", "--results", str(tmp_path / "mine"), "--reference", str(reference)]
+    args = ["table", "--task", TASK, "--results", str(tmp_path / "mine"), "--reference", str(reference)]
     md = CliRunner().invoke(app, args)
     assert md.exit_code == 0 and "| Holm p |" in md.output, md.output
     assert "| fm_dit | 3 |" in md.output  # the steps of your checkpoint, not "?"

@@ -4,6 +4,7 @@ carries what the core used to hard-code."""
 from dataclasses import replace
 
 import pytest
+from short_tasks import SOLVABLE_TASK as TASK
 from typer.testing import CliRunner
 
 from robustbench_sf.cli import app
@@ -11,11 +12,11 @@ from robustbench_sf.errors import SfbenchError
 from robustbench_sf.protocol.definition import current, load_toml
 from robustbench_sf.registry import POLICIES
 
-LAB = """
+LAB = f"""
 [protocol]
 name = "lab"
 description = "two conditions, two policies"
-default_task = "pick_cube"
+default_task = "{TASK}"  # pick_cube cut to 100 steps: the expert still lifts the cube
 default_condition = "level0"
 conditions = ["level0", "level2"]
 policies = ["random", "expert"]
@@ -40,19 +41,19 @@ def test_a_toml_protocol_drives_reproduce_table_and_report(tmp_path, monkeypatch
                            "--results", "runs", "--out-dir", "out"])
     assert res.exit_code == 0, res.output
     assert "4 episodes run" in res.output  # 2 conditions x 2 policies x 1 seed x 1 episode, nothing else
-    assert (tmp_path / "out" / "pick_cube_test_lab.md").read_text().startswith("| Method | Steps | Nominal | Shifted |")
+    assert (tmp_path / "out" / f"{TASK}_test_lab.md").read_text().startswith("| Method | Steps | Nominal | Shifted |")
     res = cli.invoke(app, ["--protocol", str(proto), "table", "--results", "runs"])
     assert res.exit_code == 0, res.output
     rows = [ln.split("|")[1].strip() for ln in res.output.splitlines() if ln.startswith("| ") and "Method" not in ln]
     assert rows == ["random", "expert (privileged)"]  # the protocol's rows, in its order
     res = cli.invoke(app, ["--protocol", str(proto), "report", "--results", "runs", "--out", "pages"])
     assert res.exit_code == 0, res.output
-    page = (tmp_path / "pages" / "pick_cube.md").read_text()
+    page = (tmp_path / "pages" / f"{TASK}.md").read_text()
     assert f"`sfbench --protocol {proto} report --results runs`" in page
     assert "## Lab table" in page and "| Nominal | Shifted |" in page and "## Main table" not in page
     assert "`expert` vs `random` on the same episodes" in page
     assert "## What each condition costs (paired, against level0)" in page
-    assert "| pick_cube | 100 [21-100] n=1 |" in (tmp_path / "pages" / "summary.md").read_text()
+    assert f"| {TASK} | 100 [21-100] n=1 |" in (tmp_path / "pages" / "summary.md").read_text()
 
 
 def test_the_paper_protocol_is_the_default_and_owns_what_the_core_used_to_name():
@@ -103,12 +104,12 @@ def test_a_protocol_files_own_conditions_are_known_to_every_command_run_with_it(
     cli = CliRunner()
     listed = cli.invoke(app, ["--protocol", str(proto), "list"])
     assert listed.exit_code == 0 and "lab_joints" in listed.output, listed.output
-    res = cli.invoke(app, ["--protocol", str(proto), "run", "--task", "pick_cube", "--policy", "random",
+    res = cli.invoke(app, ["--protocol", str(proto), "run", "--task", TASK, "--policy", "random",
                            "-c", "lab_joints", "--episodes", "1", "--seeds", "42", "--profile", "test",
                            "--results", "runs"])
     assert res.exit_code == 0, res.output
-    table = cli.invoke(app, ["--protocol", str(proto), "table", "--task", "pick_cube", "--results", "runs"])
+    table = cli.invoke(app, ["--protocol", str(proto), "table", "--task", TASK, "--results", "runs"])
     assert table.exit_code == 0 and "Joints" in table.output, table.output
-    expert = cli.invoke(app, ["--protocol", str(proto), "expert", "--task", "pick_cube", "-c", "lab_joints",
+    expert = cli.invoke(app, ["--protocol", str(proto), "expert", "--task", TASK, "-c", "lab_joints",
                               "--episodes", "1"])
     assert expert.exit_code == 0, expert.output

@@ -12,6 +12,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from short_tasks import SOLVABLE_TASK as TASK
 from typer.testing import CliRunner
 
 from robustbench_sf.analysis.reference import compact, read_manifest
@@ -28,9 +29,10 @@ SHIPPED = ROOT / "results" / "reference"
 
 @pytest.fixture(scope="module")
 def store(tmp_path_factory):
-    """Expert and random policy on pick_cube at level0 and level2, 2 seeds x 2 episodes."""
+    """Expert and random policy on pick_cube cut to 100 steps (the expert still lifts the cube) at
+    level0 and level2, 2 seeds x 2 episodes."""
     root = tmp_path_factory.mktemp("ref") / "runs"
-    spec = RunSpec("pick_cube", ("level0", "level2"), ("expert", "random"), seeds=(42, 43), episodes=2,
+    spec = RunSpec(TASK, ("level0", "level2"), ("expert", "random"), seeds=(42, 43), episodes=2,
                    profile="test", results=str(root))
     run(spec, workers=1, progress=False, isolate=False)
     return root
@@ -38,26 +40,26 @@ def store(tmp_path_factory):
 
 def _tables(results):
     frame, _ = read_current(results)
-    return to_markdown(build_table(frame, "pick_cube", "main"), ci=True)
+    return to_markdown(build_table(frame, TASK, "main"), ci=True)
 
 
 def test_compacted_and_per_episode_stores_give_identical_records_and_tables(store, tmp_path):
     manifest = compact(store, tmp_path / "ref")
-    assert sorted(p.name for p in (tmp_path / "ref").iterdir()) == ["manifest.json", "pick_cube.parquet"]
-    assert manifest["tasks"]["pick_cube"]["episodes"] == 16
-    assert set(manifest["tasks"]["pick_cube"]["policies"]) == {"expert", "random"}
+    assert sorted(p.name for p in (tmp_path / "ref").iterdir()) == ["manifest.json", f"{TASK}.parquet"]
+    assert manifest["tasks"][TASK]["episodes"] == 16
+    assert set(manifest["tasks"][TASK]["policies"]) == {"expert", "random"}
     a = ResultsStore(store).read().drop(columns="written").sort_values(["condition", "policy", "seed", "episode"])
     b = ResultsStore(tmp_path / "ref").read().drop(columns="written").sort_values(
         ["condition", "policy", "seed", "episode"])
     pd.testing.assert_frame_equal(a.reset_index(drop=True), b.reset_index(drop=True))
     assert _tables(store) == _tables(tmp_path / "ref")
-    assert len(pd.read_parquet(tmp_path / "ref" / "pick_cube.parquet")) == 16  # plain parquet for any reader
+    assert len(pd.read_parquet(tmp_path / "ref" / f"{TASK}.parquet")) == 16  # plain parquet for any reader
 
 
 def test_the_manifest_not_file_times_says_which_checkpoint_is_current(store, tmp_path):
     ref = tmp_path / "ref"
     compact(store, ref)
-    frame = pq.read_table(ref / "pick_cube.parquet").to_pandas()
+    frame = pq.read_table(ref / f"{TASK}.parquet").to_pandas()
     other = frame[frame["policy"] == "random"].copy()
     other["checkpoint"] = "feedfacefeedface"
     other["success"] = True  # a newer, different checkpoint's records
@@ -90,7 +92,7 @@ def test_old_format_records_are_left_out_and_counted(store, tmp_path):
     mixed = _copy_with_one_record_edited(store, tmp_path / "mixed", "format", "sfbench-episode-2")
     frame, chosen = read_current(mixed)
     assert len(frame) == 15 and chosen["old_format"] == 1
-    result = CliRunner().invoke(app, ["table", "--task", "pick_cube", "--results", str(mixed)])
+    result = CliRunner().invoke(app, ["table", "--task", TASK, "--results", str(mixed)])
     assert result.exit_code == 0
     assert "1 records of an older record format left out" in result.output
 
@@ -99,17 +101,17 @@ def test_store_compact_command_and_report_pages_regenerate_identically(store, tm
     ref = tmp_path / "ref"
     res = CliRunner().invoke(app, ["store", "compact", "--results", str(store), "--out", str(ref)])
     assert res.exit_code == 0, res.output
-    assert read_manifest(ref)["tasks"]["pick_cube"]["episodes"] == 16
+    assert read_manifest(ref)["tasks"][TASK]["episodes"] == 16
     pages = []
     for name in ("a", "b"):
         res = CliRunner().invoke(app, ["report", "--results", str(ref), "--out", str(tmp_path / name)])
         assert res.exit_code == 0, res.output
         pages.append(tmp_path / name)
     names = sorted(p.name for p in pages[0].iterdir())
-    assert "pick_cube.md" in names and "summary.md" in names
+    assert f"{TASK}.md" in names and "summary.md" in names
     match, mismatch, errors = filecmp.cmpfiles(pages[0], pages[1], names, shallow=False)
     assert not mismatch and not errors
-    text = (pages[0] / "pick_cube.md").read_text()
+    text = (pages[0] / f"{TASK}.md").read_text()
     assert "rollout seeds 42/43" in text and str(tmp_path) not in text.replace(str(ref), "")
     assert "What each condition costs" in text
 
@@ -143,7 +145,7 @@ def test_the_readme_headline_is_the_generated_summary_table():
 
 def test_records_of_a_task_not_installed_here_do_not_stop_another_tasks_table(store, tmp_path):
     mixed = _copy_with_one_record_edited(store, tmp_path / "mixed", "task", "someone_elses_task", "foreign.parquet")
-    res = CliRunner().invoke(app, ["table", "--task", "pick_cube", "--results", str(mixed)])
+    res = CliRunner().invoke(app, ["table", "--task", TASK, "--results", str(mixed)])
     assert res.exit_code == 0, res.output
     assert "| expert (privileged) |" in res.output
 
@@ -185,31 +187,31 @@ def test_the_shipped_sweep_page_regenerates_from_the_shipped_sweep_store(tmp_pat
 def test_a_declared_provenance_is_shown_marked_kept_by_recompaction_and_dropped_with_its_checkpoint(store, tmp_path):
     ref = tmp_path / "ref"
     compact(store, ref)
-    bad = CliRunner().invoke(app, ["store", "declare", "--out", str(ref), "--task", "pick_cube", "--policy", "mine",
+    bad = CliRunner().invoke(app, ["store", "declare", "--out", str(ref), "--task", TASK, "--policy", "mine",
                                    "--commit", "47d8f89", "--evidence", "x"])
     assert bad.exit_code == 2 and "has no row mine" in bad.output and len(bad.output.strip().splitlines()) == 1
-    bad = CliRunner().invoke(app, ["store", "declare", "--out", str(ref), "--task", "pick_cube", "--policy", "random",
+    bad = CliRunner().invoke(app, ["store", "declare", "--out", str(ref), "--task", TASK, "--policy", "random",
                                    "--commit", "HEAD", "--evidence", "x"])
     assert bad.exit_code == 2 and "git commit id" in bad.output
-    res = CliRunner().invoke(app, ["store", "declare", "--out", str(ref), "--task", "pick_cube", "--policy", "random",
+    res = CliRunner().invoke(app, ["store", "declare", "--out", str(ref), "--task", TASK, "--policy", "random",
                                    "--commit", "47d8f89", "--cpu", "AMD EPYC", "--threads", "1",
                                    "--evidence", "landed by commit 0000000 from that commit's worktree"])
     assert res.exit_code == 0, res.output
 
     def page():
         CliRunner().invoke(app, ["report", "--results", str(ref), "--out", str(tmp_path / "pages")])
-        return (tmp_path / "pages" / "pick_cube.md").read_text()
+        return (tmp_path / "pages" / f"{TASK}.md").read_text()
     text = page()
     assert "| AMD EPYC, 1 thread, 47d8f89 (declared, not logged) |" in text
     assert "- random: landed by commit 0000000 from that commit's worktree" in text
     assert "expert" in text and text.count("(declared, not logged)") == 1
     compact(store, ref)  # same checkpoint: the declaration stays
-    assert read_manifest(ref)["tasks"]["pick_cube"]["policies"]["random"]["declared"]["commit"] == "47d8f89"
+    assert read_manifest(ref)["tasks"][TASK]["policies"]["random"]["declared"]["commit"] == "47d8f89"
     manifest = json.loads((ref / "manifest.json").read_text())  # the row's checkpoint changes: it goes
-    manifest["tasks"]["pick_cube"]["policies"]["random"]["checkpoint"] = "0123456789abcdef"
+    manifest["tasks"][TASK]["policies"]["random"]["checkpoint"] = "0123456789abcdef"
     (ref / "manifest.json").write_text(json.dumps(manifest))
     compact(store, ref)
-    assert "declared" not in read_manifest(ref)["tasks"]["pick_cube"]["policies"]["random"]
+    assert "declared" not in read_manifest(ref)["tasks"][TASK]["policies"]["random"]
     assert "(declared" not in page()
 
 
