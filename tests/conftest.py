@@ -32,12 +32,14 @@ def rng(seed: int = 0) -> np.random.Generator:
     return np.random.default_rng(seed)
 
 
-SLOW_FIRST = ["test_faults.py", "test_ray_cluster.py", "test_cli.py", "test_runner.py", "test_determinism.py",
-              "test_policies.py", "test_pairing.py", "test_plugins.py", "test_training.py", "test_claims.py",
-              "test_batched_eval.py", "test_hostile_inputs.py", "test_sequential.py", "test_remote.py",
-              "test_slotflow.py", "test_reference.py", "test_openpi.py", "test_episode.py", "test_perturbations.py",
-              "test_gym.py", "test_protocol.py", "test_data.py", "test_selftest.py", "test_replay.py"]
-"""Test files by their measured time (``--durations=0`` summed per file, 20-330 s each),
+SLOW_FIRST = ["test_ray_cluster.py", "test_cli.py", "test_faults.py", "test_runner.py", "test_plugins.py",
+              "test_episode.py", "test_remote.py", "test_reference.py", "test_slotflow.py", "test_pairing.py",
+              "test_openpi.py", "test_hostile_inputs.py", "test_gym.py", "test_policies.py", "test_perturbations.py",
+              "test_training.py", "test_protocol.py", "test_sequential.py", "test_selftest.py",
+              "test_batched_eval.py", "test_determinism.py", "test_data.py", "test_claims.py",
+              "test_record_identity.py", "test_packaging.py", "test_sweep.py", "test_replay.py", "test_probe.py",
+              "test_export.py", "test_table_layouts.py"]
+"""Test files by their measured time (``--durations=0`` summed per file, 15-240 s each, measured at -n 2),
 longest first: with ``--dist loadfile`` a long file started last is the suite's tail on one
 core. xdist's own reordering (by test count) is turned off in ``pytest_configure`` so that this
 order is the one the workers take files in."""

@@ -184,6 +184,22 @@ def test_the_shipped_sweep_page_regenerates_from_the_shipped_sweep_store(tmp_pat
     assert Path(f"{out}.png").read_bytes() == page.with_suffix(".png").read_bytes()
 
 
+def test_the_shipped_training_budget_page_regenerates_from_its_stores():
+    """docs/results/training_budget.md shows the command that made its table; run from the
+    checkout, it prints the page's table row for row."""
+    import subprocess
+    import sys
+    page = ROOT / "docs" / "results" / "training_budget.md"
+    if not page.is_file():
+        pytest.skip("no shipped training-budget page in this checkout")
+    command = page.read_text().split("```bash\n")[1].split("\n```")[0]
+    assert command.startswith("python benchmarks/training_budget.py ")
+    res = subprocess.run([sys.executable, *command.split()[1:]], capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 0, res.stderr
+    table = lambda text: [ln for ln in text.splitlines() if ln.startswith("|")]  # noqa: E731
+    assert table(res.stdout) == table(page.read_text()) and len(table(res.stdout)) == 5
+
+
 def test_a_declared_provenance_is_shown_marked_kept_by_recompaction_and_dropped_with_its_checkpoint(store, tmp_path):
     ref = tmp_path / "ref"
     compact(store, ref)
