@@ -50,7 +50,7 @@ class OpenpiPolicy(WebsocketPolicy):
 
     def act(self, window, rng):
         obs = {OBSERVATION["image"]: window["images"][-1], OBSERVATION["state"]: window["states"][-1],
-               OBSERVATION["prompt"]: self.instruction}
+               OBSERVATION["prompt"]: self.instruction or window.get("instruction", "")}
         if self.keyed:
             obs[WINDOW] = {k: window[k] for k in ("images", "states", "history")}
             obs[RNG] = rng_state(rng)

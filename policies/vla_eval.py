@@ -127,7 +127,8 @@ class VlaEvalPolicy(WebsocketPolicy):
         if not self.in_episode:
             self.reset()
         obs = {"images": {CAMERA: np.ascontiguousarray(window["images"][-1])},
-               "state": np.asarray(window["states"][-1], dtype=np.float32), "task_description": self.instruction}
+               "state": np.asarray(window["states"][-1], dtype=np.float32),
+               "task_description": self.instruction or window.get("instruction", "")}
         self._send("observation", obs)
         while True:
             kind, payload = unpack(self.ws.recv(timeout=self.timeout))

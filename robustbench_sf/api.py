@@ -13,6 +13,8 @@ The observation window a policy receives once per re-plan:
                                               the nominal gripper-down frame (rad), gripper opening (m)
     history  float32 (T_h, 7)                 the last T_h executed actions, oldest first (the
                                               runner owns this buffer; padded with "hold" actions)
+    instruction  str                          the task in words (``task_instruction``), the same for
+                                              every window of a task; policies that do not read text ignore it
 and it returns a chunk (T_p, 7) of absolute eef pose + gripper actions; the runner executes the
 first n_action_steps of it, then re-plans. Privileged fields never reach a policy.
 
@@ -46,6 +48,23 @@ pointing straight down, fingers opening along world y); states' rotation vectors
 
 GRIPPER_OPEN = -1.0
 """The gripper command (-1..1) of an open gripper."""
+
+
+def task_instruction(task) -> str:
+    """The task in words, as a person would tell the robot: the task class's ``instruction``, else
+    the first line of its module's docstring without the ``name:`` prefix ("push_cube: push a 4 cm
+    cube into ..." -> "push a 4 cm cube into ..."), else its name. ``task``: a task or its class."""
+    import sys
+
+    cls = task if isinstance(task, type) else type(task)
+    text = getattr(cls, "instruction", "") or ""
+    if not text:
+        doc = (getattr(sys.modules.get(cls.__module__), "__doc__", None) or "").strip()
+        text = doc.splitlines()[0].strip().rstrip(".") if doc else ""
+        name = getattr(cls, "name", "")
+        if name and text.startswith(f"{name}:"):
+            text = text[len(name) + 1:].strip()
+    return text or getattr(cls, "name", cls.__name__)
 
 
 def hold_action(state: np.ndarray, action_center: np.ndarray | None = None) -> np.ndarray:

@@ -76,6 +76,10 @@ class Task(ABC):
     config_cls: ClassVar[type[TaskConfig]] = TaskConfig
     target_object: ClassVar[str]
     """Name of the MuJoCo object the task is about (masks, translation, displacement act on it)."""
+    instruction: ClassVar[str] = ""
+    """The task in words, as a person would tell the robot ("close the box lid"): every observation
+    window carries it (``window["instruction"]``) and the openpi / vla-eval clients send it as the
+    prompt. Empty: the first line of the task module's docstring (``api.task_instruction``)."""
     version: ClassVar[int] = 1
     """Bump it whenever what the task does changes outside its config (objects, success test,
     expert, placement code): it is part of every record's condition definition id, so records of

@@ -71,6 +71,7 @@ class CloseBox(Task):
     version = 3
     config_cls = CloseBoxConfig
     target_object = "box"
+    instruction = "close the lid of the box"
     hinge_joint = "box_hinge"
 
     def build_objects(self):

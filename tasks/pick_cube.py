@@ -29,6 +29,7 @@ class PickCube(Task):
     name = "pick_cube"
     config_cls = PickCubeConfig
     target_object = "cube"
+    instruction = "pick up the red cube"
 
     def build_objects(self):
         return [BoxObject(name="cube", size=[CUBE_HALF] * 3, rgba=[0.85, 0.12, 0.1, 1.0], density=500,

@@ -40,6 +40,7 @@ class PushCube(Task):
     name = "push_cube"
     config_cls = PushCubeConfig
     target_object = "cube"
+    instruction = "push the cube into the green circle"
 
     def build_objects(self):
         return [BoxObject(name="cube", size=[CUBE_HALF] * 3, rgba=[0.1, 0.3, 0.85, 1.0], density=300,

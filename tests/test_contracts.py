@@ -106,6 +106,19 @@ def test_every_registered_task_has_a_config_an_expert_and_a_target():
         assert callable(task.make_expert)
 
 
+def test_every_registered_task_says_what_it_asks_in_words():
+    """A declared ``instruction``, or the first line of the task module's docstring without its
+    ``name:`` prefix (a plugin task that declares none still gets a sentence, not its name)."""
+    import sys
+
+    from robustbench_sf.api import task_instruction
+    for name, cls in TASKS.items():
+        text = task_instruction(cls)
+        assert text and not text.startswith(f"{name}:"), name
+        if not getattr(cls, "instruction", ""):
+            assert text in sys.modules[cls.__module__].__doc__.splitlines()[0], name
+
+
 def test_every_registered_task_and_its_env_meet_the_typed_contracts():
     """``api.Task`` and ``api.Env`` list exactly what the core and the perturbations call."""
     for name, cls in TASKS.items():

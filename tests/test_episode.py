@@ -42,7 +42,8 @@ def test_window_contract_history_and_chunking(envs):
     rec = run_episode(env, spy, streams(), [])
     assert rec["steps"] == env.config.horizon and not rec["success"] and rec["failure"] is None
     first, second = spy.windows[0], spy.windows[1]
-    assert set(first) == {"images", "states", "history"}  # no privileged field reaches a policy
+    assert set(first) == {"images", "states", "history", "instruction"}  # no privileged field reaches a policy
+    assert first["instruction"] == "pick up the red cube" == env.task.instruction
     assert first["images"].shape == (2, 64, 64, 3) and first["history"].shape == (8, 7)
     np.testing.assert_array_equal(first["history"][0], np.concatenate([first["states"][-1][:6], [-1.0]]))
     assert len(spy.windows) == -(-env.config.horizon // 3)  # re-plans every n_action_steps = 3

@@ -67,7 +67,7 @@ def test_lerobot_export_has_the_v3_layout_and_reads_back(tmp_path):
     assert (frames["index"] == np.arange(len(ds))).all()
     episodes = pd.read_parquet(out / "meta" / "episodes" / "chunk-000" / "file-000.parquet")
     tasks = pd.read_parquet(out / "meta" / "tasks.parquet")
-    assert list(tasks.index) == ["grasp a 4 cm cube and lift it"] and list(episodes["tasks"][0]) == list(tasks.index)
+    assert list(tasks.index) == ["pick up the red cube"] and list(episodes["tasks"][0]) == list(tasks.index)
     for i, ep in episodes.iterrows():
         rows = frames[frames["episode_index"] == i]
         assert (ep["dataset_from_index"], ep["dataset_to_index"]) == (rows["index"].min(), rows["index"].max() + 1)

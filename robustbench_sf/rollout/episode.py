@@ -17,6 +17,7 @@ from robustbench_sf.api import (
     ACTION_DIM,  # noqa: E402
     Perturbation,
     kind_of,
+    task_instruction,
 )
 from robustbench_sf.rollout.fingerprint import ActionDigest, scene_fingerprint
 from robustbench_sf.rollout.seeding import EpisodeStreams
@@ -84,6 +85,7 @@ class Rollout:
     def __init__(self, env, policy, streams: EpisodeStreams, perturbations: Sequence = (), record: bool = False,
                  stop_on_success: bool = True):
         self.env, self.policy, self.record_frames, self.stop_on_success = env, policy, record, stop_on_success
+        self.instruction = task_instruction(env.task)
         self.episode = PerturbedEpisode(env, streams, perturbations)
         self.rng = streams.policy()
         self.t_start = time.perf_counter()
@@ -139,7 +141,7 @@ class Rollout:
                 continue
             if self.chunk is None or self.k >= min(policy.n_action_steps, len(self.chunk)):
                 return {"images": np.stack(self.images), "states": np.stack(self.states),
-                        "history": np.stack(self.history)}
+                        "history": np.stack(self.history), "instruction": self.instruction}
             self._step()
         return None
 

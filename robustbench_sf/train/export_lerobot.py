@@ -71,20 +71,11 @@ def _image_stats(images: np.ndarray) -> dict:
 
 
 def instruction(task: str) -> str:
-    """The natural-language task LeRobot stores per episode: the first line of the task class's
-    docstring, or of its module's ("close_box: close the lid ..." -> "close the lid ...")."""
-    import sys
-
+    """The natural-language task LeRobot stores per episode (``api.task_instruction`` of the task)."""
+    from robustbench_sf.api import task_instruction
     from robustbench_sf.registry import TASKS
 
-    cls = TASKS.get(task)
-    for doc in (cls.__doc__, getattr(sys.modules.get(cls.__module__), "__doc__", None)):
-        line = (doc or "").strip().splitlines()[0].strip().rstrip(".") if (doc or "").strip() else ""
-        if line.startswith(f"{task}:"):
-            line = line[len(task) + 1:].strip()
-        if line:
-            return line
-    return task
+    return task_instruction(TASKS.get(task))
 
 
 def export_lerobot(data: str | Path, out: str | Path) -> Path:
