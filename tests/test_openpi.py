@@ -96,3 +96,29 @@ def test_an_sfbench_policy_served_over_openpi_gives_the_in_process_records(tmp_p
     def frame(p):
         return ResultsStore(p).read().sort_values(["seed", "episode"])[DETERMINISTIC].reset_index(drop=True)
     pd.testing.assert_frame_equal(frame(tmp_path / "local"), frame(tmp_path / "openpi"))
+
+
+def test_serve_wire_openpi_hands_the_clients_prompt_to_the_policy():
+    """The openpi client's ``prompt`` reaches the served policy as ``window["instruction"]``."""
+    from openpi_client.websocket_client_policy import WebsocketClientPolicy
+
+    from robustbench_sf.policies.base import RandomPolicy
+    from robustbench_sf.run.openpi_wire import OpenpiServer
+
+    class Listening(RandomPolicy):
+        heard: list = []
+
+        def act(self, window, rng):
+            self.heard.append(window["instruction"])
+            return super().act(window, rng)
+
+    policy = Listening()
+    server = OpenpiServer(policy, instruction="the server's own").start()
+    try:
+        client = WebsocketClientPolicy(server.address)
+        obs = {"observation/image": np.zeros((32, 32, 3), np.uint8), "observation/state": np.zeros(7, np.float32)}
+        client.infer({**obs, "prompt": "pick up the cube"})
+        client.infer(obs)  # no prompt: the server's instruction
+    finally:
+        server.shutdown()
+    assert policy.heard == ["pick up the cube", "the server's own"]

@@ -148,6 +148,8 @@ class OpenpiServer:
                         rng = rng_from_state(obs[RNG]) if isinstance(obs.get(RNG), str) else rng
                     else:
                         window = self._window(policy, obs, frames, states, history)
+                    prompt = obs.get(OBSERVATION["prompt"])  # the client's instruction, else the server's
+                    window["instruction"] = prompt if isinstance(prompt, str) and prompt else self.instruction
                     with self.lock:
                         chunk = np.asarray(policy.act(window, rng), dtype=np.float32)
                     history.extend(chunk[: self.meta["n_action_steps"]])
