@@ -184,6 +184,25 @@ def test_the_shipped_sweep_page_regenerates_from_the_shipped_sweep_store(tmp_pat
     assert Path(f"{out}.png").read_bytes() == page.with_suffix(".png").read_bytes()
 
 
+AXIS_PAGES = sorted((ROOT / "docs" / "results" / "axes_expert").glob("*.md"))
+
+
+@pytest.mark.parametrize("page", AXIS_PAGES, ids=[p.stem for p in AXIS_PAGES])
+def test_the_shipped_expert_dose_ladders_regenerate_from_their_store(page, tmp_path, monkeypatch):
+    """Each docs/results/axes_expert page (the expert's success against an axis's dose) names the
+    command that made it; run from the checkout (nothing run) it gives the same table and plot."""
+    monkeypatch.chdir(ROOT)
+    command = page.read_text().split("Generated from the stored records by `")[1].split("`")[0]
+    args = command.split()[1:]
+    out = tmp_path / "sweep"
+    args[args.index("--out") + 1] = str(out)
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0 and "0 episodes run" in res.output, res.output
+    table = lambda text: [ln for ln in text.splitlines() if ln.startswith("|")]  # noqa: E731
+    assert table(Path(f"{out}.md").read_text()) == table(page.read_text()) and len(table(page.read_text())) == 3
+    assert Path(f"{out}.png").read_bytes() == page.with_suffix(".png").read_bytes()
+
+
 def test_the_shipped_training_budget_page_regenerates_from_its_stores():
     """docs/results/training_budget.md shows the command that made its table; run from the
     checkout, it prints the page's table row for row."""
