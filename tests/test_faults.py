@@ -123,7 +123,8 @@ def test_cli_exits_3_on_faults_and_tables_count_them(tmp_path):
 
 @pytest.mark.parametrize("bad, reason, limits", [
     ("faulty_policies:PoisonedAbortingPolicy", "worker killed by SIGABRT", {}),
-    ("faulty_policies:PoisonedHangingPolicy", "timed out after 10 s", {"episode_timeout": 10}),
+    ("faulty_policies:PoisonedHangingPolicy", "timed out after 25 s", {"episode_timeout": 25}),  # a healthy
+    # episode beside it runs alone within the limit too: 10 s was exceeded on a loaded 2-core machine
 ])
 def test_at_the_default_batch_only_the_bad_episodes_fault_and_within_the_limit(tmp_path, bad, reason, limits):
     """A crash or hang in a batched call takes its whole lockstep block down; the block's episodes

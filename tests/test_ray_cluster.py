@@ -155,7 +155,7 @@ def test_on_a_real_head_an_aborting_and_a_hanging_policy_at_the_default_batch_ar
     from robustbench_sf.rollout.seeding import EpisodeStreams
 
     address, _, env = ray_head
-    limit, seed, eps = 12, 43, 2  # one poisoned episode (1); 12 s: 5x a healthy 40-step one on a busy Ray worker
+    limit, seed, eps = 30, 43, 2  # one poisoned episode (1); a healthy 40-step one took > 12 s on a loaded Ray worker
     bad = {i for i in range(eps) if poisoned(EpisodeStreams(seed, SHORT_TASK, "level0", i).policy())}
     assert 0 < len(bad) < eps
     t0 = time.perf_counter()
