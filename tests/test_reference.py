@@ -165,6 +165,24 @@ def test_recompacting_without_the_checkpoint_files_keeps_what_made_each_row(tmp_
     assert after == before
 
 
+def _table_rows(text: str) -> list[str]:
+    return [ln for ln in text.splitlines() if ln.startswith("|")]
+
+
+def _regenerate_sweep_page(page: Path, tmp_path: Path) -> list[str]:
+    """Run the ``sfbench sweep ... --no-run`` command ``page`` names (writing under ``tmp_path``);
+    check it ran nothing and gave the page's table and plot; return the page's table rows."""
+    command = page.read_text().split("Generated from the stored records by `")[1].split("`")[0]
+    args = command.split()[1:]
+    out = tmp_path / "sweep"
+    args[args.index("--out") + 1] = str(out)
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0 and "0 episodes run" in res.output, res.output
+    assert _table_rows(Path(f"{out}.md").read_text()) == _table_rows(page.read_text())
+    assert Path(f"{out}.png").read_bytes() == page.with_suffix(".png").read_bytes()
+    return _table_rows(page.read_text())
+
+
 def test_the_shipped_sweep_page_regenerates_from_the_shipped_sweep_store(tmp_path, monkeypatch):
     """docs/results/push_cube_translation_sweep.md names the command that made it; run from a
     fresh clone (no checkpoint, nothing run) it gives the same table and plot."""
@@ -172,16 +190,7 @@ def test_the_shipped_sweep_page_regenerates_from_the_shipped_sweep_store(tmp_pat
     if not page.is_file():
         pytest.skip("no shipped sweep page in this checkout")
     monkeypatch.chdir(ROOT)
-    command = page.read_text().split("Generated from the stored records by `")[1].split("`")[0]
-    args = command.split()[1:]
-    out = tmp_path / "sweep"
-    args[args.index("--out") + 1] = str(out)
-    res = CliRunner().invoke(app, args)
-    assert res.exit_code == 0 and "0 episodes run" in res.output, res.output
-    table = lambda text: [ln for ln in text.splitlines() if ln.startswith("|")]  # noqa: E731
-    assert table(Path(f"{out}.md").read_text()) == table(page.read_text())
-    assert len(table(page.read_text())) == 5  # header, rule, and the three policies
-    assert Path(f"{out}.png").read_bytes() == page.with_suffix(".png").read_bytes()
+    assert len(_regenerate_sweep_page(page, tmp_path)) == 5  # header, rule, and the three policies
 
 
 AXIS_PAGES = sorted((ROOT / "docs" / "results" / "axes_expert").glob("*.md"))
@@ -192,15 +201,7 @@ def test_the_shipped_expert_dose_ladders_regenerate_from_their_store(page, tmp_p
     """Each docs/results/axes_expert page (the expert's success against an axis's dose) names the
     command that made it; run from the checkout (nothing run) it gives the same table and plot."""
     monkeypatch.chdir(ROOT)
-    command = page.read_text().split("Generated from the stored records by `")[1].split("`")[0]
-    args = command.split()[1:]
-    out = tmp_path / "sweep"
-    args[args.index("--out") + 1] = str(out)
-    res = CliRunner().invoke(app, args)
-    assert res.exit_code == 0 and "0 episodes run" in res.output, res.output
-    table = lambda text: [ln for ln in text.splitlines() if ln.startswith("|")]  # noqa: E731
-    assert table(Path(f"{out}.md").read_text()) == table(page.read_text()) and len(table(page.read_text())) == 3
-    assert Path(f"{out}.png").read_bytes() == page.with_suffix(".png").read_bytes()
+    assert len(_regenerate_sweep_page(page, tmp_path)) == 3  # header, rule, the expert
 
 
 def test_the_shipped_training_budget_page_regenerates_from_its_stores():
@@ -215,8 +216,7 @@ def test_the_shipped_training_budget_page_regenerates_from_its_stores():
     assert command.startswith("python benchmarks/training_budget.py ")
     res = subprocess.run([sys.executable, *command.split()[1:]], capture_output=True, text=True, cwd=ROOT)
     assert res.returncode == 0, res.stderr
-    table = lambda text: [ln for ln in text.splitlines() if ln.startswith("|")]  # noqa: E731
-    assert table(res.stdout) == table(page.read_text()) and len(table(res.stdout)) == 5
+    assert _table_rows(res.stdout) == _table_rows(page.read_text()) and len(_table_rows(res.stdout)) == 5
 
 
 def test_a_declared_provenance_is_shown_marked_kept_by_recompaction_and_dropped_with_its_checkpoint(store, tmp_path):
