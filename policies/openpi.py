@@ -47,16 +47,18 @@ class OpenpiPolicy(WebsocketPolicy):
     def reset(self) -> None:  # one connection per episode: the server's per-episode buffers start over
         self.ws.close()
         self.ws, self.meta = _connect(self.address, self.timeout)
+        if self.actions != "absolute":
+            self.meta = {**self.meta, "checkpoint": f"{self.meta['checkpoint']}+{self.actions}"}
 
     def act(self, window, rng):
         obs = {OBSERVATION["image"]: window["images"][-1], OBSERVATION["state"]: window["states"][-1],
                OBSERVATION["prompt"]: self.instruction or window.get("instruction", "")}
         if self.keyed:
-            obs[WINDOW] = {k: window[k] for k in ("images", "states", "history")}
+            obs[WINDOW] = {k: window[k] for k in ("images", "states", "history", "instruction") if k in window}
             obs[RNG] = rng_state(rng)
         self.ws.send(packb(obs))
         reply = unpackb(self.ws.recv(timeout=self.timeout))
         if self.keyed and isinstance(reply.get(RNG), str):
             rng.bit_generator.state = json.loads(reply[RNG])
         chunk = np.asarray(reply.get(OBSERVATION["actions"]), dtype=np.float32)
-        return chunk
+        return self.mapped(chunk, window)

@@ -50,7 +50,8 @@ class RemotePolicy(Policy):
         self.client.call({"cmd": "reset", "episode": self.episode})
 
     def act(self, window, rng):
-        reply = self.client.call({"cmd": "act", "window": {k: window[k] for k in ("images", "states", "history")},
+        sent = {k: window[k] for k in ("images", "states", "history", "instruction") if k in window}
+        reply = self.client.call({"cmd": "act", "window": sent,
                                   "rng": rng_state(rng), "episode": self.episode})
         rng.bit_generator.state = json.loads(reply["rng"])
         return reply["chunk"]

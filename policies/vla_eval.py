@@ -12,8 +12,9 @@ The mapping, declared once here: an observation is vla-eval's convention
 task's camera name and sfbench's state (end-effector position m, rotation vector rad, gripper
 width); the reply's ``"actions"`` is one action (7,) or a chunk (k, 7) of which the first row is
 executed, so the client asks once per control step (a chunking server buffers on its side, as
-vla-eval's own harness expects). Actions are taken as sfbench's: absolute end-effector pose,
-rotation vector and gripper command. Records go under ``remote-vla-eval`` with checkpoint id
+vla-eval's own harness expects). Actions are taken as sfbench's (absolute end-effector pose,
+rotation vector and gripper command), or as deltas from the observed pose with ``?actions=delta``
+in the address (``robustbench_sf.policies.websocket_policy``). Records go under ``remote-vla-eval`` with checkpoint id
 ``vla-eval-<hash of the server's HELLO payload>`` (the same server, the same rows); the server's
 noise is its own, not the episode's keyed stream, so its records are not common-random-number
 paired with other policies'.
@@ -142,7 +143,7 @@ class VlaEvalPolicy(WebsocketPolicy):
         if actions.shape not in ((7,), (1, 7)) or not np.all(np.isfinite(actions)):
             raise RuntimeError(f"the vla-eval server's actions must be (7,) or (k, 7) finite floats, got "
                                f"{actions.dtype} {actions.shape}")
-        return actions.reshape(1, 7)
+        return self.mapped(actions.reshape(1, 7), window)
 
     def close(self) -> None:
         try:

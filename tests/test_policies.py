@@ -107,3 +107,26 @@ def test_loading_errors_are_clear(tmp_path):
     save_file(wide.model.state_dict(), str(tmp_path / "bad.safetensors"), metadata={"sfbench": json.dumps(meta)})
     with pytest.raises(SfbenchError, match="has shape"):
         load_policy(tmp_path / "bad.safetensors")
+
+
+def test_delta_actions_accumulate_from_the_observed_pose_and_keep_the_server_url_clean():
+    from scipy.spatial.transform import Rotation
+
+    from robustbench_sf.api import EEF_NOMINAL_FRAME
+    from robustbench_sf.policies.websocket_policy import delta_to_absolute, split_address
+
+    assert split_address("ws://h:1?actions=delta&token=x") == ("ws://h:1?token=x", "delta")
+    assert split_address("ws://h:1") == ("ws://h:1", "absolute")
+    state = np.array([0.1, -0.2, 0.9, 0.05, -0.1, 0.2, 0.04], np.float32)
+    hold = delta_to_absolute(np.zeros((1, 7)), state)
+    np.testing.assert_allclose(hold[0, :6], state[:6], atol=1e-6)  # a zero delta holds the observed pose
+    turn = 0.3
+    chunk = np.zeros((2, 7))
+    chunk[:, 0], chunk[:, 5], chunk[:, 6] = 0.01, turn, [-1.0, 1.0]  # +1 cm x and +0.3 rad about world z, twice
+    out = delta_to_absolute(chunk, state)
+    np.testing.assert_allclose(out[:, 0], [0.11, 0.12], atol=1e-6)
+    np.testing.assert_allclose(out[:, 1:3], np.tile(state[1:3], (2, 1)), atol=1e-6)
+    assert list(out[:, 6]) == [-1.0, 1.0]  # the gripper command as the server gave it
+    world = lambda rotvec: EEF_NOMINAL_FRAME @ Rotation.from_rotvec(rotvec).as_matrix()  # noqa: E731
+    want = Rotation.from_rotvec([0, 0, 2 * turn]).as_matrix() @ world(state[3:6])
+    np.testing.assert_allclose(world(out[1, 3:6]), want, atol=1e-5)

@@ -1,4 +1,5 @@
 """The policy server protocol: a served policy gives the in-process records; bad servers fail clearly."""
+import json
 import socket
 import subprocess
 import sys
@@ -197,6 +198,32 @@ def test_each_episode_has_its_own_policy_state_on_the_server():
     b.reset()  # another client's episode starts: a's state is untouched
     assert a.act(window, np.random.default_rng(0))[0, 0] == 2.0
     assert b.act(window, np.random.default_rng(0))[0, 0] == 1.0
+
+
+class Listening(RandomPolicy):
+    heard: list = []
+
+    def act(self, window, rng):
+        self.heard.append(window["instruction"])
+        return super().act(window, rng)
+
+
+def test_the_windows_instruction_reaches_the_served_policy_and_an_old_client_sends_none():
+    from robustbench_sf.policies.remote import RemotePolicy
+    from robustbench_sf.run.remote import PolicyClient
+    server = PolicyServer(Listening()).start()
+    window = {"images": np.zeros((1, 32, 32, 3), np.uint8), "states": np.zeros((1, 7), np.float32),
+              "history": np.zeros((8, 7), np.float32)}
+    client = RemotePolicy(server.address)
+    client.reset()
+    client.act({**window, "instruction": "push the cube into the green circle"}, np.random.default_rng(0))
+    old = PolicyClient(server.address)  # a client that predates the instruction: the window without it
+    old.hello()
+    old.call({"cmd": "act", "window": window, "rng": json.dumps(np.random.default_rng(0).bit_generator.state)})
+    with pytest.raises(RuntimeError, match="instruction must be a string"):
+        old.call({"cmd": "act", "window": {**window, "instruction": 3}, "rng": "{}"})
+    server.shutdown()
+    assert Listening.heard == ["push the cube into the green circle", ""]
 
 
 def test_concurrent_requests_to_a_batching_policy_are_one_forward_pass_and_the_same_answers(checkpoint):

@@ -59,3 +59,62 @@ def test_policy_vla_eval_evaluates_a_vla_eval_model_server(tmp_path, vla_eval_se
     assert {tuple(x["image"][0]) for x in lines} == {(32, 32, 3)} and {x["image"][1] for x in lines} == {"uint8"}
     assert {tuple(x["state"]) for x in lines} == {(7,)}
     assert [x["step"] for x in lines][:3] == [0, 1, 2]  # a new episode starts the server's step count again
+
+    from robustbench_sf.policies.vla_eval import VlaEvalPolicy
+    absolute = VlaEvalPolicy.handshake(address)["checkpoint"]
+    assert absolute == records["checkpoint"].iloc[0]
+    assert VlaEvalPolicy.handshake(address + "?actions=delta")["checkpoint"] == absolute + "+delta"
+    with pytest.raises(ValueError, match="valid mappings are absolute, delta"):
+        VlaEvalPolicy.handshake(address + "?actions=velocity")
+
+
+BENCHMARK = "robustbench_sf.run.vla_eval_benchmark:SfbenchBenchmark"
+
+
+def test_vla_evals_own_orchestrator_drives_sfbench_scenes_as_a_benchmark(tmp_path, vla_eval_server):
+    """vla-eval's orchestrator runs sfbench's conditions against vla-eval's server; the benchmark's
+    records meet `sfbench run`'s on the same keys: the same scenes, the same perturbation draws
+    (a mid-rollout displacement's included), so the two pair like any two sfbench runs."""
+    import asyncio
+
+    from short_tasks import SOLVABLE_TASK
+    from vla_eval.orchestrator import Orchestrator
+
+    address, seen = vla_eval_server
+    conditions = ["level0", "noise_8", "displace_10cm"]
+    config = {"server": {"url": address}, "render": "cpu", "output_dir": str(tmp_path / "vla_eval_out"),
+              "benchmarks": [{"benchmark": BENCHMARK, "episodes_per_task": 1,
+                              "params": {"task": SOLVABLE_TASK, "conditions": conditions, "seeds": [42],
+                                         "profile": "test", "results": str(tmp_path / "runs"),
+                                         "policy": "hold_still"}}]}
+    summaries = asyncio.run(Orchestrator(config, no_save=True).run())
+    assert summaries and not summaries[0].get("partial"), summaries
+    ours = ResultsStore(tmp_path / "runs").read().set_index(["condition", "seed", "episode"]).sort_index()
+    assert len(ours) == 3 and set(ours["policy"]) == {"hold_still"} and not ours["failure"].any()
+    lines = [json.loads(x) for x in seen.read_text().splitlines()]
+    assert len(lines) == int(ours["steps"].sum())  # every control step was one vla-eval round trip
+    assert {x["task"] for x in lines} == {"pick up the red cube"}  # the task's instruction
+    assert {tuple(x["image"][0]) for x in lines} == {(32, 32, 3)}  # the profile's image size
+
+    spec = RunSpec(SOLVABLE_TASK, tuple(conditions), ("expert",), (42,), 1, "test",
+                   results=str(tmp_path / "sfbench_runs"), batch=1)
+    assert not run(spec, workers=1, progress=False, isolate=False).get("faults")
+    theirs = ResultsStore(tmp_path / "sfbench_runs").read().set_index(["condition", "seed", "episode"]).sort_index()
+    assert list(ours.index) == list(theirs.index)
+    assert (ours["definition"] == theirs["definition"]).all()
+    assert (ours["scene_fingerprint"] == theirs["scene_fingerprint"]).all()
+    displaced = ours.loc["displace_10cm", "params"].map(json.loads)
+    assert all(p["displacement"].get("steps") for p in displaced)  # the displacement fired in every episode
+    assert (ours["params"] == theirs["params"]).all()
+
+
+def test_the_vla_eval_benchmark_refuses_what_it_cannot_run_in_one_line():
+    from robustbench_sf.errors import SfbenchError
+    from robustbench_sf.run.vla_eval_benchmark import SfbenchBenchmark
+
+    with pytest.raises(SfbenchError, match="mode: live"):
+        SfbenchBenchmark(task="pick_cube", conditions=["delay_1"], profile="test")
+    with pytest.raises(SfbenchError, match="policy: NAME"):
+        SfbenchBenchmark(task="pick_cube", profile="test", results="somewhere")
+    with pytest.raises(SfbenchError, match="unknown condition"):
+        SfbenchBenchmark(task="pick_cube", conditions=["level9"], profile="test")

@@ -10,7 +10,7 @@ numpy arrays travel as maps ``{"__ndarray__": true, "dtype": "<u1", "shape": [..
     {"cmd": "reset", "episode": ID}         -> {"ok": true}
     {"cmd": "pad", "state": (7,) float32, "episode": ID}
                                             -> {"ok": true, "action": (7,)}  (history padding at start)
-    {"cmd": "act", "window": {images, states, history}, "rng": STATE, "episode": ID}
+    {"cmd": "act", "window": {images, states, history, instruction}, "rng": STATE, "episode": ID}
                                             -> {"ok": true, "chunk": (T_p, 7) float32, "rng": STATE}
     any failure                             -> {"ok": false, "error": "one line"}
 

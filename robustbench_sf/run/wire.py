@@ -147,8 +147,14 @@ def message_cap(meta: dict) -> int:
     return frames * side * side * 3 + 64 * 1024 * (frames + int(meta.get("history_steps") or 1)) + 64 * 1024
 
 
+MAX_INSTRUCTION_CHARS = 4096
+"""The longest instruction text a window may carry (a task's sentence is a few dozen characters)."""
+
+
 def check_window(window, meta: dict) -> dict:
-    """``window`` as the served policy declared it, or ValueError (one line) saying what differs."""
+    """``window`` as the served policy declared it, or ValueError (one line) saying what differs.
+    Its ``instruction`` (the task in words) is optional on the wire: an older client sends none and
+    the served policy sees ``""``."""
     if not isinstance(window, dict):
         raise ValueError("window must be a map of images, states and history")
     t, side = int(meta["n_obs_steps"]), meta.get("image_size")
@@ -164,5 +170,8 @@ def check_window(window, meta: dict) -> dict:
                                                                                       name == "states" else ACTION_DIM):
             got = f"{arr.dtype} {arr.shape}" if isinstance(arr, np.ndarray) else type(arr).__name__
             raise ValueError(f"window {name} must be float ({rows}, 7), got {got}")
+    instruction = window.get("instruction", "")
+    if not isinstance(instruction, str) or len(instruction) > MAX_INSTRUCTION_CHARS:
+        raise ValueError(f"window instruction must be a string of at most {MAX_INSTRUCTION_CHARS} characters")
     return {"images": images, "states": states.astype(np.float32, copy=False),
-            "history": history.astype(np.float32, copy=False)}
+            "history": history.astype(np.float32, copy=False), "instruction": instruction}
