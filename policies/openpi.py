@@ -48,7 +48,7 @@ class OpenpiPolicy(WebsocketPolicy):
         self.ws.close()
         self.ws, self.meta = _connect(self.address, self.timeout)
         if self.actions != "absolute":
-            self.meta = {**self.meta, "checkpoint": f"{self.meta['checkpoint']}+{self.actions}"}
+            self.meta = {**self.meta, "checkpoint": f"{self.meta['checkpoint']}:{self.actions}"}
 
     def act(self, window, rng):
         obs = {OBSERVATION["image"]: window["images"][-1], OBSERVATION["state"]: window["states"][-1],

@@ -10,7 +10,7 @@ gripper command (-1 open .. 1 closed); ``?actions=delta`` takes them as LIBERO-s
 the observed pose: position change (m, world frame) and rotation change (axis-angle rad, world
 frame, applied on the left), a chunk's rows accumulating in order, the gripper command as given.
 The ``actions`` key is sfbench's and is not sent to the server. Records of a delta mapping are kept
-apart and say so: their checkpoint id ends in ``+delta``.
+apart and say so: their checkpoint id ends in ``:delta``.
 """
 from __future__ import annotations
 
@@ -69,7 +69,7 @@ class WebsocketPolicy(Policy):
         url, mapping = split_address(address)
         ws, meta = cls.connect(url, timeout)
         if mapping != "absolute":
-            meta = {**meta, "checkpoint": f"{meta['checkpoint']}+{mapping}"}
+            meta = {**meta, "checkpoint": f"{meta['checkpoint']}:{mapping}"}
         return ws, meta, url, mapping
 
     def __init__(self, address: str, timeout: float = 60.0, instruction: str = ""):

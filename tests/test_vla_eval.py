@@ -63,9 +63,14 @@ def test_policy_vla_eval_evaluates_a_vla_eval_model_server(tmp_path, vla_eval_se
     from robustbench_sf.policies.vla_eval import VlaEvalPolicy
     absolute = VlaEvalPolicy.handshake(address)["checkpoint"]
     assert absolute == records["checkpoint"].iloc[0]
-    assert VlaEvalPolicy.handshake(address + "?actions=delta")["checkpoint"] == absolute + "+delta"
+    assert VlaEvalPolicy.handshake(address + "?actions=delta")["checkpoint"] == absolute + ":delta"
     with pytest.raises(ValueError, match="valid mappings are absolute, delta"):
         VlaEvalPolicy.handshake(address + "?actions=velocity")
+    from short_tasks import SHORT_TASK
+    delta = RunSpec(SHORT_TASK, ("level0",), ("vla-eval",), (42,), 1, "test", results=str(tmp_path / "delta"),
+                    checkpoints={"vla-eval": address + "?actions=delta"}, batch=1)
+    assert not run(delta, workers=1, progress=False, isolate=False).get("faults")
+    assert list(ResultsStore(tmp_path / "delta").read()["checkpoint"]) == [absolute + ":delta"]  # kept apart
 
 
 BENCHMARK = "robustbench_sf.run.vla_eval_benchmark:SfbenchBenchmark"
