@@ -1,6 +1,12 @@
 """Faults inside a policy stay inside its episode: crashes, hangs and leaks in real spawned workers
 are recorded as faults with their reason, the healthy episodes of the same run are recorded and
 identical to a run without the bad policy, and a rerun does not retry faults unless asked."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
 import pandas as pd
 import pytest
 from short_tasks import SHORT_TASK
@@ -183,3 +189,36 @@ def test_workers_and_a_hanging_policy_die_with_their_parent(tmp_path, sig):
     proc.wait(timeout=60)
     gone, alive = psutil.wait_procs(workers, timeout=30)
     assert not alive, [p.pid for p in alive]
+
+
+POOL_SCRIPT = """
+import os, time
+from concurrent.futures import ProcessPoolExecutor
+from robustbench_sf.util.processes import worker_context, worker_started
+if __name__ == "__main__":
+    with ProcessPoolExecutor(1, mp_context=worker_context(), initializer=worker_started,
+                             initargs=(dict(os.environ), os.getpid())) as pool:
+        print(pool.submit(os.getpid).result(), flush=True)
+        pool.submit(time.sleep, 120).result()
+"""
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_a_pools_workers_die_with_the_command_that_started_them(tmp_path, sig):
+    """`sfbench reproduce --train-jobs N` and the demo recorders run jobs in a process pool: a
+    SIGTERM or kill -9 of the command ends its workers too (they once trained on, orphaned)."""
+    script = tmp_path / "pool.py"
+    script.write_text(POOL_SCRIPT)
+    parent = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    worker = int(parent.stdout.readline())
+    parent.send_signal(sig)
+    parent.wait(timeout=30)
+    deadline = time.monotonic() + 15
+    while time.monotonic() < deadline:
+        try:
+            os.kill(worker, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.2)
+    os.kill(worker, signal.SIGKILL)  # ours: stop it before failing
+    pytest.fail(f"the pool's worker {worker} outlived its parent by 15 s")

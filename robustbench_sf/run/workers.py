@@ -22,27 +22,13 @@ from multiprocessing.connection import wait
 from typing import Any, Callable, Iterator, Sequence
 
 from robustbench_sf.errors import SfbenchError
-from robustbench_sf.util.processes import parent_alive, worker_context, worker_started
+from robustbench_sf.util.processes import die_with_parent, worker_context, worker_started
 
 
 @dataclass(frozen=True)
 class Fault:
     """A job that ended without a result; ``reason`` is one line (signal, exit code, limit)."""
     reason: str
-
-
-def die_with_parent(parent_pid: int) -> None:
-    """Have the kernel SIGKILL this process when its parent dies (Linux ``PR_SET_PDEATHSIG``), so a
-    ``kill -9`` of ``sfbench run`` never leaves a worker, or the policy hanging in it, running; if
-    the run (``parent_pid``) is already gone, exit now. The kernel's parent is the fork server,
-    which exits when the run does (its pipe from the run closes), and takes its workers with it."""
-    try:
-        import ctypes
-        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # 1 = PR_SET_PDEATHSIG
-    except (OSError, AttributeError):  # not Linux: the parent's own cleanup is all there is
-        pass
-    if os.getppid() == 1 or not parent_alive(parent_pid):
-        os._exit(1)
 
 
 def _serve(conn, fn: Callable, warm: Callable | None, parent_pid: int | None = None,

@@ -61,7 +61,7 @@ def train_all(policies: Sequence[str], task: str, profile: str, jobs: int = 2, p
     log(f"training {len(policies)} policies on {task}, {jobs} jobs at a time (one thread each)")
     t0 = time.perf_counter()
     with ProcessPoolExecutor(jobs, mp_context=worker_context(["robustbench_sf.train.training"]),
-                             initializer=worker_started, initargs=(dict(os.environ),)) as pool:
+                             initializer=worker_started, initargs=(dict(os.environ), os.getpid())) as pool:
         pending = {pool.submit(_train_one, name, task, profile): name for name in policies}
         while pending:
             done, _ = wait(pending, timeout=30 if progress else None, return_when=FIRST_COMPLETED)

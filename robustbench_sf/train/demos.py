@@ -94,10 +94,11 @@ def _demo_perturbations(condition: tuple[str, str | None] | None) -> list:
     return get_condition(*condition).build() if condition else []
 
 
-def _demo_worker(task_name: str, overrides: dict, condition=None, env: dict | None = None) -> None:
+def _demo_worker(task_name: str, overrides: dict, condition=None, env: dict | None = None,
+                 parent_pid: int | None = None) -> None:
     global _WORKER_ENV
     if env is not None:
-        worker_started(env)
+        worker_started(env, parent_pid)
     _WORKER_ENV = (task_name, make_task(task_name, **overrides).make_env(), _demo_perturbations(condition))
 
 
@@ -130,7 +131,7 @@ def _attempts(task_name: str, overrides: dict, seed: int, limit: int, workers: i
     from concurrent.futures import ProcessPoolExecutor
 
     with ProcessPoolExecutor(workers, mp_context=worker_context([__name__]), initializer=_demo_worker,
-                             initargs=(task_name, overrides, condition, dict(os.environ))) as pool:
+                             initargs=(task_name, overrides, condition, dict(os.environ), os.getpid())) as pool:
         ahead = deque()
         try:
             for attempt in range(limit):

@@ -29,11 +29,13 @@ def worker_context(preload: Sequence[str] = ()) -> mp.context.BaseContext:
     return ctx
 
 
-def worker_started(env: dict[str, str]) -> None:
+def worker_started(env: dict[str, str], parent_pid: int | None = None) -> None:
     """What a worker does first: take ``env`` (the parent's environment when it asked for this
     worker) as its own, and let go of the fork server's liveness pipe, which every worker
     inherits: while a worker holds it the fork server cannot see its parent exit, and outlives
-    a ``kill -9`` of it together with its workers."""
+    a ``kill -9`` of it together with its workers. With ``parent_pid`` (the process that asked
+    for the worker), the worker dies with it (``die_with_parent``): a pool's workers (training
+    jobs, demo recorders) never outlive a killed ``sfbench`` command."""
     if dict(os.environ) != env:
         os.environ.clear()
         os.environ.update(env)
@@ -47,6 +49,8 @@ def worker_started(env: dict[str, str]) -> None:
         except OSError:
             pass
         server._forkserver_alive_fd = None
+    if parent_pid is not None:
+        die_with_parent(parent_pid)
 
 
 def parent_alive(pid: int) -> bool:
@@ -59,3 +63,20 @@ def parent_alive(pid: int) -> bool:
     except PermissionError:
         return True
     return True
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """Have the kernel SIGKILL this process when its parent dies (Linux ``PR_SET_PDEATHSIG``), so a
+    ``kill -9`` (or a SIGTERM) of ``sfbench run``, ``train`` or ``reproduce`` never leaves a worker (an
+    evaluation, a training job, a demo recorder, or the policy hanging in it) running; if the
+    parent (``parent_pid``) is already gone, exit now. The kernel's parent is the fork server,
+    which exits when the run does (its pipe from the run closes), and takes its workers with it."""
+    import signal
+
+    try:
+        import ctypes
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: the parent's own cleanup is all there is
+        pass
+    if os.getppid() == 1 or not parent_alive(parent_pid):
+        os._exit(1)
