@@ -4,6 +4,8 @@ regenerates the shipped pages byte for byte."""
 import filecmp
 import json
 import os
+import re
+import shlex
 import shutil
 import time
 from pathlib import Path
@@ -282,3 +284,31 @@ def test_a_reference_with_one_flipped_success_or_a_dropped_cell_is_refused_namin
     dropped = _tampered(tmp_path / "b", lambda f: f[~((f["policy"] == "vita") & (f["condition"] == "pos"))])
     res = cli.invoke(app, ["store", "verify", "--results", str(dropped)])
     assert res.exit_code == 2 and "cell pos/vita is in the manifest (60 episodes) but not in the records" in res.output
+
+
+EFFECT_PAGES = sorted(p for p in (ROOT / "docs" / "results").glob("*.md")
+                      if "python benchmarks/axis_effects.py " in p.read_text())
+
+
+@pytest.mark.parametrize("page", EFFECT_PAGES, ids=[p.stem for p in EFFECT_PAGES])
+def test_the_shipped_axis_effect_pages_regenerate_from_their_stores(page, tmp_path):
+    """Each page of an axis's paired effects names the commands that made its tables and its
+    robustness-profile figure; run from the checkout they give the page's tables row for row and
+    its figure byte for byte."""
+    import subprocess
+    import sys
+    commands = [c.strip() for c in re.findall(r"```bash\n(.*?)\n```", page.read_text(), flags=re.S)]
+    effects = [c for c in commands if c.startswith("python benchmarks/axis_effects.py ")]
+    assert len(effects) == 1, page
+    res = subprocess.run([sys.executable, *shlex.split(effects[0])[1:]], capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 0, res.stderr
+    assert _table_rows(res.stdout) == _table_rows(page.read_text()) and len(_table_rows(res.stdout)) > 10
+    for command in (c for c in commands if c.startswith("python benchmarks/robustness_profile.py ")):
+        args = shlex.split(command)[1:]
+        figure = ROOT / args[args.index("--out") + 1]
+        args[args.index("--out") + 1] = str(tmp_path / figure.name)
+        res = subprocess.run([sys.executable, *args], capture_output=True, text=True, cwd=ROOT)
+        assert res.returncode == 0, res.stderr
+        assert (tmp_path / figure.name).read_bytes() == figure.read_bytes()
+        lines = [ln for ln in res.stdout.splitlines() if not ln.startswith("wrote ")]
+        assert lines and all(f"- {ln}\n" in page.read_text() for ln in lines)  # the page's half-dose lines
