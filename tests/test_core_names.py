@@ -30,6 +30,7 @@ ALLOWED = {  # words of the core's own vocabulary that a plugin happens to share
     ("robustbench_sf/protocol/definition.py", "expert"): "the [protocol] key that names a protocol's expert policy",
     ("robustbench_sf/protocol/table_layouts.py", "latency"): "a table measure (TableLayout.measure)",
     ("robustbench_sf/cli/serve.py", "openpi"): "the --wire value: openpi's protocol, not the openpi adapter",
+    ("robustbench_sf/cli/serve.py", "vla-eval"): "the --wire value: vla-eval's protocol, not the vla-eval adapter",
     ("robustbench_sf/run/openpi_wire.py", "openpi"): "the name a foreign openpi server's rows are keyed by",
     ("robustbench_sf/cli/basics.py", "camera"): "the tasks table's column for TaskConfig.camera, not the perturbation",
 }

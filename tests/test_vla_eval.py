@@ -123,3 +123,55 @@ def test_the_vla_eval_benchmark_refuses_what_it_cannot_run_in_one_line():
         SfbenchBenchmark(task="pick_cube", profile="test", results="somewhere")
     with pytest.raises(SfbenchError, match="unknown condition"):
         SfbenchBenchmark(task="pick_cube", conditions=["level9"], profile="test")
+
+
+@pytest.fixture(scope="module")
+def fm_dit_checkpoint(tmp_path_factory):
+    import torch
+    from short_tasks import SHORT_TASK
+
+    from robustbench_sf.protocol.profiles import get_profile
+    from robustbench_sf.registry import POLICIES
+    from robustbench_sf.train.checkpoint import save_policy
+    cls = POLICIES.get("fm_dit")  # draws sampling noise from the episode's stream: the key must reach the server
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("ckpt") / "fm.safetensors"
+    save_policy(cls(**get_profile("test").policy_overrides(cls)), path, train_meta={"task": SHORT_TASK,
+                                                                                    "image_size": 32})
+    return path
+
+
+def test_an_sfbench_policy_served_over_vla_eval_gives_the_in_process_records(tmp_path, fm_dit_checkpoint):
+    """`sfbench serve --wire vla-eval`, driven by vla-eval's orchestrator on sfbench's benchmark, gives
+    the records `sfbench run` gives in-process: every executed action the same, noise included."""
+    import asyncio
+
+    from short_tasks import SHORT_TASK
+    from vla_eval.orchestrator import Orchestrator
+
+    proc = subprocess.Popen([sys.executable, "-m", "robustbench_sf.cli", "serve", "--wire", "vla-eval", "--policy",
+                             "fm_dit", "--checkpoint", str(fm_dit_checkpoint), "--port", "0"],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith("serving fm_dit") and line.rstrip().endswith("(vla-eval wire)"), line
+        address = line.split()[-3]
+        conditions = ["level0", "noise_8"]
+        config = {"server": {"url": address}, "render": "cpu", "output_dir": str(tmp_path / "vla_eval_out"),
+                  "benchmarks": [{"benchmark": BENCHMARK, "episodes_per_task": 1,
+                                  "params": {"task": SHORT_TASK, "conditions": conditions, "seeds": [42],
+                                             "profile": "test", "results": str(tmp_path / "served")}}]}
+        summaries = asyncio.run(Orchestrator(config, no_save=True).run())
+        assert summaries and not summaries[0].get("partial"), summaries
+    finally:
+        proc.kill()
+        proc.wait()
+    spec = RunSpec(SHORT_TASK, tuple(conditions), ("fm_dit",), (42,), 1, "test",
+                   checkpoints={"fm_dit": str(fm_dit_checkpoint)}, results=str(tmp_path / "local"), batch=1)
+    assert not run(spec, workers=1, progress=False, isolate=False).get("faults")
+    cols = ["task", "condition", "definition", "policy", "checkpoint", "seed", "episode", "success", "steps",
+            "params", "scene_fingerprint", "actions_digest"]
+    served = ResultsStore(tmp_path / "served").read().sort_values(["condition", "episode"])[cols]
+    local = ResultsStore(tmp_path / "local").read().sort_values(["condition", "episode"])[cols]
+    assert len(served) == 2 and not served["checkpoint"].eq("vla-eval-benchmark").any()  # the server's own id
+    assert served.reset_index(drop=True).equals(local.reset_index(drop=True))

@@ -22,8 +22,10 @@ def serve(
     device: str = typer.Option("cpu", help="cpu or cuda."),
     max_batch: int = typer.Option(16, help="Concurrent act requests answered by one batched forward pass "
                                   "(policies that batch; 1: one request at a time)."),
-    wire: str = typer.Option("sfbench", help="sfbench (its own protocol: `run --policy remote`) or openpi "
-                             "(openpi's websocket policy server protocol: openpi clients, `run --policy openpi`)."),
+    wire: str = typer.Option("sfbench", help="sfbench (its own protocol: `run --policy remote`), openpi "
+                             "(openpi's websocket policy server protocol: openpi clients, `run --policy openpi`) "
+                             "or vla-eval (vla-eval's model-server protocol: `vla-eval run`, "
+                             "`run --policy vla-eval`)."),
 ) -> None:
     """Serve a policy so `sfbench run --policy remote --address HOST:PORT` can evaluate it from
     another process or machine. Prints `serving NAME (CHECKPOINT) on HOST:PORT`, then serves until
@@ -49,8 +51,25 @@ def serve(
         instance = cls()
     if max_batch < 1:
         raise SfbenchError(f"--max-batch must be a positive integer, got {max_batch}")
-    if wire not in ("sfbench", "openpi"):
-        raise SfbenchError(f"--wire must be sfbench or openpi, got {wire!r}")
+    if wire not in ("sfbench", "openpi", "vla-eval"):
+        raise SfbenchError(f"--wire must be sfbench, openpi or vla-eval, got {wire!r}")
+    if wire == "vla-eval":
+        try:
+            from robustbench_sf.run.vla_eval_server import serve_vla_eval
+        except ImportError:
+            raise SfbenchError("--wire vla-eval needs vla-eval: pip install vla-eval") from None
+        ckpt = file_hash(checkpoint) if checkpoint else "none"
+
+        def ready(address: str) -> None:
+            console.print(f"serving {instance.name} ({ckpt}) on {address} (vla-eval wire)", markup=False,
+                          highlight=False)
+        try:
+            serve_vla_eval(instance, host, port, ckpt, on_ready=ready)
+        except OSError as exc:
+            raise SfbenchError(f"cannot serve on {host}:{port}: {exc.strerror or exc}") from None
+        except KeyboardInterrupt:
+            raise typer.Exit(130) from None
+        return
     if wire == "openpi":
         try:
             from robustbench_sf.run.openpi_wire import OpenpiServer

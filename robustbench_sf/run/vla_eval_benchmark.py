@@ -28,10 +28,13 @@ every control step). Conditions that delay the policy (``inference_delay``) are 
 live mode is where its server's real latency is measured.
 
 With ``results``, every finished episode is written to that sfbench store as a record keyed by
-``policy`` and ``checkpoint`` (name what the server runs: the benchmark cannot see it), with the
-condition's definition id and the episode key, so ``sfbench table`` / ``compare`` pair it like any
-run. The server's noise is its own, not the episode's keyed stream (``infer_ms`` is not measured
-here: NaN).
+``policy`` and ``checkpoint``, with the condition's definition id and the episode key, so
+``sfbench table`` / ``compare`` pair it like any run. ``sfbench serve --wire vla-eval`` declares
+both (and the image size) in its HELLO, which vla-eval's orchestrator passes in here; for another
+server, name what it runs in the params. Each task names its sfbench key (``task``, ``condition``,
+``seed``; vla-eval adds ``episode_idx``), so an sfbench server draws the episode's keyed noise and
+its records equal an in-process run's; another server's noise is its own. ``infer_ms`` is not
+measured here (NaN).
 """
 from __future__ import annotations
 
@@ -56,8 +59,9 @@ from robustbench_sf.util.versions import software_versions
 
 
 class SfbenchBenchmark(StepBenchmark):
-    """See the module docstring. ``seeds`` are sfbench's rollout seeds; ``image_size`` (px)
-    defaults to the profile's; ``conditions_file`` is a TOML of more conditions."""
+    """See the module docstring. ``task`` and ``conditions`` default to the protocol's default task
+    and condition; ``seeds`` are sfbench's rollout seeds; ``image_size`` (px) defaults to the
+    profile's; ``conditions_file`` is a TOML of more conditions."""
 
     render_backends: ClassVar[frozenset[str]] = frozenset({"cpu", "gpu"})
 
@@ -67,11 +71,17 @@ class SfbenchBenchmark(StepBenchmark):
         os.environ.setdefault("MUJOCO_GL", "egl")
         return {"MUJOCO_GL": os.environ["MUJOCO_GL"]}
 
-    def __init__(self, task: str = "push_cube", conditions: Sequence[str] = ("level0",),
+    def __init__(self, task: str | None = None, conditions: Sequence[str] | None = None,
                  seeds: Sequence[int] = (42, 43, 44), profile: str = "quick", image_size: int | None = None,
                  conditions_file: str | None = None, results: str | None = None, policy: str | None = None,
                  checkpoint: str = "vla-eval-benchmark"):
+        from robustbench_sf.protocol.definition import current
+
         super().__init__()
+        task = task or current().default_task
+        if not task:
+            raise SfbenchError("the vla-eval benchmark needs a task: add `task: NAME` to its params")
+        conditions = list(conditions or [current().default_condition])
         if results is not None and not policy:
             raise SfbenchError("the vla-eval benchmark writes records under a policy name: "
                                "add `policy: NAME` (what the server runs) to its params")
@@ -93,7 +103,7 @@ class SfbenchBenchmark(StepBenchmark):
     # -- what vla-eval asks of a benchmark ------------------------------------------------------
 
     def get_tasks(self) -> list[dict]:
-        return [{"name": f"{c}/seed{s}", "suite": c, "condition": c, "seed": s}
+        return [{"name": f"{c}/seed{s}", "suite": c, "task": self.task_name, "condition": c, "seed": s}
                 for c in self.conditions for s in self.seeds]
 
     def get_metadata(self) -> dict[str, Any]:
