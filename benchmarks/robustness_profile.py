@@ -20,6 +20,8 @@ import robustbench_sf  # noqa: F401
 from robustbench_sf.analysis.stats import wilson
 from robustbench_sf.protocol.conditions import read_current
 
+PANELS_PER_ROW = 3
+
 
 def parse_axis(text: str) -> tuple[str, list[tuple[str, float]]]:
     name, _, ladder = text.partition("=")
@@ -70,15 +72,21 @@ def main() -> None:
 
     frame, _ = read_current(args.results, args.conditions_file)
     axes = [parse_axis(a) for a in args.axis]
-    fig, panels = plt.subplots(1, len(axes), figsize=(5.0 * len(axes), 3.8), squeeze=False)
+    cols = min(len(axes), PANELS_PER_ROW)
+    rows = -(-len(axes) // cols)
+    fig, panels = plt.subplots(rows, cols, figsize=(5.0 * cols, 3.8 * rows), squeeze=False)
+    colour = {pol: f"C{i}" for i, pol in enumerate(sorted(frame["policy"].unique()))}  # one per policy, every panel
     lines = []
-    for (name, steps), ax in zip(axes, panels[0]):
+    for ax in panels.flat[len(axes):]:
+        ax.set_visible(False)
+    for (name, steps), ax in zip(axes, panels.flat):
         for pol, points in rates(frame, args.task, steps).items():
             doses = [d for d, _, _ in points]
             bounds = [wilson(k, n) for _, k, n in points]
-            ax.plot(doses, [100 * k / n for _, k, n in points], marker="o",
+            ax.plot(doses, [100 * k / n for _, k, n in points], marker="o", color=colour[pol],
                     label=f"{pol} (n={min(n for _, _, n in points)})")
-            ax.fill_between(doses, [100 * lo for lo, _ in bounds], [100 * hi for _, hi in bounds], alpha=0.15)
+            ax.fill_between(doses, [100 * lo for lo, _ in bounds], [100 * hi for _, hi in bounds], alpha=0.15,
+                            color=colour[pol])
             lines.append(summary(pol, name, points))
         ax.set_xlabel(name)
         ax.set_ylabel("success % (Wilson 95 %)")
