@@ -33,15 +33,22 @@ def client(address: str, size: int, seconds: float, out, wire: str = "sfbench") 
     from robustbench_sf.tools.latency import random_window
     if wire == "openpi":
         from robustbench_sf.policies.openpi import OpenpiPolicy as Client
+    elif wire == "vla-eval":
+        from robustbench_sf.policies.vla_eval import VlaEvalPolicy as Client
     else:
         from robustbench_sf.policies.remote import RemotePolicy as Client
 
     policy = Client(address)
     rng = np.random.default_rng(os.getpid())
     window = random_window(policy, size, rng)
+    # a vla-eval server answers an episode's first observation with a new chunk and later ones from
+    # it: each request starts an episode, so that every request is one forward pass, as on the others
+    fresh = policy.reset if wire == "vla-eval" else (lambda: None)
+    fresh()
     policy.act(window, rng)  # warm
     n, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
+        fresh()
         policy.act(window, rng)
         n += 1
     out.put(n / (time.perf_counter() - t0))

@@ -5,7 +5,10 @@
 The server is `sfbench serve` in its own process (one torch thread, default --max-batch), speaking
 sfbench's own TCP wire (``--policy remote`` is its client) or openpi's websocket wire
 (``--wire openpi``; sfbench's ``--policy openpi`` is its client, sending the keyed window as an
-extra key as sfbench does). Each client is its own process sending act requests back to back for
+extra key as sfbench does) or vla-eval's (``--wire vla-eval``; ``--policy vla-eval`` is its client,
+each request a new episode's first observation, so every request is one forward pass as on the other
+two; vla-eval's server answers one request at a time). Each client is its own process sending act
+requests back to back for
 ``--seconds``; untrained weights of the profile's sizes (the time does not depend on them). Prints
 req/s per (wire, clients) and openpi's rate as a fraction of the native one, measured in one run.
 Run it on an idle machine.
@@ -42,11 +45,13 @@ def main() -> None:
     path = save_policy(cls(**prof.policy_overrides(cls)), Path(tempfile.mkdtemp()) / f"{args.policy}.safetensors",
                        train_meta={"image_size": prof.image_size})
     print(f"{args.policy}, profile {args.profile} ({prof.image_size} px), {args.seconds:g} s per cell, req/s")
-    print(f"{'clients':>7s} {'sfbench wire':>13s} {'openpi wire':>12s} {'openpi/sfbench':>15s}")
+    print(f"{'clients':>7s} {'sfbench wire':>13s} {'openpi wire':>12s} {'vla-eval wire':>14s} "
+          f"{'openpi/sfbench':>15s} {'vla-eval/sfbench':>17s}")
     for n in (1, 4):
         native = measure(path, args.policy, prof.image_size, n, MAX_BATCH, args.seconds)
         openpi = measure(path, args.policy, prof.image_size, n, MAX_BATCH, args.seconds, wire="openpi")
-        print(f"{n:7d} {native:13.1f} {openpi:12.1f} {openpi / native:15.2f}")
+        vla = measure(path, args.policy, prof.image_size, n, MAX_BATCH, args.seconds, wire="vla-eval")
+        print(f"{n:7d} {native:13.1f} {openpi:12.1f} {vla:14.1f} {openpi / native:15.2f} {vla / native:17.2f}")
 
 
 if __name__ == "__main__":
