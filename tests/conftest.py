@@ -33,7 +33,8 @@ def rng(seed: int = 0) -> np.random.Generator:
 
 
 SLOW_FIRST = ["test_ray_cluster.py", "test_cli.py", "test_faults.py", "test_runner.py", "test_plugins.py",
-              "test_episode.py", "test_remote.py", "test_reference.py", "test_slotflow.py", "test_pairing.py",
+              "test_episode.py", "test_remote.py", "test_vla_eval.py", "test_reference.py", "test_slotflow.py",
+              "test_pairing.py",
               "test_openpi.py", "test_hostile_inputs.py", "test_gym.py", "test_policies.py", "test_perturbations.py",
               "test_training.py", "test_protocol.py", "test_sequential.py", "test_selftest.py",
               "test_batched_eval.py", "test_determinism.py", "test_data.py", "test_claims.py",
