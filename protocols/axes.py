@@ -1,6 +1,7 @@
 """sfbench's own conditions beyond the paper's five shifts (not in the paper's tables; its protocol is
 unchanged): a viewpoint shift, a dynamics shift, sensor noise, the target's appearance, an
-inference delay, the table's height and distractors, each at two doses. Registered through the
+inference delay, the table's height, distractors and image blur / compression, each at two
+doses. Registered through the
 ``sfbench.conditions`` entry point, so every command knows them (``sfbench list``)."""
 from robustbench_sf.protocol.conditions import Condition
 
@@ -18,6 +19,10 @@ CONDITIONS = {c.name: c for c in [
     Condition("noise_24", "Gaussian pixel noise of std 24 and +-20 % exposure flicker on every frame, "
               "proprioceptive noise of std 5 mm / 5 mrad", (("sensor_noise", {"pixel_std": 24.0, "exposure": 0.2,
                                                                              "state_std": 0.005}),)),
+    Condition("blur_1px", "every frame the policy sees blurred by a Gaussian of std 1 px",
+              (("image_corruption", {"blur_px": 1.0}),)),
+    Condition("blur_2px_jpeg_20", "every frame blurred by a Gaussian of std 2 px, then JPEG-compressed at quality 20",
+              (("image_corruption", {"blur_px": 2.0, "jpeg_quality": 20}),)),
     Condition("appearance_50", "the target object's colour moved half-way toward a colour drawn per episode",
               (("appearance", {"strength": 0.5}),)),
     Condition("appearance_100", "the target object recoloured to a colour drawn per episode (parts keep their "

@@ -85,7 +85,8 @@ def test_policy_noise_and_perturbation_draws_do_not_depend_on_the_condition():
 def test_a_blind_policy_scores_the_same_under_a_visual_only_condition_episode_by_episode(demo_dir, tmp_path):
     blind = train_policy("a2a_blind", SHORT_TASK, "test", epochs=1, out=tmp_path / "blind.safetensors",
                          data=demo_dir, progress=False)
-    visual = ("level2", "camera_10cm", "noise_8", "appearance_100", "distractors_4")  # paper's + new visual axes
+    visual = ("level2", "camera_10cm", "noise_8", "appearance_100", "distractors_4",
+              "blur_2px_jpeg_20")  # the paper's and the new visual axes
     spec = RunSpec(SHORT_TASK, ("level0", *visual), ("a2a_blind",), seeds=(42,), episodes=2, profile="test",
                    batch=10, checkpoints={"a2a_blind": str(blind)}, results=str(tmp_path / "r"))
     run(spec, workers=1, progress=False, isolate=False)

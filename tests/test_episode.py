@@ -117,6 +117,32 @@ def test_an_inference_delay_holds_the_last_action_before_each_chunk(envs):
     assert same["actions_digest"] == run_episode(env, Spy(), streams(), [])["actions_digest"]
 
 
+def test_image_corruption_blurs_and_compresses_what_the_policy_sees_not_the_scene(envs):
+    """Blur (and JPEG) reach the policy's frames: a blurred frame is smoother (less pixel-to-pixel
+    variation), the simulation and states are untouched, the corruption is the same on a rerun,
+    and dose 0 is level 0."""
+    from robustbench_sf.perturbations.image_corruption import ImageCorruption
+    env = envs["pick_cube"]
+    clean, blurred, jpeg, none = Spy(), Spy(), Spy(), Spy()
+    a = run_episode(env, clean, streams(), [])
+    b = run_episode(env, blurred, streams(), [ImageCorruption(blur_px=2.0)])
+    c = run_episode(env, jpeg, streams(), [ImageCorruption(blur_px=0.0, jpeg_quality=20)])
+    d = run_episode(env, none, streams(), [ImageCorruption(blur_px=0.0)])
+    assert a["actions_digest"] == b["actions_digest"] == c["actions_digest"] == d["actions_digest"]
+
+    def roughness(spy):  # mean absolute difference of horizontally adjacent pixels
+        frames = np.stack([w["images"][-1] for w in spy.windows]).astype(float)
+        return np.abs(np.diff(frames, axis=2)).mean()
+    assert roughness(blurred) < 0.7 * roughness(clean)
+    for w0, w1, w2, w3 in zip(clean.windows, blurred.windows, jpeg.windows, none.windows):
+        np.testing.assert_array_equal(w0["states"], w1["states"])
+        np.testing.assert_array_equal(w0["images"], w3["images"])
+        assert not np.array_equal(w0["images"], w2["images"])
+    again = Spy()
+    run_episode(env, again, streams(), [ImageCorruption(blur_px=2.0)])
+    assert all(np.array_equal(u["images"], v["images"]) for u, v in zip(blurred.windows, again.windows))
+
+
 def test_sensor_noise_changes_what_the_policy_sees_not_the_scene(envs):
     """Pixel noise reaches the policy's windows with the declared std; the simulation (hence the
     states and, for a state-driven policy, the actions) is untouched; dose 0 is level 0."""
