@@ -23,12 +23,16 @@ STEP_MS = 50.0  # the tasks' control period (20 Hz)
 
 
 def cell(series) -> str:
+    if not len(series):
+        return "not run"
     lo, hi = wilson(int(series.sum()), len(series))
     return f"{100 * series.mean():.0f} [{100 * lo:.0f}-{100 * hi:.0f}] n={len(series)}"
 
 
 def paired(a, b) -> str:
     joined = join_pairs(a, b)
+    if not len(joined):
+        return "not run | - | - | 0"
     counts = pair_counts(joined)
     p = mcnemar_exact(counts["only_a"], counts["only_b"])
     return (f"{points_interval(paired_difference(**counts))} | {counts['only_a']}/{counts['only_b']} | "
