@@ -22,7 +22,7 @@ class SensorNoise(Perturbation):
     pixel_std: float = 8.0
     """Std of the per-pixel, per-channel noise (0-255 units; the dose)."""
     exposure: float = 0.0
-    """Half-width of the per-episode exposure gain around 1."""
+    """Half-width of the per-frame exposure gain around 1."""
     state_std: float = 0.0
     """Std of the proprioceptive noise (m, rad)."""
 
