@@ -46,9 +46,8 @@ class OpenpiPolicy(WebsocketPolicy):
 
     def reset(self) -> None:  # one connection per episode: the server's per-episode buffers start over
         self.ws.close()
-        self.ws, self.meta = _connect(self.address, self.timeout)
-        if self.actions != "absolute":
-            self.meta = {**self.meta, "checkpoint": f"{self.meta['checkpoint']}:{self.actions}"}
+        ws, meta = _connect(self.address, self.timeout)
+        self.ws, self.meta = ws, self.named(meta, self.actions)
 
     def act(self, window, rng):
         obs = {OBSERVATION["image"]: window["images"][-1], OBSERVATION["state"]: window["states"][-1],

@@ -63,14 +63,17 @@ class WebsocketPolicy(Policy):
         """(an open websocket, the validated identity metadata) of the server at ``address``."""
         raise NotImplementedError
 
+    @staticmethod
+    def named(meta: dict, mapping: str) -> dict:
+        """The server's identity ``meta`` with its checkpoint id naming a non-absolute action mapping."""
+        return meta if mapping == "absolute" else {**meta, "checkpoint": f"{meta['checkpoint']}:{mapping}"}
+
     @classmethod
     def _open(cls, address: str, timeout: float):
-        """``connect`` to the address's server, the identity's checkpoint id naming the action mapping."""
+        """``connect`` to the address's server: (websocket, identity, URL sent to it, action mapping)."""
         url, mapping = split_address(address)
         ws, meta = cls.connect(url, timeout)
-        if mapping != "absolute":
-            meta = {**meta, "checkpoint": f"{meta['checkpoint']}:{mapping}"}
-        return ws, meta, url, mapping
+        return ws, cls.named(meta, mapping), url, mapping
 
     def __init__(self, address: str, timeout: float = 60.0, instruction: str = ""):
         self.timeout, self.instruction = timeout, instruction

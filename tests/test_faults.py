@@ -40,8 +40,8 @@ def healthy(tmp_path_factory):
 @pytest.mark.parametrize("bad, reason, limits", [
     ("faulty_policies:AbortingPolicy", "worker killed by SIGABRT", {}),
     ("faulty_policies:SegfaultingPolicy", "worker killed by SIGSEGV", {}),
-    ("faulty_policies:HangingPolicy", "timed out after 10 s", {"episode_timeout": 10}),  # 5x a healthy
-    # 40-step episode beside two busy jobs on 2 cores
+    ("faulty_policies:HangingPolicy", "timed out after 20 s", {"episode_timeout": 20}),  # 10x a healthy
+    # 40-step episode beside two busy jobs on 2 cores (10 s was exceeded by healthy ones under load)
     ("faulty_policies:LeakingPolicy", "over the 1500 MB ceiling", {"worker_memory_mb": 1500}),
 ])
 def test_a_bad_policy_costs_its_own_episodes_only(tmp_path, healthy, bad, reason, limits):

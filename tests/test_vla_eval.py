@@ -98,8 +98,12 @@ def test_vla_evals_own_orchestrator_drives_sfbench_scenes_as_a_benchmark(tmp_pat
     assert len(ours) == 3 and set(ours["policy"]) == {"hold_still"} and not ours["failure"].any()
     lines = [json.loads(x) for x in seen.read_text().splitlines()]
     assert len(lines) == int(ours["steps"].sum())  # every control step was one vla-eval round trip
-    assert {x["task"] for x in lines} == {"pick up the red cube"}  # the task's instruction
-    assert {tuple(x["image"][0]) for x in lines} == {(32, 32, 3)}  # the profile's image size
+    from robustbench_sf.api import task_instruction
+    from robustbench_sf.protocol.profiles import get_profile
+    from robustbench_sf.registry import TASKS
+    size = get_profile("test").image_size
+    assert {x["task"] for x in lines} == {task_instruction(TASKS.get(SOLVABLE_TASK))}  # the task's instruction
+    assert {tuple(x["image"][0]) for x in lines} == {(size, size, 3)}  # the profile's image size
 
     spec = RunSpec(SOLVABLE_TASK, tuple(conditions), ("expert",), (42,), 1, "test",
                    results=str(tmp_path / "sfbench_runs"), batch=1)

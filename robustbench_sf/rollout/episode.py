@@ -159,7 +159,7 @@ class Rollout:
             return
         self.infer.append(infer_ms)
         chunk = np.asarray(chunk, dtype=np.float32)
-        failure = _check_chunk(chunk)
+        failure = check_chunk(chunk)
         if failure:
             self._finish(failure)
             return
@@ -274,7 +274,8 @@ def fault_record(reason: str, params: dict | None = None, wall_s: float = float(
                           infer_ms_p90=nan, failure=reason, params=params or {})
 
 
-def _check_chunk(chunk: np.ndarray) -> str | None:
+def check_chunk(chunk: np.ndarray) -> str | None:
+    """Why ``chunk`` (T_p, 7) cannot be executed (one line), or None when it can."""
     if chunk.ndim != 2 or chunk.shape[1] != ACTION_DIM or chunk.shape[0] < 1:
         return f"bad action shape {tuple(chunk.shape)}, expected (T_p, {ACTION_DIM})"
     if not np.all(np.isfinite(chunk)):

@@ -45,13 +45,14 @@ from typing import Any, ClassVar, Sequence
 import numpy as np
 from vla_eval.benchmarks.base import StepBenchmark, StepResult
 
-from robustbench_sf.api import ACTION_DIM, task_instruction
+from robustbench_sf.api import task_instruction
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.protocol.conditions import definition_id, get_condition
 from robustbench_sf.protocol.profiles import get_profile
-from robustbench_sf.rollout.episode import PerturbedEpisode
+from robustbench_sf.rollout.episode import PerturbedEpisode, check_chunk
 from robustbench_sf.rollout.fingerprint import ActionDigest, scene_fingerprint
 from robustbench_sf.rollout.seeding import EpisodeStreams
+from robustbench_sf.run.vla_eval_server import action_spec, observation_spec
 from robustbench_sf.store.record import episode_record, with_run_fields
 from robustbench_sf.store.results import EpisodeKey, ResultsStore
 from robustbench_sf.train.demos import make_task
@@ -88,13 +89,15 @@ class SfbenchBenchmark(StepBenchmark):
         self.task_name, self.seeds = task, [int(s) for s in seeds]
         self.size = int(image_size or get_profile(profile).image_size)
         self.spec = make_task(task, image_size=self.size)
+        self.instruction = task_instruction(self.spec)
         self.conditions = {}
         for name in conditions:
-            perturbations = get_condition(name, conditions_file).build()
+            condition = get_condition(name, conditions_file)
+            perturbations = condition.build()
             if any(int(p.delay_steps()) for p in perturbations):
                 raise SfbenchError(f"condition '{name}' delays the policy; in vla-eval, run the server's own "
                                    "latency with `mode: live` instead")
-            self.conditions[name] = (perturbations, definition_id(get_condition(name, conditions_file), task))
+            self.conditions[name] = (perturbations, definition_id(condition, task))
         self.store = ResultsStore(results) if results is not None else None
         self.policy, self.checkpoint = policy, checkpoint
         self.env = None
@@ -108,17 +111,13 @@ class SfbenchBenchmark(StepBenchmark):
 
     def get_metadata(self) -> dict[str, Any]:
         return {"max_steps": int(self.spec.config.horizon), "task": self.task_name,
-                "instruction": task_instruction(self.spec), "image_size": self.size}
+                "instruction": self.instruction, "image_size": self.size}
 
     def get_action_spec(self) -> dict:
-        from vla_eval.specs import DimSpec
-
-        return {"actions": DimSpec("actions", ACTION_DIM, "eef_pose_abs_rotvec_gripper")}
+        return action_spec()
 
     def get_observation_spec(self) -> dict:
-        from vla_eval.specs import DimSpec
-
-        return {"state": DimSpec("state", ACTION_DIM, "eef_pose_abs_rotvec_gripper")}
+        return observation_spec(self.spec.config.camera)
 
     def reset(self, task: dict) -> dict:
         if self.episode is not None:  # a previous episode vla-eval ended early: undo its perturbations
@@ -139,10 +138,10 @@ class SfbenchBenchmark(StepBenchmark):
 
     def step(self, action: dict) -> StepResult:
         chunk = np.asarray(action.get("actions") if isinstance(action, dict) else action, dtype=np.float32)
+        failure = check_chunk(chunk if chunk.ndim == 2 else chunk[None])  # the runner's test, one row or a chunk
+        if failure:
+            return self._end(failure)
         row = chunk[0] if chunk.ndim == 2 else chunk
-        if row.shape != (ACTION_DIM,) or not np.all(np.isfinite(row)):
-            return self._end(f"the server's action has shape {chunk.shape} or non-finite values; "
-                             f"expected ({ACTION_DIM},) or (k, {ACTION_DIM})")
         self.actions.update(row)
         obs = self.episode.sense(self.env.step(row, privileged=False))
         self.t += 1
@@ -156,7 +155,7 @@ class SfbenchBenchmark(StepBenchmark):
     def make_obs(self, raw_obs: dict, task: dict) -> dict:
         return {"images": {self.spec.config.camera: raw_obs["image"]},
                 "state": np.asarray(raw_obs["state"], dtype=np.float32),
-                "task_description": task_instruction(self.spec)}
+                "task_description": self.instruction}
 
     def get_step_result(self, step_result: StepResult) -> dict:
         return {"success": bool(self.success), "steps": self.t, "failure": self.failure or "",

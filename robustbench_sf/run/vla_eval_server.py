@@ -35,6 +35,21 @@ KEY_FIELDS = ("task", "condition", "seed", "episode_idx")
 """The EPISODE_START task fields that name an sfbench episode key."""
 
 
+def action_spec() -> dict:
+    """sfbench's action in vla-eval's terms: absolute position (m), axis-angle rotation (rad), gripper
+    command (-1 open .. 1 closed); what the server sends and the benchmark consumes."""
+    from vla_eval.specs import GRIPPER_CLOSE_POS, POSITION_ABSOLUTE, ROTATION_AA
+
+    return {"position": POSITION_ABSOLUTE, "rotation": ROTATION_AA, "gripper": GRIPPER_CLOSE_POS}
+
+
+def observation_spec(camera: str) -> dict:
+    """sfbench's observation in vla-eval's terms: one RGB camera, the instruction, the (7,) state."""
+    from vla_eval.specs import IMAGE_RGB, LANGUAGE, DimSpec
+
+    return {camera: IMAGE_RGB, "language": LANGUAGE, "state": DimSpec("state", 7, "eef_pos3_axisangle3_gripper1")}
+
+
 class _Session:
     """One episode's window and chunk on the server."""
 
@@ -63,15 +78,10 @@ class SfbenchModelServer(PredictModelServer):
         return {**params, "image_size": int(self.size)} if self.size else params
 
     def get_action_spec(self) -> dict:
-        from vla_eval.specs import GRIPPER_CLOSE_POS, POSITION_ABSOLUTE, ROTATION_AA
-
-        return {"position": POSITION_ABSOLUTE, "rotation": ROTATION_AA, "gripper": GRIPPER_CLOSE_POS}
+        return action_spec()
 
     def get_observation_spec(self) -> dict:
-        from vla_eval.specs import IMAGE_RGB, LANGUAGE, DimSpec
-
-        return {CAMERA: IMAGE_RGB, "language": LANGUAGE,
-                "state": DimSpec("state", 7, "eef_pos3_axisangle3_gripper1")}
+        return observation_spec(CAMERA)
 
     async def on_episode_start(self, config: dict, ctx) -> None:
         await super().on_episode_start(config, ctx)
