@@ -4,14 +4,18 @@
                                                  [--policy fm_dit] [--checkpoint FILE] [--profile test]
                                                  [--store DIR]
 
-Runs the same policy three ways on the same scene keys (seeds x episodes; 60 by default):
-in process, behind `sfbench serve`'s own TCP wire (``--policy remote``), and behind
-`sfbench serve --wire openpi` (``--policy openpi``, openpi's websocket + msgpack_numpy framing).
-The servers pass the episode's keyed noise stream as an extra key, so a served policy draws what
-the in-process one draws. Prints, per wire, how many keys agree on success, steps and the actions
-digest (the whole executed trajectory), and the first key that differs if any. Without
-``--checkpoint`` an untrained policy of the profile's sizes is saved and used (equality does not
-depend on the weights). Exits 1 when any key differs.
+Runs the same policy five ways on the same scene keys (seeds x episodes; 60 by default):
+in process; behind `sfbench serve`'s own TCP wire (``--policy remote``); behind
+`sfbench serve --wire openpi` (``--policy openpi``, openpi's websocket + msgpack_numpy framing);
+behind `sfbench serve --wire vla-eval` (vla-eval's own ``PredictModelServer``) driven by sfbench's
+``--policy vla-eval`` client and by vla-eval's own orchestrator on sfbench's benchmark
+(``vla_eval_benchmark.SfbenchBenchmark``, one episode at a time). sfbench's clients pass the
+episode's keyed noise stream as an extra key (the benchmark names the episode's key), so a served
+policy draws what the in-process one draws. ``--workers`` clients run at once, so a batching
+policy's requests share forward passes on the server. Prints, per wire, how many keys agree on
+success, steps and the actions digest (the whole executed trajectory), and the first key that
+differs if any. Without ``--checkpoint`` an untrained policy of the profile's sizes is saved and
+used (equality does not depend on the weights). Exits 1 when any key differs.
 """
 from __future__ import annotations
 
@@ -36,6 +40,37 @@ def records(root: Path):
     return ResultsStore(root).read().sort_values(["seed", "episode"])[FIELDS].reset_index(drop=True)
 
 
+CLIENT = {"sfbench": "remote", "openpi": "openpi", "vla-eval": "vla-eval"}
+"""sfbench's client of each wire."""
+
+
+def serving(wire: str, policy, checkpoint: str):
+    """A server of ``wire`` for ``policy`` in this process (``address``, ``shutdown()``)."""
+    if wire == "sfbench":
+        from robustbench_sf.run.remote import PolicyServer
+        return PolicyServer(policy, checkpoint=checkpoint).start()
+    if wire == "openpi":
+        from robustbench_sf.run.openpi_wire import OpenpiServer
+        return OpenpiServer(policy, checkpoint=checkpoint).start()
+    from robustbench_sf.run.vla_eval_server import VlaEvalServerThread
+    return VlaEvalServerThread(policy, checkpoint=checkpoint)
+
+
+def orchestrate(address: str, results: Path, args, seeds) -> None:
+    """vla-eval's own orchestrator on sfbench's benchmark, the episodes' records into ``results``."""
+    import asyncio
+
+    from vla_eval.orchestrator import Orchestrator
+    config = {"server": {"url": address}, "render": "cpu", "output_dir": str(results / "vla_eval_out"),
+              "benchmarks": [{"benchmark": "robustbench_sf.run.vla_eval_benchmark:SfbenchBenchmark",
+                              "episodes_per_task": args.episodes,
+                              "params": {"task": args.task, "conditions": ["level0"], "seeds": list(seeds),
+                                         "profile": args.profile, "results": str(results)}}]}
+    summaries = asyncio.run(Orchestrator(config, no_save=True).run())
+    if not summaries or summaries[0].get("partial"):
+        raise RuntimeError(f"vla-eval's orchestrator did not finish: {summaries}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--task", default="push_cube")
@@ -48,9 +83,6 @@ def main() -> int:
     ap.add_argument("--store", type=Path, help="where the three runs' records go (a rerun resumes them) "
                     "[default: a new temporary directory]")
     args = ap.parse_args()
-    from robustbench_sf.run.openpi_wire import OpenpiServer
-    from robustbench_sf.run.remote import PolicyServer
-
     tmp = args.store or Path(tempfile.mkdtemp(prefix="sfbench-equality-"))
     tmp.mkdir(parents=True, exist_ok=True)
     ckpt = args.checkpoint or (tmp / f"{args.policy}.safetensors" if (tmp / f"{args.policy}.safetensors").is_file()
@@ -67,18 +99,20 @@ def main() -> int:
         workers=args.workers)
     base = records(tmp / "local")
     failed = False
-    for wire, policy, server_cls in (("sfbench", "remote", PolicyServer), ("openpi", "openpi", OpenpiServer)):
-        server = server_cls(load_policy(ckpt), checkpoint=file_hash(ckpt)).start()
+    for wire in ("sfbench", "openpi", "vla-eval", "vla-eval-benchmark"):
+        server = serving(wire, load_policy(ckpt), file_hash(ckpt))
         try:
-            run(RunSpec(policies=(policy,), checkpoints={policy: server.address}, results=str(tmp / wire), **common),
-                workers=args.workers)
+            if wire == "vla-eval-benchmark":
+                orchestrate(server.address, tmp / wire, args, seeds)
+            else:
+                run(RunSpec(policies=(CLIENT[wire],), checkpoints={CLIENT[wire]: server.address},
+                            results=str(tmp / wire), **common), workers=args.workers)
         finally:
             server.shutdown()
         got = records(tmp / wire)
         same = (base == got).all(axis=1) if len(got) == len(base) else None
         n = int(same.sum()) if same is not None else 0
-        print(f"{wire:8s} wire: {n} of {len(base)} keys equal the in-process records "
-              f"(success, steps, actions digest)")
+        print(f"{wire:18s}: {n} of {len(base)} keys equal the in-process records (success, steps, actions digest)")
         if n != len(base):
             failed = True
             first = base[~same].iloc[0] if same is not None else None

@@ -2,8 +2,9 @@
 (openpi's own ``serve_policy.py``, or ``sfbench serve --wire openpi``). The wire and the observation
 mapping are in ``robustbench_sf.run.openpi_wire``. Records are keyed by what the server declares
 (sfbench's block of its metadata, or ``remote-openpi`` with a checkpoint id ``openpi-<hash of its
-metadata>`` for a foreign server). A foreign server's noise is its own, not the episode's keyed
-stream, so its records are not common-random-number paired; an sfbench server's are."""
+metadata>:server-noise`` for a foreign server). A foreign server's noise is its own, not the
+episode's keyed stream, and its checkpoint id says so (``:server-noise``); an sfbench server draws
+the episode's stream, which this client sends with every request."""
 from __future__ import annotations
 
 import json

@@ -15,9 +15,11 @@ executed, so the client asks once per control step (a chunking server buffers on
 vla-eval's own harness expects). Actions are taken as sfbench's (absolute end-effector pose,
 rotation vector and gripper command), or as deltas from the observed pose with ``?actions=delta``
 in the address (``robustbench_sf.policies.websocket_policy``). Records go under ``remote-vla-eval`` with checkpoint id
-``vla-eval-<hash of the server's HELLO payload>`` (the same server, the same rows); the server's
-noise is its own, not the episode's keyed stream, so its records are not common-random-number
-paired with other policies'.
+``vla-eval-<hash of the server's HELLO payload>`` (the same server, the same rows). A server that
+declares ``noise: keyed`` in its HELLO's ``observation_params`` (``sfbench serve --wire vla-eval``)
+gets the episode's noise stream in EPISODE_START's task (``RNG_FIELD``) and draws from it, so its
+records equal an in-process run's; any other server's noise is its own, and its records'
+checkpoint id ends in ``:server-noise``.
 """
 from __future__ import annotations
 
@@ -32,6 +34,7 @@ import numpy as np
 from robustbench_sf.policies.websocket_policy import WebsocketPolicy
 from robustbench_sf.registry import POLICIES
 from robustbench_sf.run.remote import validate_metadata
+from robustbench_sf.run.wire import RNG_FIELD, rng_state
 
 PROTOCOL_VERSION = 1
 """vla-eval's wire protocol version (``vla_eval.protocol.messages.PROTOCOL_VERSION``)."""
@@ -75,11 +78,13 @@ def unpack(data: bytes) -> tuple[str, dict]:
 
 
 def identity(hello: dict) -> dict:
-    """What the runner keys records by, from the server's HELLO payload: one frame, one action."""
+    """What the runner keys records by, from the server's HELLO payload: one frame, one action;
+    ``noise`` "keyed" when the server declares it draws the episode's stream (``sfbench serve``)."""
     text = json.dumps(hello, sort_keys=True, default=str)
+    params = hello.get("observation_params") if isinstance(hello.get("observation_params"), dict) else {}
     return {"name": "vla-eval", "checkpoint": "vla-eval-" + hashlib.sha256(text.encode()).hexdigest()[:16],
             "n_obs_steps": 1, "history_steps": 1, "horizon": 1, "n_action_steps": 1, "image_size": None,
-            "action_dim": 7, "state_dim": 7, "noise": "server"}
+            "action_dim": 7, "state_dim": 7, "noise": "keyed" if params.get("noise") == "keyed" else "server"}
 
 
 def _connect(address: str, timeout: float):
@@ -118,15 +123,19 @@ class VlaEvalPolicy(WebsocketPolicy):
         return self.seq
 
     def reset(self) -> None:
-        """End the previous episode, if any, and start a new one (the server resets its model)."""
+        """End the previous episode, if any; the next ``act`` starts a new one (the server resets its
+        model), sending the episode's noise stream when the server draws from it."""
         if self.in_episode:
             self._send("episode_end", {})
-        self._send("episode_start", {"task": {"description": self.instruction}})
-        self.in_episode = True
+        self.in_episode = False
 
     def act(self, window, rng):
         if not self.in_episode:
-            self.reset()
+            task = {"description": self.instruction or window.get("instruction", "")}
+            if self.meta.get("noise") == "keyed":
+                task[RNG_FIELD] = rng_state(rng)
+            self._send("episode_start", {"task": task})
+            self.in_episode = True
         obs = {"images": {CAMERA: np.ascontiguousarray(window["images"][-1])},
                "state": np.asarray(window["states"][-1], dtype=np.float32),
                "task_description": self.instruction or window.get("instruction", "")}

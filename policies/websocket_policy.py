@@ -11,6 +11,12 @@ the observed pose: position change (m, world frame) and rotation change (axis-an
 frame, applied on the left), a chunk's rows accumulating in order, the gripper command as given.
 The ``actions`` key is sfbench's and is not sent to the server. Records of a delta mapping are kept
 apart and say so: their checkpoint id ends in ``:delta``.
+
+The noise: an sfbench server (``sfbench serve --wire openpi`` / ``--wire vla-eval``) declares that it
+draws from the episode's keyed stream, which the client sends with the episode, so its records equal
+an in-process run's; any other server draws noise of its own, and its records say so: their
+checkpoint id ends in ``:server-noise`` (its records are not common-random-number paired across
+conditions, and never pool with keyed ones).
 """
 from __future__ import annotations
 
@@ -65,8 +71,11 @@ class WebsocketPolicy(Policy):
 
     @staticmethod
     def named(meta: dict, mapping: str) -> dict:
-        """The server's identity ``meta`` with its checkpoint id naming a non-absolute action mapping."""
-        return meta if mapping == "absolute" else {**meta, "checkpoint": f"{meta['checkpoint']}:{mapping}"}
+        """The server's identity ``meta`` with its checkpoint id naming a non-absolute action mapping
+        (``:delta``) and noise that is not the episode's keyed stream (``:server-noise``)."""
+        suffix = ("" if mapping == "absolute" else f":{mapping}") + ("" if meta.get("noise") == "keyed"
+                                                                      else ":server-noise")
+        return {**meta, "checkpoint": meta["checkpoint"] + suffix} if suffix else meta
 
     @classmethod
     def _open(cls, address: str, timeout: float):

@@ -80,6 +80,7 @@ def test_policy_openpi_evaluates_a_server_built_as_openpis_is(tmp_path):
     frame = ResultsStore(tmp_path).read()
     assert out["faults_recorded"] == 0 and out["failures"] == 0 and len(frame) == 2
     assert set(frame["policy"]) == {"remote-openpi"} and frame["checkpoint"].iloc[0].startswith("openpi-")
+    assert frame["checkpoint"].iloc[0].endswith(":server-noise")  # its noise is its own, and its records say so
 
 
 def test_an_sfbench_policy_served_over_openpi_gives_the_in_process_records(tmp_path, checkpoint):

@@ -252,7 +252,7 @@ def test_concurrent_requests_to_a_batching_policy_are_one_forward_pass_and_the_s
         t.start()
     for t in threads:
         t.join()
-    assert server.batches_served < 4  # some requests shared a forward pass
+    assert server.batcher.batches_served < 4  # some requests shared a forward pass
     for a, g in zip(alone, got):
         np.testing.assert_array_equal(a, g)
 

@@ -63,14 +63,16 @@ def test_policy_vla_eval_evaluates_a_vla_eval_model_server(tmp_path, vla_eval_se
     from robustbench_sf.policies.vla_eval import VlaEvalPolicy
     absolute = VlaEvalPolicy.handshake(address)["checkpoint"]
     assert absolute == records["checkpoint"].iloc[0]
-    assert VlaEvalPolicy.handshake(address + "?actions=delta")["checkpoint"] == absolute + ":delta"
+    assert absolute.endswith(":server-noise")  # a foreign server's noise is its own: the records say so
+    server_id = absolute.removesuffix(":server-noise")
+    assert VlaEvalPolicy.handshake(address + "?actions=delta")["checkpoint"] == server_id + ":delta:server-noise"
     with pytest.raises(ValueError, match="valid mappings are absolute, delta"):
         VlaEvalPolicy.handshake(address + "?actions=velocity")
     from short_tasks import SHORT_TASK
     delta = RunSpec(SHORT_TASK, ("level0",), ("vla-eval",), (42,), 1, "test", results=str(tmp_path / "delta"),
                     checkpoints={"vla-eval": address + "?actions=delta"}, batch=1)
     assert not run(delta, workers=1, progress=False, isolate=False).get("faults")
-    assert list(ResultsStore(tmp_path / "delta").read()["checkpoint"]) == [absolute + ":delta"]  # kept apart
+    assert list(ResultsStore(tmp_path / "delta").read()["checkpoint"]) == [server_id + ":delta:server-noise"]
 
 
 BENCHMARK = "robustbench_sf.run.vla_eval_benchmark:SfbenchBenchmark"
@@ -146,8 +148,9 @@ def fm_dit_checkpoint(tmp_path_factory):
 
 
 def test_an_sfbench_policy_served_over_vla_eval_gives_the_in_process_records(tmp_path, fm_dit_checkpoint):
-    """`sfbench serve --wire vla-eval`, driven by vla-eval's orchestrator on sfbench's benchmark, gives
-    the records `sfbench run` gives in-process: every executed action the same, noise included."""
+    """`sfbench serve --wire vla-eval`, driven by vla-eval's orchestrator on sfbench's benchmark, and
+    by sfbench's `--policy vla-eval` client, gives the records `sfbench run` gives in-process: every
+    executed action the same, noise included."""
     import asyncio
 
     from short_tasks import SHORT_TASK
@@ -167,6 +170,9 @@ def test_an_sfbench_policy_served_over_vla_eval_gives_the_in_process_records(tmp
                                              "profile": "test", "results": str(tmp_path / "served")}}]}
         summaries = asyncio.run(Orchestrator(config, no_save=True).run())
         assert summaries and not summaries[0].get("partial"), summaries
+        client = RunSpec(SHORT_TASK, tuple(conditions), ("vla-eval",), (42,), 1, "test", batch=1,
+                         checkpoints={"vla-eval": address}, results=str(tmp_path / "client"))
+        assert not run(client, workers=1, progress=False, isolate=False).get("faults")
     finally:
         proc.kill()
         proc.wait()
@@ -179,3 +185,8 @@ def test_an_sfbench_policy_served_over_vla_eval_gives_the_in_process_records(tmp
     local = ResultsStore(tmp_path / "local").read().sort_values(["condition", "episode"])[cols]
     assert len(served) == 2 and not served["checkpoint"].eq("vla-eval-benchmark").any()  # the server's own id
     assert served.reset_index(drop=True).equals(local.reset_index(drop=True))
+    same = ["condition", "definition", "seed", "episode", "success", "steps", "params", "scene_fingerprint",
+            "actions_digest"]  # the client keys its records by the server's HELLO, not the policy's name
+    by_client = ResultsStore(tmp_path / "client").read().sort_values(["condition", "episode"])
+    assert not by_client["checkpoint"].str.endswith(":server-noise").any()  # keyed: the episode's own stream
+    assert by_client[same].reset_index(drop=True).equals(local[same].reset_index(drop=True))

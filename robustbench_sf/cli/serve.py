@@ -32,6 +32,7 @@ def serve(
     interrupted."""
     from robustbench_sf.registry import POLICIES
     from robustbench_sf.run.remote import PolicyServer
+    from robustbench_sf.run.wire import check_max_batch
     from robustbench_sf.train.checkpoint import file_hash, load_policy
 
     cls = POLICIES.get(policy, allow_import=True)
@@ -49,8 +50,7 @@ def serve(
         instance = cls.from_checkpoint(str(checkpoint))
     else:
         instance = cls()
-    if max_batch < 1:
-        raise SfbenchError(f"--max-batch must be a positive integer, got {max_batch}")
+    check_max_batch(max_batch)
     if wire not in ("sfbench", "openpi", "vla-eval"):
         raise SfbenchError(f"--wire must be sfbench, openpi or vla-eval, got {wire!r}")
     if wire == "vla-eval":
@@ -64,7 +64,7 @@ def serve(
             console.print(f"serving {instance.name} ({ckpt}) on {address} (vla-eval wire)", markup=False,
                           highlight=False)
         try:
-            serve_vla_eval(instance, host, port, ckpt, on_ready=ready)
+            serve_vla_eval(instance, host, port, ckpt, on_ready=ready, max_batch=max_batch)
         except OSError as exc:
             raise SfbenchError(f"cannot serve on {host}:{port}: {exc.strerror or exc}") from None
         except KeyboardInterrupt:
@@ -73,7 +73,8 @@ def serve(
     if wire == "openpi":
         try:
             from robustbench_sf.run.openpi_wire import OpenpiServer
-            server = OpenpiServer(instance, host, port, checkpoint=file_hash(checkpoint) if checkpoint else "none")
+            server = OpenpiServer(instance, host, port, checkpoint=file_hash(checkpoint) if checkpoint else "none",
+                                  max_batch=max_batch)
         except ImportError:
             raise SfbenchError("--wire openpi needs the websockets package: pip install 'sfbench[openpi]'") from None
         except OSError as exc:

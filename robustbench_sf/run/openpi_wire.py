@@ -97,19 +97,27 @@ def identity(metadata: dict) -> dict:
 
 class OpenpiServer:
     """Serves an sfbench ``policy`` over openpi's protocol on ``host:port`` (0: any free port); one
-    thread per connection, one episode per connection."""
+    thread per connection, one episode per connection. A stateless policy (``Kind.batches``) is shared
+    and concurrent connections' requests are answered together (``max_batch``, ``max_wait_s`` s, as
+    on sfbench's wire); a stateful one is copied per connection."""
 
     def __init__(self, policy, host: str = "127.0.0.1", port: int = 0, checkpoint: str = "none",
-                 instruction: str = ""):
+                 instruction: str = "", max_batch: int = 16, max_wait_s: float = 0.002):
         import threading
 
         from websockets.sync.server import serve
 
+        from robustbench_sf.api import kind_of
+        from robustbench_sf.run.act_batcher import ActBatcher
         from robustbench_sf.run.remote import message_cap, metadata_of
+        from robustbench_sf.run.wire import check_max_batch
 
         self.policy, self.meta = policy, metadata_of(policy, checkpoint)
         self.instruction = instruction
         self.lock = threading.Lock()
+        self.shared = kind_of(policy).batches  # stateless: one object serves every connection
+        self.batcher = ActBatcher(policy, check_max_batch(max_batch), max_wait_s, self.lock) \
+            if self.shared and max_batch > 1 else None
         self.cap = message_cap(self.meta)
         self.server = serve(self._handle, host, port, compression=None, max_size=self.cap)
         self.address = "ws://%s:%d" % self.server.socket.getsockname()[:2]
@@ -135,7 +143,7 @@ class OpenpiServer:
 
         ws.send(packb({"sfbench": {**self.meta, "noise": "keyed"}, "observation": OBSERVATION,
                        "action_horizon": self.meta["horizon"]}))
-        policy = self.policy if getattr(self.policy, "batches", False) else copy.deepcopy(self.policy)
+        policy = self.policy if self.shared else copy.deepcopy(self.policy)
         frames, states, history, rng = [], [], [], np.random.default_rng(0)
         try:
             for message in ws:
@@ -150,8 +158,11 @@ class OpenpiServer:
                         window = self._window(policy, obs, frames, states, history)
                     prompt = obs.get(OBSERVATION["prompt"])  # the client's instruction, else the server's
                     window["instruction"] = prompt if isinstance(prompt, str) and prompt else self.instruction
-                    with self.lock:
-                        chunk = np.asarray(policy.act(window, rng), dtype=np.float32)
+                    if self.batcher is not None:  # concurrent connections share a forward pass
+                        chunk = np.asarray(self.batcher.act(window, rng), dtype=np.float32)
+                    else:
+                        with self.lock:
+                            chunk = np.asarray(policy.act(window, rng), dtype=np.float32)
                     history.extend(chunk[: self.meta["n_action_steps"]])
                     reply = {OBSERVATION["actions"]: chunk}
                     if WINDOW in obs:

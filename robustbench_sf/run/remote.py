@@ -30,7 +30,6 @@ unchanged).
 from __future__ import annotations
 
 import copy
-import queue
 import socket
 import threading
 import time
@@ -41,6 +40,7 @@ import msgpack
 import numpy as np
 
 from robustbench_sf.errors import SfbenchError
+from robustbench_sf.run.act_batcher import ActBatcher
 from robustbench_sf.run.wire import (  # noqa: F401  (re-exported: adapters and plugins import them from here)
     _HEADER,
     HTTP_REFUSAL,
@@ -50,6 +50,7 @@ from robustbench_sf.run.wire import (  # noqa: F401  (re-exported: adapters and 
     TooLarge,
     _decode,
     _encode,
+    check_max_batch,
     check_window,
     message_cap,
     metadata_of,
@@ -84,21 +85,17 @@ class PolicyServer:
                     f"copies it per episode, and it cannot be copied ({type(exc).__name__}: {exc}); give it a "
                     "__deepcopy__ (e.g. one that opens its own connection), or set batches = True if it keeps "
                     "no per-episode state") from None
-        if not 1 <= int(max_batch) <= MAX_BATCH:
-            raise SfbenchError(f"--max-batch must be in [1, {MAX_BATCH}], got {max_batch}")
+        check_max_batch(max_batch)
         self.max_batch, self.max_wait_s, self.max_episodes = int(max_batch), float(max_wait_s), max_episodes
         self.max_bytes = message_cap(self.meta)
         self.episodes: OrderedDict[str, object] = OrderedDict()
-        self.batches_served = 0
-        """``act_batch`` calls made (``act`` requests / this = the mean batch)."""
-        self._queue: queue.Queue = queue.Queue()
         try:
             self.sock = socket.create_server((host, inputs.port(port)))
         except OSError as exc:
             raise SfbenchError(f"cannot serve on {host}:{port}: {exc.strerror or exc}") from None
         self.address = "%s:%d" % self.sock.getsockname()[:2]
-        if self.shared and self.max_batch > 1:
-            threading.Thread(target=self._batcher, daemon=True).start()
+        self.batcher = ActBatcher(policy, self.max_batch, self.max_wait_s, self.lock) \
+            if self.shared and self.max_batch > 1 else None
 
     def serve_forever(self) -> None:
         while True:
@@ -190,14 +187,8 @@ class PolicyServer:
             if not isinstance(msg.get("rng"), str):
                 raise ValueError("act needs the episode's rng state (a string)")
             rng = rng_from_state(msg["rng"])
-            if self.shared and self.max_batch > 1:
-                done = threading.Event()
-                slot = {"window": window, "rng": rng, "done": done}
-                self._queue.put(slot)
-                done.wait()
-                if "error" in slot:
-                    raise slot["error"]
-                chunk = slot["chunk"]
+            if self.batcher is not None:
+                chunk = self.batcher.act(window, rng)
             else:
                 policy = self._episode_policy(episode)
                 with self._guard(policy):
@@ -208,30 +199,6 @@ class PolicyServer:
     def _guard(self, policy):
         """The shared policy answers one request at a time; an episode's own copy needs no lock."""
         return self.lock if policy is self.policy else nullcontext()
-
-    def _batcher(self) -> None:
-        """Gather concurrent ``act`` requests (the first, then whatever arrives within
-        ``max_wait_s``, up to ``max_batch``) and answer them with one ``act_batch``."""
-        while True:
-            slots = [self._queue.get()]
-            deadline = time.monotonic() + self.max_wait_s
-            while len(slots) < self.max_batch:
-                left = deadline - time.monotonic()
-                try:
-                    slots.append(self._queue.get(timeout=left) if left > 0 else self._queue.get_nowait())
-                except queue.Empty:
-                    break
-            try:
-                with self.lock:
-                    chunks = self.policy.act_batch([s["window"] for s in slots], [s["rng"] for s in slots])
-                    self.batches_served += 1
-                for s, chunk in zip(slots, chunks):
-                    s["chunk"] = chunk
-            except Exception as exc:  # noqa: BLE001  (each waiting request gets the error)
-                for s in slots:
-                    s["error"] = exc
-            for s in slots:
-                s["done"].set()
 
 
 class PolicyClient:

@@ -33,8 +33,8 @@ With ``results``, every finished episode is written to that sfbench store as a r
 both (and the image size) in its HELLO, which vla-eval's orchestrator passes in here; for another
 server, name what it runs in the params. Each task names its sfbench key (``task``, ``condition``,
 ``seed``; vla-eval adds ``episode_idx``), so an sfbench server draws the episode's keyed noise and
-its records equal an in-process run's; another server's noise is its own. ``infer_ms`` is not
-measured here (NaN).
+its records equal an in-process run's; another server's noise is its own, and its records'
+checkpoint id ends in ``:server-noise``. ``infer_ms`` is not measured here (NaN).
 """
 from __future__ import annotations
 
@@ -62,7 +62,9 @@ from robustbench_sf.util.versions import software_versions
 class SfbenchBenchmark(StepBenchmark):
     """See the module docstring. ``task`` and ``conditions`` default to the protocol's default task
     and condition; ``seeds`` are sfbench's rollout seeds; ``image_size`` (px) defaults to the
-    profile's; ``conditions_file`` is a TOML of more conditions."""
+    profile's; ``conditions_file`` is a TOML of more conditions; ``noise`` "keyed" (declared by
+    ``sfbench serve --wire vla-eval``) when the server draws the episode's keyed stream, else the
+    records' checkpoint id ends in ``:server-noise``."""
 
     render_backends: ClassVar[frozenset[str]] = frozenset({"cpu", "gpu"})
 
@@ -75,7 +77,7 @@ class SfbenchBenchmark(StepBenchmark):
     def __init__(self, task: str | None = None, conditions: Sequence[str] | None = None,
                  seeds: Sequence[int] = (42, 43, 44), profile: str = "quick", image_size: int | None = None,
                  conditions_file: str | None = None, results: str | None = None, policy: str | None = None,
-                 checkpoint: str = "vla-eval-benchmark"):
+                 checkpoint: str = "vla-eval-benchmark", noise: str = "server"):
         from robustbench_sf.protocol.definition import current
 
         super().__init__()
@@ -99,7 +101,8 @@ class SfbenchBenchmark(StepBenchmark):
                                    "latency with `mode: live` instead")
             self.conditions[name] = (perturbations, definition_id(condition, task))
         self.store = ResultsStore(results) if results is not None else None
-        self.policy, self.checkpoint = policy, checkpoint
+        self.policy = policy
+        self.checkpoint = checkpoint if noise == "keyed" else f"{checkpoint}:server-noise"
         self.env = None
         self.episode: PerturbedEpisode | None = None
 

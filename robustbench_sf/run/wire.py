@@ -14,6 +14,7 @@ import msgpack
 import numpy as np
 
 from robustbench_sf.api import ACTION_DIM, STATE_DIM
+from robustbench_sf.errors import SfbenchError
 
 PROTOCOL = 1
 _HEADER = struct.Struct(">I")
@@ -139,6 +140,13 @@ MAX_BATCH = 256
 """The most ``act`` requests one batched call answers."""
 
 
+def check_max_batch(max_batch) -> int:
+    """``max_batch`` as an int in [1, MAX_BATCH], or a one-line SfbenchError naming ``--max-batch``."""
+    if not 1 <= int(max_batch) <= MAX_BATCH:
+        raise SfbenchError(f"--max-batch must be in [1, {MAX_BATCH}], got {max_batch}")
+    return int(max_batch)
+
+
 def message_cap(meta: dict) -> int:
     """The longest request a server of ``meta`` reads (bytes): a window of its declared frame count
     and image size (1024 px when it declares none) with room for states, history and framing."""
@@ -146,6 +154,11 @@ def message_cap(meta: dict) -> int:
     frames = max(int(meta.get("n_obs_steps") or 1), 1)
     return frames * side * side * 3 + 64 * 1024 * (frames + int(meta.get("history_steps") or 1)) + 64 * 1024
 
+
+RNG_FIELD = "sfbench_rng"
+"""The field in which sfbench's ``--policy vla-eval`` client sends the episode's noise stream (a
+numpy PCG64 state, JSON, as ``rng_state``) in vla-eval's EPISODE_START task, to a server that
+declares ``noise: keyed`` (``sfbench serve --wire vla-eval``)."""
 
 MAX_INSTRUCTION_CHARS = 4096
 """The longest instruction text a window may carry (a task's sentence is a few dozen characters)."""

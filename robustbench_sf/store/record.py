@@ -29,7 +29,9 @@ SCHEMA = (
     Field("condition", "key", "condition name"),
     Field("definition", "key", "the condition's definition id (its perturbations and the task version)"),
     Field("policy", "key", "the name records are keyed by"),
-    Field("checkpoint", "key", "the checkpoint's content hash (or the policy's id when it has none)"),
+    Field("checkpoint", "key", "the checkpoint's content hash (or the policy's id when it has none); a "
+          "websocket client's ends in `:delta` for delta actions and `:server-noise` when the server "
+          "draws noise of its own, not the episode's keyed stream"),
     Field("seed", "key", "rollout seed"),
     Field("episode", "key", "episode index within the seed"),
     Field("success", "episode", "the task's success test held at some control step"),

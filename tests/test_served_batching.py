@@ -1,0 +1,91 @@
+"""Every wire `sfbench serve` speaks answers concurrent clients of a stateless policy with shared
+forward passes, and each client gets exactly what the policy gives its window alone (its own
+episode's noise included): sfbench's wire, openpi's and vla-eval's, each with sfbench's client."""
+import threading
+
+import numpy as np
+import pytest
+import torch
+
+from robustbench_sf.protocol.profiles import get_profile
+from robustbench_sf.registry import POLICIES
+from robustbench_sf.train.checkpoint import load_policy, save_policy
+
+CLIENTS = 4
+
+
+@pytest.fixture(scope="module")
+def policy(tmp_path_factory):
+    cls = POLICIES.get("fm_dit")  # draws sampling noise: each client's stream must reach the server
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("ckpt") / "fm.safetensors"
+    save_policy(cls(**get_profile("test").policy_overrides(cls)), path, train_meta={"task": "pick_cube",
+                                                                                    "image_size": 32})
+    return load_policy(path)
+
+
+def first_windows(policy) -> list[dict]:
+    """Episode-start windows (the first frame and state repeated, the history padded), as every
+    server builds from a client's first observation."""
+    rng = np.random.default_rng(0)
+    out = []
+    for _ in range(CLIENTS):
+        image = rng.integers(0, 256, (32, 32, 3), dtype=np.uint8)
+        state = rng.normal(size=7).astype(np.float32)
+        pad = np.asarray(policy.pad_action(state), dtype=np.float32)
+        out.append({"images": np.stack([image] * policy.n_obs_steps),
+                    "states": np.stack([state] * policy.n_obs_steps),
+                    "history": np.stack([pad] * policy.history_steps), "instruction": ""})
+    return out
+
+
+def serve_sfbench(policy):
+    from robustbench_sf.run.remote import PolicyServer
+    server = PolicyServer(policy, max_wait_s=0.2).start()
+    return "remote", server.address, server.shutdown
+
+
+def serve_openpi(policy):
+    pytest.importorskip("websockets")
+    from robustbench_sf.run.openpi_wire import OpenpiServer
+    server = OpenpiServer(policy, max_wait_s=0.2).start()
+    return "openpi", server.address, server.shutdown
+
+
+def serve_vla_eval(policy):
+    pytest.importorskip("vla_eval", reason="vla-eval is a test extra (pip install -e .[test])")
+    from robustbench_sf.run.vla_eval_server import VlaEvalServerThread
+    server = VlaEvalServerThread(policy, max_wait_s=0.2)
+    return "vla-eval", server.address, server.shutdown
+
+
+@pytest.mark.parametrize("serve", [serve_sfbench, serve_openpi, serve_vla_eval], ids=["sfbench", "openpi", "vla-eval"])
+def test_concurrent_clients_share_forward_passes_and_get_their_own_answers(policy, serve):
+    windows = first_windows(policy)
+    alone = [policy.act(w, np.random.default_rng(i)) for i, w in enumerate(windows)]
+    calls = []
+    batched = policy.act_batch
+    policy.act_batch = lambda ws, rs: calls.append(len(ws)) or batched(ws, rs)  # every forward pass goes here
+    name, address, shutdown = serve(policy)
+    try:
+        clients = [POLICIES.get(name)(address) for _ in windows]
+        for c in clients:
+            c.reset()
+        got, barrier = [None] * CLIENTS, threading.Barrier(CLIENTS)
+
+        def ask(i):
+            barrier.wait()
+            got[i] = clients[i].act(windows[i], np.random.default_rng(i))
+        threads = [threading.Thread(target=ask, args=(i,)) for i in range(CLIENTS)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(60)
+        for c in clients:
+            getattr(c, "close", lambda: None)()
+    finally:
+        shutdown()
+        del policy.act_batch
+    assert sum(calls) == CLIENTS and len(calls) < CLIENTS, calls  # some requests shared a forward pass
+    for a, g in zip(alone, got):  # a vla-eval client receives one action per observation: the chunk's first
+        np.testing.assert_array_equal(a[: len(g)], g)
