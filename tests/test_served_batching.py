@@ -59,7 +59,35 @@ def serve_vla_eval(policy):
     return "vla-eval", server.address, server.shutdown
 
 
-@pytest.mark.parametrize("serve", [serve_sfbench, serve_openpi, serve_vla_eval], ids=["sfbench", "openpi", "vla-eval"])
+WIRES = pytest.mark.parametrize("serve", [serve_sfbench, serve_openpi, serve_vla_eval],
+                                ids=["sfbench", "openpi", "vla-eval"])
+
+
+def ask_together(name: str, address: str, windows: list) -> list:
+    """Each window from its own client at the same moment (rng i for window i): the answers, or the
+    exception a client raised."""
+    clients = [POLICIES.get(name)(address) for _ in windows]
+    for c in clients:
+        c.reset()
+    got, barrier = [None] * len(windows), threading.Barrier(len(windows))
+
+    def ask(i):
+        barrier.wait()
+        try:
+            got[i] = clients[i].act(windows[i], np.random.default_rng(i))
+        except Exception as exc:  # noqa: BLE001  (the test looks at it)
+            got[i] = exc
+    threads = [threading.Thread(target=ask, args=(i,)) for i in range(len(windows))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    for c in clients:
+        getattr(c, "close", lambda: None)()
+    return got
+
+
+@WIRES
 def test_concurrent_clients_share_forward_passes_and_get_their_own_answers(policy, serve):
     windows = first_windows(policy)
     alone = [policy.act(w, np.random.default_rng(i)) for i, w in enumerate(windows)]
@@ -68,24 +96,25 @@ def test_concurrent_clients_share_forward_passes_and_get_their_own_answers(polic
     policy.act_batch = lambda ws, rs: calls.append(len(ws)) or batched(ws, rs)  # every forward pass goes here
     name, address, shutdown = serve(policy)
     try:
-        clients = [POLICIES.get(name)(address) for _ in windows]
-        for c in clients:
-            c.reset()
-        got, barrier = [None] * CLIENTS, threading.Barrier(CLIENTS)
-
-        def ask(i):
-            barrier.wait()
-            got[i] = clients[i].act(windows[i], np.random.default_rng(i))
-        threads = [threading.Thread(target=ask, args=(i,)) for i in range(CLIENTS)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join(60)
-        for c in clients:
-            getattr(c, "close", lambda: None)()
+        got = ask_together(name, address, windows)
     finally:
         shutdown()
         del policy.act_batch
     assert sum(calls) == CLIENTS and len(calls) < CLIENTS, calls  # some requests shared a forward pass
     for a, g in zip(alone, got):  # a vla-eval client receives one action per observation: the chunk's first
+        np.testing.assert_array_equal(a[: len(g)], g)
+
+
+@WIRES
+def test_a_malformed_request_fails_alone_and_never_the_batch_it_would_have_joined(policy, serve):
+    windows = first_windows(policy)
+    alone = [policy.act(w, np.random.default_rng(i)) for i, w in enumerate(windows)]
+    bad = dict(windows[0], images=windows[0]["images"][:, :16, :16])  # 16 px where the policy takes 32
+    name, address, shutdown = serve(policy)
+    try:
+        got = ask_together(name, address, [bad] + windows[1:])
+    finally:
+        shutdown()
+    assert isinstance(got[0], Exception) and "16" in str(got[0]), got[0]
+    for a, g in zip(alone[1:], got[1:]):
         np.testing.assert_array_equal(a[: len(g)], g)

@@ -21,6 +21,7 @@ image size, the policy's name, its checkpoint id (which key its records) and ``n
 from __future__ import annotations
 
 import copy
+import hashlib
 from collections import deque
 
 import numpy as np
@@ -105,7 +106,7 @@ class SfbenchModelServer(PredictModelServer):
         if all(k in task for k in KEY_FIELDS):
             return EpisodeStreams(int(task["seed"]), str(task["task"]), str(task["condition"]),
                                   int(task["episode_idx"])).policy()
-        return np.random.default_rng(abs(hash(episode_id)))
+        return np.random.default_rng(int(hashlib.sha256(str(episode_id).encode()).hexdigest()[:16], 16))
 
     def predict_batch(self, obs_batch: list, ctx_batch: list) -> list:
         """One action (7,) per observation; the sessions whose chunk is spent get new chunks from one
