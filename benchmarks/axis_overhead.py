@@ -16,7 +16,8 @@ import time
 
 import robustbench_sf  # noqa: F401  (MUJOCO_GL=egl)
 
-AXES = ("camera_10cm", "dynamics_100", "noise_24", "appearance_100", "delay_2", "table_8cm", "level2", "pos")
+AXES = ("camera_10cm", "dynamics_100", "noise_24", "blur_2px_jpeg_20", "appearance_100", "distractors_4", "delay_2",
+        "table_8cm", "level2", "pos")
 
 
 def episode_seconds(env, condition: str, index: int, steps: int) -> float:

@@ -14,7 +14,7 @@ import numpy as np
 
 from robustbench_sf.policies.websocket_policy import WebsocketPolicy
 from robustbench_sf.registry import POLICIES
-from robustbench_sf.run.openpi_wire import OBSERVATION, RNG, WINDOW, identity, packb, unpackb
+from robustbench_sf.run.openpi_wire import OBSERVATION, PAD, RNG, WINDOW, identity, packb, unpackb
 from robustbench_sf.run.remote import rng_state, validate_metadata
 
 
@@ -49,6 +49,18 @@ class OpenpiPolicy(WebsocketPolicy):
         self.ws.close()
         ws, meta = _connect(self.address, self.timeout)
         self.ws, self.meta = ws, self.named(meta, self.actions)
+
+    def pad_action(self, state):
+        """An sfbench server's own history padding (a trained policy pads with its training
+        actions' mid-range); a foreign server's clients pad with the held pose (its own window
+        is kept on its side)."""
+        if not self.keyed:
+            return super().pad_action(state)
+        self.ws.send(packb({PAD: np.asarray(state, dtype=np.float32)}))
+        reply = unpackb(self.ws.recv(timeout=self.timeout))
+        if not isinstance(reply, dict) or PAD not in reply:
+            raise RuntimeError(f"openpi server {self.address}: {reply if isinstance(reply, str) else 'no padding'}")
+        return np.asarray(reply[PAD], dtype=np.float32)
 
     def act(self, window, rng):
         obs = {OBSERVATION["image"]: window["images"][-1], OBSERVATION["state"]: window["states"][-1],

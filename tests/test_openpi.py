@@ -123,3 +123,27 @@ def test_serve_wire_openpi_hands_the_clients_prompt_to_the_policy():
     finally:
         server.shutdown()
     assert policy.heard == ["pick up the cube", "the server's own"]
+
+
+def test_sfbenchs_openpi_client_pads_the_history_as_the_served_policy_does():
+    """A trained policy pads its history with its training actions' mid-range, not the held pose:
+    sfbench's client asks the server, so the window it sends is the in-process one."""
+    from robustbench_sf.api import hold_action
+    from robustbench_sf.policies.base import RandomPolicy
+    from robustbench_sf.policies.openpi import OpenpiPolicy
+    from robustbench_sf.run.openpi_wire import OpenpiServer
+
+    class OwnPadding(RandomPolicy):
+        def pad_action(self, state):
+            return hold_action(state) + np.float32(0.25)
+
+    policy, state = OwnPadding(), np.arange(7, dtype=np.float32) / 10
+    server = OpenpiServer(policy).start()
+    try:
+        client = OpenpiPolicy(server.address)
+        client.reset()
+        padded = client.pad_action(state)
+    finally:
+        server.shutdown()
+    np.testing.assert_array_equal(padded, policy.pad_action(state))
+    assert not np.array_equal(padded, hold_action(state))

@@ -17,7 +17,9 @@ An openpi client sends one frame at a time, so the sfbench server keeps, per con
 connection = one episode), the last n_obs_steps frames and states and the actions it returned, and
 draws its noise from its own stream (not the episode's: such records are not keyed). sfbench's own client also sends
 ``sfbench/window`` (the whole window: frames, states, executed history) and ``sfbench/rng`` (the
-episode's noise stream), so a policy served this way gives the in-process records exactly.
+episode's noise stream), and asks for the policy's own history padding at an episode's start
+(``{"sfbench/pad": state (7,)}`` -> ``{"sfbench/pad": action (7,)}``: a trained policy pads with its
+training actions' mid-range), so a policy served this way gives the in-process records exactly.
 """
 from __future__ import annotations
 
@@ -30,8 +32,9 @@ from robustbench_sf.api import ACTION_DIM, STATE_DIM
 
 OBSERVATION = {"image": "observation/image", "state": "observation/state", "prompt": "prompt", "actions": "actions"}
 """openpi observation and action keys sfbench reads and writes (LIBERO-style names)."""
-WINDOW, RNG = "sfbench/window", "sfbench/rng"
-"""Extra keys sfbench's own client sends: the whole window, and the episode's noise stream."""
+WINDOW, RNG, PAD = "sfbench/window", "sfbench/rng", "sfbench/pad"
+"""Extra keys sfbench's own client sends: the whole window, the episode's noise stream, and a
+request for the policy's history padding."""
 _DTYPES = {"|u1", "<f4", "<f8", "<i4", "<i8", "|b1"}
 
 
@@ -151,6 +154,12 @@ class OpenpiServer:
                     obs = unpackb(message)
                     if not isinstance(obs, dict):
                         raise ValueError("an observation is a map")
+                    if PAD in obs:  # sfbench's client: the policy's own history padding for this state
+                        state = np.asarray(obs[PAD], dtype=np.float32).reshape(-1)
+                        if state.shape != (STATE_DIM,):
+                            raise ValueError(f"{PAD} needs a state ({STATE_DIM},), got {state.shape}")
+                        ws.send(packb({PAD: np.asarray(policy.pad_action(state), dtype=np.float32)}))
+                        continue
                     if WINDOW in obs:  # sfbench's own client: the whole window and the episode's noise
                         window = check_window(obs[WINDOW], self.meta)
                         rng = rng_from_state(obs[RNG]) if isinstance(obs.get(RNG), str) else rng
