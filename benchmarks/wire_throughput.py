@@ -7,10 +7,10 @@ sfbench's own TCP wire (``--policy remote`` is its client) or openpi's websocket
 (``--wire openpi``; sfbench's ``--policy openpi`` is its client, sending the keyed window as an
 extra key as sfbench does) or vla-eval's (``--wire vla-eval``; ``--policy vla-eval`` is its client,
 each request a new episode's first observation, so every request is one forward pass as on the other
-two; vla-eval's server answers one request at a time). Each client is its own process sending act
-requests back to back for
-``--seconds``; untrained weights of the profile's sizes (the time does not depend on them). Prints
-req/s per (wire, clients) and openpi's rate as a fraction of the native one, measured in one run.
+two). All three batch concurrent clients (vla-eval's through its own dispatcher). Each client is its
+own process sending act requests back to back for ``--seconds``; untrained weights of the profile's
+sizes (the time does not depend on them). Prints req/s per (wire, clients) and the openpi and
+vla-eval rates as fractions of the native one, measured in one run.
 Run it on an idle machine.
 """
 from __future__ import annotations
