@@ -5,7 +5,8 @@ against level 0 (the target: no axis slows the loop by more than 10 %).
                                        [-c camera_10cm -c dynamics_100 ...]
 
 Each repeat times ``--steps`` control steps (render included) of one episode per condition, the
-conditions interleaved so drift on a shared machine hits them alike; prints the median seconds per
+conditions interleaved, each round in an order rotated by one, so drift and a condition's place in
+the round hit them alike; prints the median seconds per
 episode and the ratio to level 0 measured in the same run. Run it on an idle machine.
 """
 from __future__ import annotations
@@ -55,7 +56,8 @@ def main() -> None:
     env = make_task(args.task, image_size=84).make_env()
     times = {c: [] for c in conditions}
     for r in range(args.repeats + 1):  # the first round warms up and is dropped
-        for c in conditions:
+        shift = r % len(conditions)  # each round starts one condition later: no condition always runs first
+        for c in conditions[shift:] + conditions[:shift]:
             s = episode_seconds(env, c, r, args.steps)
             if r:
                 times[c].append(s)
