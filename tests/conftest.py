@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 import robustbench_sf  # noqa: F401  (MUJOCO_GL=egl)
-from robustbench_sf.registry import TASKS
+from robustbench_sf.registry import POLICIES, TASKS
 
 
 def pytest_configure(config):
@@ -49,3 +49,18 @@ order is the one the workers take files in."""
 def pytest_collection_modifyitems(session, config, items):
     rank = {name: i for i, name in enumerate(SLOW_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(SLOW_FIRST)))  # stable: file order kept otherwise
+
+
+def untrained_fm_dit(directory, task: str = "pick_cube"):
+    """An untrained FM-DiT checkpoint of the test profile's sizes (32 px) saved under ``directory``:
+    the served-policy tests' policy (it draws sampling noise, so the episode's stream must cross
+    the wire)."""
+    import torch
+
+    from robustbench_sf.protocol.profiles import get_profile
+    from robustbench_sf.train.checkpoint import save_policy
+    cls = POLICIES.get("fm_dit")
+    torch.manual_seed(0)
+    path = directory / "fm.safetensors"
+    save_policy(cls(**get_profile("test").policy_overrides(cls)), path, train_meta={"task": task, "image_size": 32})
+    return path

@@ -5,23 +5,17 @@ import threading
 
 import numpy as np
 import pytest
-import torch
 
-from robustbench_sf.protocol.profiles import get_profile
 from robustbench_sf.registry import POLICIES
-from robustbench_sf.train.checkpoint import load_policy, save_policy
+from robustbench_sf.train.checkpoint import load_policy
 
 CLIENTS = 4
 
 
 @pytest.fixture(scope="module")
 def policy(tmp_path_factory):
-    cls = POLICIES.get("fm_dit")  # draws sampling noise: each client's stream must reach the server
-    torch.manual_seed(0)
-    path = tmp_path_factory.mktemp("ckpt") / "fm.safetensors"
-    save_policy(cls(**get_profile("test").policy_overrides(cls)), path, train_meta={"task": "pick_cube",
-                                                                                    "image_size": 32})
-    return load_policy(path)
+    from conftest import untrained_fm_dit
+    return load_policy(untrained_fm_dit(tmp_path_factory.mktemp("ckpt")))
 
 
 def first_windows(policy) -> list[dict]:
