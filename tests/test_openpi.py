@@ -8,7 +8,6 @@ import threading
 import numpy as np
 import pandas as pd
 import pytest
-import torch
 
 from robustbench_sf.run.runner import RunSpec, run
 from robustbench_sf.store.results import ResultsStore
@@ -21,15 +20,8 @@ DETERMINISTIC = ["checkpoint", "seed", "episode", "success", "steps", "failure",
 
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
-    from robustbench_sf.protocol.profiles import get_profile
-    from robustbench_sf.registry import POLICIES
-    from robustbench_sf.train.checkpoint import save_policy
-    cls = POLICIES.get("fm_dit")  # draws sampling noise: the episode's stream must cross the wire
-    torch.manual_seed(0)
-    path = tmp_path_factory.mktemp("ckpt") / "fm.safetensors"
-    save_policy(cls(**get_profile("test").policy_overrides(cls)), path, train_meta={"task": "pick_cube",
-                                                                                    "image_size": 32})
-    return path
+    from conftest import untrained_fm_dit
+    return untrained_fm_dit(tmp_path_factory.mktemp("ckpt"))
 
 
 def test_openpi_clients_own_websocket_policy_drives_sfbench_serve_wire_openpi(checkpoint):

@@ -133,18 +133,9 @@ def test_the_vla_eval_benchmark_refuses_what_it_cannot_run_in_one_line():
 
 @pytest.fixture(scope="module")
 def fm_dit_checkpoint(tmp_path_factory):
-    import torch
+    from conftest import untrained_fm_dit
     from short_tasks import SHORT_TASK
-
-    from robustbench_sf.protocol.profiles import get_profile
-    from robustbench_sf.registry import POLICIES
-    from robustbench_sf.train.checkpoint import save_policy
-    cls = POLICIES.get("fm_dit")  # draws sampling noise from the episode's stream: the key must reach the server
-    torch.manual_seed(0)
-    path = tmp_path_factory.mktemp("ckpt") / "fm.safetensors"
-    save_policy(cls(**get_profile("test").policy_overrides(cls)), path, train_meta={"task": SHORT_TASK,
-                                                                                    "image_size": 32})
-    return path
+    return untrained_fm_dit(tmp_path_factory.mktemp("ckpt"), SHORT_TASK)
 
 
 def test_an_sfbench_policy_served_over_vla_eval_gives_the_in_process_records(tmp_path, fm_dit_checkpoint):
