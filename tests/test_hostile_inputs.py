@@ -729,6 +729,8 @@ policies = ["random", "fm_dit"]
     ('[overrides.test.fm_dit]\ndit_dim = "big"\n', ["train", "--task", "pick_cube", "--policy", "fm_dit",
                                                     "--profile", "test", "--epochs", "1", "--data", "d"],
      "protocol 'lab' [overrides.test.fm_dit]: dit_dim='big' must be an integer"),
+    ('[epochs.test]\nfm_dit = 0\n', ["train", "--task", "pick_cube", "--policy", "fm_dit", "--profile", "test",
+                                     "--data", "d"], "[epochs.test] fm_dit must be a positive integer, got 0"),
 ])
 def test_a_protocol_file_of_the_wrong_types_is_one_line(tmp_path, monkeypatch, extra, args, message):
     monkeypatch.chdir(tmp_path)

@@ -113,3 +113,28 @@ def test_a_protocol_files_own_conditions_are_known_to_every_command_run_with_it(
     expert = cli.invoke(app, ["--protocol", str(proto), "expert", "--task", TASK, "-c", "lab_joints",
                               "--episodes", "1"])
     assert expert.exit_code == 0, expert.output
+
+
+def test_a_protocol_declares_a_methods_own_training_budget_and_train_follows_it(tmp_path, monkeypatch):
+    """[epochs.PROFILE] policy = N: `train` gives that policy N epochs at that profile (its checkpoint
+    says so), the other policies keep the profile's, and --epochs still overrides both."""
+    from robustbench_sf.protocol.profiles import get_profile
+    from robustbench_sf.train.checkpoint import read_meta
+    from robustbench_sf.train.demos import generate_demos
+
+    proto = tmp_path / "lab.toml"
+    proto.write_text(LAB + "\n[epochs.test]\nfm_dit = 1\n")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("SFBENCH_PROTOCOL", str(proto))
+    test = get_profile("test")
+    assert test.epochs_for("fm_dit") == 1 and test.epochs_for("score_unet") == test.epochs > 1
+    assert get_profile("quick").epochs_for("fm_dit") == get_profile("quick").epochs
+    generate_demos("pick_cube", 1, tmp_path / "d", image_size=32, progress=False)
+    cli = CliRunner()
+    for extra, planned in (([], 1), (["--epochs", "2"], 2)):
+        out = tmp_path / f"fm_dit_{planned}.safetensors"
+        res = cli.invoke(app, ["--protocol", str(proto), "train", "--task", "pick_cube", "--policy", "fm_dit",
+                               "--profile", "test", "--data", "d", "--out", str(out), *extra])
+        assert res.exit_code == 0, res.output
+        train = read_meta(out)["train"]
+        assert (train["epochs"], train["epochs_planned"]) == (planned, planned)

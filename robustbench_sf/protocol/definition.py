@@ -14,6 +14,8 @@ A protocol owns
     latency_baseline    the policy latency ratios are taken to, or None
     overrides           profile -> policy -> config fields (each policy's config class checks them)
     task_demos          profile -> task -> demo count, where a task needs another than the profile's
+    policy_epochs       profile -> policy -> training epochs, where a method needs another budget than
+                        the profile's (declared, so a table's rows say what each method was trained for)
 
 Built-in protocols are entry points in group ``sfbench.protocols`` (the paper's:
 ``robustbench_sf.protocols.slotflow_paper``); a user's is a plugin's entry point or a TOML file
@@ -49,6 +51,8 @@ class Protocol:
     latency_baseline: str | None = None
     overrides: dict[str, dict[str, dict]] = field(default_factory=dict)
     task_demos: dict[str, dict[str, int]] = field(default_factory=dict)
+    policy_epochs: dict[str, dict[str, int]] = field(default_factory=dict)
+    """profile -> policy -> epochs that policy trains for at that profile (default: the profile's)."""
     default_task: str | None = None
     expert: str | None = None
     """The privileged policy that checks a scene is feasible (``selftest``, the sweeps' expert curve)."""
@@ -156,6 +160,9 @@ def load_toml(path: str | Path) -> Protocol:
         [overrides.quick.a2a]                    # optional: profile -> policy -> config fields
         feat_dim = 64
 
+        [epochs.quick]                           # optional: profile -> policy -> training epochs
+        fm_dit = 30
+
         [conditions.lab_joints]                  # optional: conditions, as in a conditions file
         perturbations = [{name = "init_joints", std = 0.05}]
 
@@ -184,6 +191,7 @@ def load_toml(path: str | Path) -> Protocol:
     if not isinstance(overrides, dict) or not all(
             isinstance(v, dict) and all(isinstance(o, dict) for o in v.values()) for v in overrides.values()):
         raise SfbenchError(f"{path}: overrides must be [overrides.PROFILE.POLICY] tables")
+    policy_epochs = _policy_epochs(doc.get("epochs", {}), path)
     for key in ("latency_baseline", "default_task", "level_name", "expert", "description"):
         if key in head and not isinstance(head[key], str):
             raise SfbenchError(f"{where} {key} must be a string, got {type(head[key]).__name__}")
@@ -198,10 +206,21 @@ def load_toml(path: str | Path) -> Protocol:
         report=_pairs(head.get("report", []), f"{where} report"),
         comparisons=_pairs(head.get("comparisons", []), f"{where} comparisons"),
         summary=_pairs([summary], f"{where} summary")[0] if summary is not None else None,
-        latency_baseline=head.get("latency_baseline"), overrides=overrides,
+        latency_baseline=head.get("latency_baseline"), overrides=overrides, policy_epochs=policy_epochs,
         default_task=head.get("default_task"), level_name=head.get("level_name"), expert=head.get("expert"),
         description=str(head.get("description", "")),
         conditions_file=str(path) if doc.get("conditions") else None)
+
+
+def _policy_epochs(value, path) -> dict[str, dict[str, int]]:
+    """``[epochs.PROFILE]`` tables of ``policy = epochs`` (positive integers), checked."""
+    if not isinstance(value, dict) or not all(isinstance(v, dict) for v in value.values()):
+        raise SfbenchError(f"{path}: epochs must be [epochs.PROFILE] tables of policy = epochs")
+    for profile, table in value.items():
+        for policy, n in table.items():
+            if isinstance(n, bool) or not isinstance(n, int) or n <= 0:
+                raise SfbenchError(f"{path}: [epochs.{profile}] {policy} must be a positive integer, got {n!r}")
+    return {profile: dict(table) for profile, table in value.items()}
 
 
 def _check_level_name(text: str, where: str) -> None:

@@ -29,6 +29,13 @@ class Profile:
 
         return int(current().task_demos.get(self.name, {}).get(task, self.n_demos))
 
+    def epochs_for(self, policy: str) -> int:
+        """Epochs this profile trains ``policy`` for (the current protocol's ``policy_epochs``
+        where it names the policy, else the profile's ``epochs``)."""
+        from robustbench_sf.protocol.definition import current
+
+        return int(current().policy_epochs.get(self.name, {}).get(policy, self.epochs))
+
     def policy_overrides(self, policy_cls, name: str | None = None) -> dict:
         """The config fields this profile sets for ``policy_cls`` (registered as ``name``, default
         its class ``name``): ``n_obs_steps`` and ``encoder`` where its config has them, then the

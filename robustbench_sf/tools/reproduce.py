@@ -72,7 +72,8 @@ def train_all(policies: Sequence[str], task: str, profile: str, jobs: int = 2, p
                 log(f"trained {name}: {default_checkpoint(task, name, profile)} ({seconds:.0f} s)")
             if not done and pending:  # a line every 30 s from the jobs' epoch logs
                 log(f"training ({time.perf_counter() - t0:.0f} s): " + ", ".join(
-                    f"{name} {_epochs_done(task, name, profile)}/{prof.epochs} epochs" for name in pending.values()))
+                    f"{name} {_epochs_done(task, name, profile)}/{prof.epochs_for(name)} epochs"
+                    for name in pending.values()))
     return timings
 
 
@@ -150,7 +151,7 @@ def eta_line(spec: RunSpec, policies: Sequence[str], workers: int, train_jobs: i
         if not kind_of(cls).trainable:
             continue
         ckpt = default_checkpoint(spec.task, name, spec.profile)
-        left = epochs_left(ckpt, cls, prof.policy_overrides(cls), prof.epochs)
+        left = epochs_left(ckpt, cls, prof.policy_overrides(cls), prof.epochs_for(name))
         if left > 0:
             to_train[name] = left * max(1, windows // prof.batch_size)
     # a policy still to train runs every episode (a new checkpoint); a trained one only those not stored yet

@@ -137,7 +137,7 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
     if not kind_of(cls).trainable:
         raise SfbenchError(f"policy '{policy_name}' is not trainable")
     recipe = recipe or Recipe(warmup_steps=prof.warmup_steps, batch_size=prof.batch_size)
-    epochs = prof.epochs if epochs is None else epochs
+    epochs = prof.epochs_for(policy_name) if epochs is None else epochs
     if epochs <= 0:
         raise SfbenchError(f"--epochs must be positive, got {epochs}")
     if device == "cuda" and not torch.cuda.is_available():
