@@ -1,37 +1,56 @@
-"""Evaluation that stops when the answer is known: the paired e-process keeps its false decision
-rate under alpha on null sequences (two copies of one policy), decides real differences early, and
-a run with --until-decided stops, says so in its table, and resumes like any run."""
+"""Evaluation that stops when the answer is known: the group sequential test keeps its false
+decision rate under alpha (exactly over every sign sequence, and on simulated null sequences),
+decides real differences early, stops for futility only after half the cap, and a run with
+--until-decided stops, says so in its table, resumes like any run, and refuses another design."""
 from short_tasks import SOLVABLE_TASK
 from typer.testing import CliRunner
 
-from robustbench_sf.analysis.sequential import paired_decision, paired_e_value, rate_confidence_sequence, simulate_null
+from robustbench_sf.analysis.sequential import look_bounds, rate_confidence_sequence, sequential_test
 from robustbench_sf.cli import app
 
-
-def test_false_decision_rate_stays_under_alpha_on_10000_null_sequences():
-    for look_every, pairs in ((1, 60), (10, 300)):
-        out = simulate_null(sequences=10_000, max_pairs=pairs, look_every=look_every, alpha=0.05, seed=1)
-        assert out["rate"] <= 0.05, out
+LOOKS = [10, 20, 30, 40, 50, 60]
 
 
-def test_the_e_process_decides_a_clear_difference_and_not_a_balanced_one():
-    assert paired_decision([1] * 12) == "a" and paired_decision([-1] * 12) == "b"
-    assert paired_decision([1, -1] * 15) is None and paired_e_value([]) == 1.0
-    assert paired_decision([0] * 40 + [1] * 12) == "a"  # concordant pairs neither bet nor count
-    assert paired_decision([1] * 8) == "a" and paired_decision([1] * 8, comparisons=8) is None  # 35: over 20, not 160
-
-
-def test_the_bet_is_predictable_so_the_e_process_is_a_martingale_under_the_null():
-    """E[E_m] = 1 under H0, checked exactly by enumerating every +-1 sequence of 12 discordant pairs."""
+def test_the_null_decision_probability_summed_over_every_sign_sequence_is_at_most_alpha():
+    """Exact: for patterns of discordant counts at the looks, every +-1 sequence is enumerated and
+    the share that crosses a look's bound is the error the test says it spent, <= alpha."""
     import itertools
 
     import numpy as np
+    for discordant, fractions in (([3, 7, 10, 14, 17, 20], [k / 6 for k in range(1, 7)]), ([8, 16], [0.5, 1.0]),
+                                  ([0, 0, 4, 4, 9, 15], [k / 6 for k in range(1, 7)])):
+        bounds, spent = look_bounds(discordant, fractions, 0.05)
+        signs = np.array(list(itertools.product((1, -1), repeat=discordant[-1])))
+        sums = np.cumsum(signs, axis=1)
+        crossed = np.zeros(len(signs), bool)
+        for d, bound in zip(discordant, bounds):
+            if bound is not None and d > 0:
+                crossed |= np.abs(sums[:, d - 1]) >= bound
+        assert abs(crossed.mean() - spent[-1]) < 1e-9 and crossed.mean() <= 0.05, (discordant, bounds)
+        assert all(b <= a + 1e-12 for a, b in zip(spent[1:], spent[:-1]))  # spending only adds up
 
-    from robustbench_sf.analysis.sequential import log_e_path
-    paths = np.array(list(itertools.product((1, -1), repeat=12)))
-    e = np.exp(log_e_path(paths))
-    assert np.allclose(e.mean(axis=0), 1.0)
-    assert np.all(e[:, 0] == 1.0)  # no information before the first pair: the first bet is 0
+
+def test_false_decision_rate_stays_under_alpha_on_10000_null_sequences():
+    import numpy as np
+    x = np.random.default_rng(1).choice([-1, 0, 0, 1], size=(10_000, 60))  # discordance 1/2, fair signs
+    decided = sum(sequential_test(row, LOOKS, 60)["decided"] is not None for row in x)
+    assert decided / len(x) <= 0.05, decided
+
+
+def test_the_test_decides_a_clear_difference_early_and_not_a_balanced_one():
+    clear = sequential_test([1, 0] * 30, LOOKS, 60)
+    assert clear["decided"] == "a" and clear["look"] < 60
+    assert sequential_test([-1] * 20 + [0] * 40, LOOKS, 60)["decided"] == "b"
+    assert sequential_test([1, -1] * 30, LOOKS, 60)["decided"] is None
+    late = sequential_test([0, 0, 1] * 20, LOOKS, 60)  # concordant pairs carry nothing: decided later
+    assert late["decided"] == "a" and late["look"] > clear["look"]
+    many = sequential_test([1, 0] * 30, LOOKS, 60, comparisons=8)  # alpha / 8: needs more
+    assert many["decided"] == "a" and many["look"] > clear["look"]
+
+
+def test_a_decision_out_of_reach_stops_for_futility_after_half_the_cap_only():
+    floor = sequential_test([0] * 60, LOOKS, 60)  # two policies at the floor: nothing to find
+    assert floor["futile"] and floor["decided"] is None and floor["look"] == 30
     lo, hi = rate_confidence_sequence(30, 60)
     assert lo < 0.5 < hi and hi - lo < 0.45
 
@@ -54,3 +73,12 @@ def test_until_decided_refuses_a_policy_that_is_not_run(tmp_path):
     res = CliRunner().invoke(app, ["run", "--task", "pick_cube", "--policy", "expert", "--profile", "test",
                                    "--results", str(tmp_path), "--until-decided", "expert:random"])
     assert res.exit_code == 2 and "needs both policies" in res.output
+
+
+def test_until_decided_refuses_another_cap_on_a_cell_it_has_tested(tmp_path):
+    store = tmp_path / "runs"
+    args = ["run", "--task", SOLVABLE_TASK, "--policy", "expert", "--policy", "random", "-c", "level0", "--seeds", "42",
+            "--profile", "test", "--batch", "5", "--results", str(store), "--until-decided", "expert:random"]
+    assert CliRunner().invoke(app, args + ["--episodes", "10"]).exit_code == 0
+    res = CliRunner().invoke(app, args + ["--episodes", "20"])
+    assert res.exit_code == 2 and "another design on the same records is another test" in res.output, res.output

@@ -1,6 +1,6 @@
 """The one paired join: two policies' (or two conditions') outcomes on the episode keys both ran.
 
-Every paired statistic in sfbench (McNemar's tests, Tango's interval, the e-process, the pilot
+Every paired statistic in sfbench (McNemar's tests, Tango's interval, the sequential test, the pilot
 rates, what each column can rank) starts from ``join_pairs`` and ``pair_counts``.
 """
 from __future__ import annotations

@@ -1,25 +1,32 @@
-"""Anytime-valid tests: evaluation that stops as soon as the answer is known.
+"""Tests that stop when the answer is known: evaluation ends as soon as the runs so far decide.
 
 Paired comparison (policy A against B on the same scene keys). Only discordant pairs carry
 information on which is better: under H0 (the same success probability, paired) each discordant
 pair is "A only" (x = +1) or "B only" (x = -1) with probability 1/2 each, whatever the concordant
-pairs do. The e-process is a betting martingale
+pairs do, so given where the discordant pairs fall, the signs are fair coins. The rule is a group
+sequential exact sign test (McNemar's exact test, looked at after every round of the run):
 
-    E_m = prod_{i <= m} (1 + lambda_i x_i),   lambda_i = clip(S_{i-1} / (m_{i-1} + 1), -0.7, 0.7)
+    look k (after n_k of the N planned pairs, d_k of them discordant, S_k = A only - B only):
+        decide if |S_k| >= c_k, where c_k is the smallest bound whose null probability of a first
+        crossing at look k, computed exactly over the signs given d_1..d_k, fits in what the
+        spending function allows by then:  alpha (n_k / N)^RHO  minus what earlier looks spent.
 
-over the discordant pairs taken in a fixed key order (episode index, then seed: the order in which
-``sfbench run --until-decided`` adds them, so every look sees a prefix of it). The bet lambda_i is
-predictable (it uses only earlier pairs: S is their sum, m their count; the plug-in Kelly bet,
-shrunk towards 0 and capped), so under H0 E is a nonnegative martingale with E_0 = 1 and by Ville's
-inequality P(E_m >= 1/alpha for any m) <= alpha. A comparison is decided once the path has crossed
-1/alpha at any pair so far, and stopping then, or at any other data-dependent time, keeps the false
-decision rate at alpha. Betting on either sign makes it two-sided. It replaced a Beta(1/2, 1/2)
-mixture, which is valid but bets on every effect size at once: at a 20-point difference, 30 %
-discordance and a 60-pair cap the bet decides 0.62 of comparisons against the mixture's 0.54
-(fixed-n McNemar: 0.80; ``benchmarks/sequential_validity.py``).
+The bound at look k uses only the data up to look k, and over all looks the null probability of a
+decision is at most alpha (exactly, given the discordant counts; hence unconditionally), however
+the run stops. Power equals the fixed-n exact test's within a few points (the spending keeps the
+early looks strict), and large effects stop early. A look after at least half the cap also stops
+for futility when even the current estimates (with half a pseudo-pair each side) give less than
+FUTILITY chance of a decision at the cap: stopping without deciding never adds a false decision.
+The design is the cap N: the run's ``--episodes`` per seed times its seeds, recorded beside the
+cell's records. A larger cap on the same records is another test, not a continuation; it is
+refused (``run.adaptive``).
 
-With several comparisons at once (``--until-decided`` over K conditions) each is held to K/alpha
-(Bonferroni on e-values), so the chance of any false decision stays at alpha.
+It replaced a betting e-process (anytime-valid at any cap, by Ville's inequality), which at a
+20-point difference, 30 % discordance and a 60-pair cap decided 0.62 of comparisons against the
+fixed-n test's 0.80 (``benchmarks/sequential_validity.py`` keeps it as the comparison).
+
+With several comparisons at once (``--until-decided`` over K conditions) each is held to alpha / K
+(Bonferroni), so the chance of any false decision stays at alpha.
 
 One policy's rate. The confidence sequence is the set of p not rejected by a Beta(1/2, 1/2)
 mixture over the Bernoulli mean: {p : E_n(p) < 1/alpha}, valid uniformly over n; a cell stops when
@@ -28,47 +35,97 @@ its half-width is at most the target.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from scipy.special import betaln
+from scipy.stats import norm
 
 PRIOR = (0.5, 0.5)
-MAX_BET = 0.7
-"""The largest fraction of its wealth the paired e-process stakes on one discordant pair."""
-SHRINK = 1.0
-"""Pseudo-count that shrinks the plug-in bet towards 0 while few discordant pairs are seen."""
+RHO = 2.0
+"""Shape of the alpha spending function alpha * t ** RHO (t: the fraction of the planned pairs)."""
+FUTILITY = 0.05
+"""A look after half the cap stops for futility when the chance of a decision at the cap is below this."""
 
 
-def log_e_path(outcomes) -> np.ndarray:
-    """Log e-value of the paired betting e-process after each discordant pair; ``outcomes``: (..., m)
-    array of +1 (A only) and -1 (B only), 0 for a concordant pair (no bet, no change), in key order."""
-    x = np.asarray(outcomes, dtype=float)
-    log_e = np.zeros(x.shape)
-    total, count, current = np.zeros(x.shape[:-1]), np.zeros(x.shape[:-1]), np.zeros(x.shape[:-1])
-    for i in range(x.shape[-1]):
-        xi = x[..., i]
-        bet = np.clip(total / (count + SHRINK), -MAX_BET, MAX_BET)
-        current = current + np.log1p(bet * xi)
-        total, count = total + xi, count + (xi != 0)
-        log_e[..., i] = current
-    return log_e
+def spent_by(fraction: float, alpha: float) -> float:
+    """Error the looks up to ``fraction`` of the planned pairs may spend between them."""
+    return alpha * min(1.0, max(0.0, fraction)) ** RHO
 
 
-def paired_e_value(outcomes) -> float:
-    """The e-process after the discordant ``outcomes`` (+1 A only, -1 B only, key order)."""
-    path = log_e_path(outcomes)
-    return float(math.exp(min(path[-1], 700.0))) if path.size else 1.0
+def look_bounds(discordant, fractions, level: float) -> tuple[list[int | None], list[float]]:
+    """Each look's bound on |A only - B only| and the null error spent by the looks up to it.
+
+    ``discordant``: the discordant pairs seen by each look (non-decreasing), ``fractions``: each
+    look's pairs over the planned pairs. Under H0 the signs are fair coins given these counts, so
+    the null mass of the paths still running is exact (a convolution per look); a look's bound is
+    the smallest c whose first-crossing mass fits the spending function's allowance by then, None
+    when not even |S| = d fits (a look that cannot decide)."""
+    mass, d_prev, spent, out, spent_so_far = np.ones(1), 0, 0.0, [], []
+    for d, t in zip(discordant, fractions):
+        d = int(d)
+        if d > d_prev:
+            m = d - d_prev
+            mass = np.convolve(mass, np.array([math.comb(m, k) for k in range(m + 1)], dtype=float) / 2.0 ** m)
+        d_prev = d
+        stat = np.abs(2 * np.arange(d + 1) - d)
+        tail = np.append(np.cumsum(np.bincount(stat, weights=mass, minlength=d + 1)[::-1])[::-1], 0.0)
+        fits = np.flatnonzero(tail[1:d + 1] <= spent_by(t, level) - spent + 1e-12)  # bounds 1..d
+        bound = int(fits[0]) + 1 if fits.size else None
+        if bound is not None:
+            spent += float(tail[bound])
+            mass = np.where(stat >= bound, 0.0, mass)
+        out.append(bound)
+        spent_so_far.append(spent)
+    return out, spent_so_far
 
 
-def paired_decision(outcomes, alpha: float = 0.05, comparisons: int = 1) -> str | None:
-    """'a' or 'b' (which is better) once the e-process has reached ``comparisons``/alpha at any pair so
-    far, else None (undecided). The side is the sign of the discordant sum where it first crossed."""
-    path = log_e_path(outcomes)
-    crossed = np.flatnonzero(path >= math.log(comparisons / alpha))
-    if not crossed.size:
-        return None
-    lead = float(np.sum(np.asarray(outcomes, dtype=float)[: crossed[0] + 1]))
-    return "a" if lead > 0 else "b"
+def sequential_test(outcomes, looks, cap: int, alpha: float = 0.05, comparisons: int = 1,
+                    futility: float = FUTILITY) -> dict:
+    """The group sequential exact sign test of A against B, replayed over every look so far.
+
+    ``outcomes``: (m,) +1 (A only), -1 (B only), 0 (concordant) in key order; ``looks``: the pair
+    counts after which the run looked (increasing, each <= m; the last is the current look);
+    ``cap``: the planned pairs N. Held to alpha / ``comparisons``. Returns {"decided": "a" | "b" |
+    None, "futile": bool, "look": the pairs at the look that stopped it (or the last), "bound": that
+    look's |A only - B only| bound (None when none fits its budget), "spent": null error spent}."""
+    x = np.asarray(outcomes, dtype=int)
+    level = alpha / max(1, comparisons)
+    looks = [int(n) for n in looks]
+    discordant = [int(np.count_nonzero(x[:n])) for n in looks]
+    bounds, spent = look_bounds(discordant, [n / cap for n in looks], level)
+    out = {"decided": None, "futile": False, "look": 0, "bound": None, "spent": 0.0}
+    for n, bound, spent_here in zip(looks, bounds, spent):
+        s = int(x[:n].sum())
+        out.update(look=n, bound=bound, spent=spent_here)
+        if bound is not None and abs(s) >= bound:
+            return out | {"decided": "a" if s > 0 else "b"}
+        if 2 * n >= cap and n < cap and _chance_at_cap(x[:n], cap, level) < futility:
+            return out | {"futile": True}
+    return out
+
+
+def _chance_at_cap(seen: np.ndarray, cap: int, level: float) -> float:
+    """Normal approximation of the chance that the pairs still to come end in a decision at the cap,
+    at the discordance rates seen so far (half a pseudo-pair each side)."""
+    n = len(seen)
+    p_a = (np.count_nonzero(seen > 0) + 0.5) / (n + 1)
+    p_b = (np.count_nonzero(seen < 0) + 0.5) / (n + 1)
+    rest = cap - n
+    mean = float(seen.sum()) + rest * (p_a - p_b)
+    sd = math.sqrt(rest * (p_a + p_b - (p_a - p_b) ** 2))
+    bound = _z_two_sided(level) * math.sqrt(max(1.0, np.count_nonzero(seen) + rest * (p_a + p_b)))
+    return float(_upper((bound - mean) / sd) + _upper((bound + mean) / sd))
+
+
+@lru_cache(maxsize=64)
+def _z_two_sided(level: float) -> float:
+    return float(norm.isf(level / 2))
+
+
+def _upper(z: float) -> float:
+    """P(Z > z) of a standard normal."""
+    return 0.5 * math.erfc(z / math.sqrt(2.0))
 
 
 def discordant_outcomes(a, b) -> np.ndarray:
@@ -94,21 +151,3 @@ def rate_confidence_sequence(successes: int, n: int, alpha: float = 0.05, grid: 
     if not keep.any():  # cannot happen for a proper mixture; guard anyway
         return successes / n, successes / n
     return float(p[keep].min()), float(p[keep].max())
-
-
-def simulate_null(sequences: int = 10_000, max_pairs: int = 300, look_every: int = 10, rate: float = 0.5,
-                  correlation: float = 0.3, alpha: float = 0.05, seed: int = 0) -> dict:
-    """False decision rate of the paired e-process on ``sequences`` null sequences: two copies of
-    one policy (success ``rate`` each, outcomes of a pair correlated by ``correlation``), looked at
-    after every ``look_every`` pairs up to ``max_pairs`` (a look decides if the path crossed at any
-    pair before it). Returns {"false_decisions", "rate", ...}."""
-    rng = np.random.default_rng(seed)
-    p_disc = 2 * rate * (1 - rate) * (1 - correlation)  # P(exactly one of the two succeeds)
-    disc = rng.random((sequences, max_pairs)) < p_disc
-    sign = np.where(rng.random((sequences, max_pairs)) < 0.5, 1, -1)
-    path = log_e_path(np.where(disc, sign, 0))
-    looks = np.arange(look_every - 1, max_pairs, look_every)
-    crossed = np.maximum.accumulate(path, axis=1)[:, looks] >= math.log(1.0 / alpha)
-    decided = crossed.any(axis=1)
-    return {"false_decisions": int(decided.sum()), "rate": float(decided.mean()), "sequences": sequences,
-            "max_pairs": max_pairs, "look_every": look_every}

@@ -43,9 +43,9 @@ def run(
     device: str = typer.Option("cpu", help="cpu or cuda: where trained policies run."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the run's summary here (per cell: "
                                             "success, Wilson 95 % interval, n, every episode; config, versions)."),
-    until_decided: Optional[str] = typer.Option(None, help="A:B: per condition, stop as soon as an anytime-valid "
-                                                "paired test (e-process) decides which is better; --episodes is "
-                                                "the cap per seed."),
+    until_decided: Optional[str] = typer.Option(None, help="A:B: per condition, stop as soon as a group "
+                                                "sequential paired test decides which is better (or that no "
+                                                "decision is in reach); --episodes per seed is its cap."),
     until_halfwidth: Optional[float] = typer.Option(None, help="W: per condition, stop once every policy's "
                                                     "anytime-valid 95 % interval is at most W wide on each side."),
     alpha: float = typer.Option(0.05, help="Error rate of --until-decided / --until-halfwidth."),

@@ -1,24 +1,22 @@
 """Runs that stop when the answer is known (``sfbench run --until-decided A:B / --until-halfwidth W``).
 
 Each condition is run in rounds: every round adds the next block of ``batch`` episode indices for
-every seed (a fixed key order: block 0 of seeds 42, 43, 44, then block 1, ...), then the
-anytime-valid rule of ``sequential`` looks at every stored paired episode of the cell. The cell
-stops when the rule has decided, or at the cap (``--episodes`` per seed). The runner resumes as
-always (stored episodes are skipped), so a stopped cell can be extended later with a higher cap.
-What stopped each cell is written beside the records, ``<results>/.sequential/<task>/<condition>/
-<rule>.json``, and ``sfbench table`` prints it under the table.
+every seed (a fixed key order: block 0 of seeds 42, 43, 44, then block 1, ...), then the rule of
+``sequential`` looks at every stored paired episode of the cell. The cell stops when the rule has
+decided (or, for --until-decided, found a decision out of reach by the cap), or at the cap
+(``--episodes`` per seed). The runner resumes as always (stored episodes are skipped): a re-run
+with the same design replays the same looks and stops where the first did. --until-decided's
+design is its cap and its rounds (the test spends its error over them); a re-run of a cell under
+another cap or round size is another test on the same records and is refused. What stopped each
+cell is written beside the records, ``<results>/.sequential/<task>/<condition>/<rule>.json``, and
+``sfbench table`` prints it under the table.
 """
 from __future__ import annotations
 
 import dataclasses
 import json
 
-from robustbench_sf.analysis.sequential import (
-    discordant_outcomes,
-    paired_decision,
-    paired_e_value,
-    rate_confidence_sequence,
-)
+from robustbench_sf.analysis.sequential import discordant_outcomes, rate_confidence_sequence, sequential_test
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.util.atomic import atomic_write_text
 
@@ -45,17 +43,21 @@ def _recorded_faults(frame, condition: str) -> dict[str, int]:
     return {f"{p}/{condition}: {reason}": int(len(g)) for (p, reason), g in bad.groupby(["policy", "failure"])}
 
 
-def paired_state(frame, a: str, b: str, alpha: float, comparisons: int = 1) -> dict:
-    """The paired e-process of ``a`` against ``b`` on the keys both ran, in key order (episode, then
-    seed: every round of the run adds a prefix of it), held to ``comparisons``/alpha."""
+def paired_state(frame, a: str, b: str, alpha: float, looks: list[int], cap_pairs: int,
+                 comparisons: int = 1) -> dict:
+    """The group sequential test of ``a`` against ``b`` on the keys both ran, in key order (episode,
+    then seed: every round of the run adds a prefix of it), replayed over the rounds that ended at
+    ``looks`` episodes per seed, with ``cap_pairs`` planned pairs, held to alpha / ``comparisons``."""
     from robustbench_sf.analysis.paired import join_pairs, outcomes
 
     key = ("episode", "seed")
-    both = join_pairs(outcomes(frame, a, key), outcomes(frame, b, key))
-    outcomes = discordant_outcomes(both["a"], both["b"])
-    return {"pairs": int(len(both)), "only_a": int((outcomes > 0).sum()), "only_b": int((outcomes < 0).sum()),
-            "e_value": paired_e_value(outcomes), "comparisons": comparisons,
-            "decided": paired_decision(outcomes, alpha, comparisons)}
+    both = join_pairs(outcomes(frame, a, key), outcomes(frame, b, key)).reset_index()  # in key order
+    x = discordant_outcomes(both["a"], both["b"])
+    episode = both["episode"].to_numpy()
+    test = sequential_test(x, [int((episode < n).sum()) for n in looks], cap_pairs, alpha, comparisons)
+    return {"pairs": int(len(both)), "only_a": int((x > 0).sum()), "only_b": int((x < 0).sum()),
+            "comparisons": comparisons, "decided": test["decided"], "futile": test["futile"],
+            "bound": test["bound"], "spent": test["spent"], "cap_pairs": cap_pairs}
 
 
 def rate_state(frame, policy: str, alpha: float) -> dict:
@@ -82,16 +84,21 @@ def run_adaptive(spec, run_fn, pair: tuple[str, str] | None = None, halfwidth: f
     if not 0 < alpha < 1:
         raise SfbenchError(f"--alpha must be in (0, 1), got {alpha}")
     step = max(1, spec.batch)
+    design = {"cap_per_seed": spec.episodes, "round": step, "seeds": list(spec.seeds)}
+    if pair:
+        _check_design(spec, pair, design)
     outcomes = []
     for cond in spec.conditions:
-        n, state = 0, None
+        n, state, looks = 0, None, []
         while n < spec.episodes:
             n = min(spec.episodes, n + step)
+            looks.append(n)
             run_fn(dataclasses.replace(spec, conditions=(cond,), episodes=n), **run_kw)
             frame = _cell(spec.results, spec.task, cond, names, n)
             if pair:
-                state = paired_state(frame, *pair, alpha, comparisons=len(spec.conditions))
-                if state["decided"]:
+                state = paired_state(frame, *pair, alpha, looks, spec.episodes * len(spec.seeds),
+                                     comparisons=len(spec.conditions))
+                if state["decided"] or state["futile"]:
                     break
             else:
                 state = {p: rate_state(frame, p, alpha) for p in names}
@@ -99,13 +106,36 @@ def run_adaptive(spec, run_fn, pair: tuple[str, str] | None = None, halfwidth: f
                     break
         faults = _recorded_faults(frame, cond)  # this run's and any recorded before on these keys
         decided = (state["decided"] is not None) if pair else all(s["halfwidth"] <= halfwidth for s in state.values())
+        stopped = "decided" if decided else "futile" if pair and state["futile"] else "cap"
         out = {"task": spec.task, "condition": cond, "rule": f"decided:{pair[0]}:{pair[1]}" if pair
                else f"halfwidth:{halfwidth}", "alpha": alpha, "episodes_per_seed": n, "cap_per_seed": spec.episodes,
-               "seeds": list(spec.seeds), "stopped": "decided" if decided else "cap", "state": state,
-               "faults": faults}
+               "seeds": list(spec.seeds), "stopped": stopped, "state": state, "faults": faults}
+        if pair:
+            out["design"] = {"test": TEST, **design}
         _write_marker(spec.store, out)
         outcomes.append(out)
     return outcomes
+
+
+TEST = "group-sequential-1"
+"""The --until-decided test a marker was made by (``sequential.sequential_test``)."""
+
+
+def _check_design(spec, pair: tuple[str, str], design: dict) -> None:
+    """A cell already tested under another cap, round size or seeds is refused: the test spent its
+    error over that design, and looking again under another is a second test on the same records."""
+    rule = f"decided:{pair[0]}:{pair[1]}"
+    for marker in markers(spec.store, spec.task):
+        old = marker.get("design")
+        if marker["rule"] != rule or marker["condition"] not in spec.conditions or not isinstance(old, dict) \
+                or old.get("test") != TEST:
+            continue
+        if {k: old.get(k) for k in design} != design:
+            raise SfbenchError(
+                f"--until-decided {pair[0]}:{pair[1]} on {marker['condition']} was tested with --episodes "
+                f"{old.get('cap_per_seed')}, --batch {old.get('round')} and seeds {old.get('seeds')}; another design "
+                f"on the same records is another test (its error is not controlled): keep that design, or run it "
+                f"into another --results store")
 
 
 def _write_marker(store, out: dict) -> None:
@@ -141,14 +171,14 @@ def _well_formed(m) -> bool:
     if not isinstance(alpha, (int, float)) or isinstance(alpha, bool) or not 0 < alpha < 1:
         return False
     if not isinstance(m.get("seeds"), list) or not isinstance(m.get("condition"), str) or \
-            m.get("stopped") not in ("decided", "cap"):
+            m.get("stopped") not in ("decided", "cap", "futile"):
         return False
     parts = m["rule"].split(":")
     if parts[0] == "decided":
         s = m["state"]
+        numbers = ("only_a", "only_b", "pairs") + (("e_value",) if "e_value" in s else ("spent", "cap_pairs"))
         return len(parts) == 3 and all(isinstance(s.get(k), (int, float)) and not isinstance(s.get(k), bool)
-                                       for k in ("e_value", "only_a", "only_b", "pairs")) and \
-            s.get("decided") in ("a", "b", None)
+                                       for k in numbers) and s.get("decided") in ("a", "b", None)
     if parts[0] == "halfwidth":
         return len(parts) == 2 and all(isinstance(v, dict) and all(isinstance(v.get(k), (int, float))
                                                                   for k in ("lo", "hi")) for v in m["state"].values())
@@ -163,10 +193,15 @@ def describe(marker: dict) -> str:
     if marker["rule"].startswith("decided:"):
         _, a, b = marker["rule"].split(":")
         s = marker["state"]
-        bar = s.get("comparisons", 1) / marker["alpha"]
-        why = (f"{a if s['decided'] == 'a' else b} is better (e-process crossed {bar:.0f}, now {s['e_value']:.1f}; "
-               f"discordant {s['only_a']}/{s['only_b']} of {s['pairs']} pairs)" if marker["stopped"] == "decided"
-               else f"undecided at the cap (e-value {s['e_value']:.2f}; discordant {s['only_a']}/{s['only_b']})")
+        counts = f"discordant {s['only_a']}/{s['only_b']} of {s['pairs']} pairs"
+        if "e_value" in s:  # a marker of the betting e-process, the rule before group-sequential-1
+            test = f"e-process {s['e_value']:.2f}"
+        else:
+            test = f"|A only - B only| bound {s.get('bound') if s.get('bound') is not None else '-'}, error spent " \
+                   f"{s['spent']:.3g}"
+        why = {"decided": f"{a if s['decided'] == 'a' else b} is better ({counts}; {test})",
+               "futile": f"undecided, a decision out of reach by the cap ({counts})",
+               "cap": f"undecided at the cap ({counts}; {test})"}[marker["stopped"]]
     else:
         why = ("every policy's interval is narrow enough: " if marker["stopped"] == "decided" else "at the cap: ") + \
             ", ".join(f"{p} [{100 * s['lo']:.0f}-{100 * s['hi']:.0f}]" for p, s in marker["state"].items())
