@@ -69,8 +69,8 @@ def rate_state(frame, policy: str, alpha: float) -> dict:
 def run_adaptive(spec, run_fn, pair: tuple[str, str] | None = None, halfwidth: float | None = None,
                  alpha: float = 0.05, record_names: dict[str, str] | None = None, **run_kw) -> list[dict]:
     """Run ``spec`` condition by condition in rounds of ``spec.batch`` episodes per seed until the
-    rule decides or ``spec.episodes`` per seed is reached. ``pair``: the paired e-process on A vs B
-    (both must be in ``spec.policies``); ``halfwidth``: every policy's confidence sequence half-width
+    rule decides or ``spec.episodes`` per seed is reached. ``pair``: the group sequential paired test
+    of A against B (both must be in ``spec.policies``); ``halfwidth``: every policy's confidence sequence half-width
     at most this. ``record_names``: a --policy name -> the name its records take, where they differ
     (a ``pkg.mod:Class``). Returns one dict per condition (and policy, for ``halfwidth``) saying why it stopped."""
     if (pair is None) == (halfwidth is None):
