@@ -8,7 +8,8 @@ scene keys, paired per condition.
         --conditions level0,joints --conditions-file examples/joints.toml
 
 Prints a Markdown table: per condition each demo set's success [Wilson 95 %] and the second paired
-against the first (discordant pairs, Tango's interval, McNemar's exact p).
+against the first (discordant pairs, Tango's interval, McNemar's exact p), and, with ``--control
+STORE:POLICY``, that policy's rate where its store has the condition (the blind control).
 """
 from __future__ import annotations
 
@@ -27,23 +28,38 @@ def main() -> None:
     ap.add_argument("--store", action="append", required=True, help="LABEL=STORE (two)")
     ap.add_argument("--conditions", default="level0")
     ap.add_argument("--conditions-file", default=None)
+    ap.add_argument("--control", default=None, help="STORE:POLICY, e.g. results/reference:a2a_blind")
     args = ap.parse_args()
     (la, pa), (lb, pb) = [s.split("=", 1) for s in args.store[:2]]
     fa, _ = read_current(pa, args.conditions_file, task=args.task)
     fb, _ = read_current(pb, args.conditions_file, task=args.task)
     print(f"{args.policy} on {args.task}, trained on the `{la}` and the `{lb}` demo set, the same scene keys\n")
-    print(f"| condition | {la} demos | {lb} demos | {lb}-only / {la}-only | {lb} - {la} [95 %] | p |\n"
-          "|---|---|---|---|---|---|")
+    control = None
+    if args.control:
+        store, _, name = args.control.rpartition(":")
+        control = (name, read_current(store, args.conditions_file, task=args.task)[0])
+    head = f" {control[0]} (control) |" if control else ""
+    print(f"| condition | {la} demos | {lb} demos | {lb}-only / {la}-only | {lb} - {la} [95 %] | p |{head}\n"
+          f"|---|---|---|---|---|---|{'---|' if control else ''}")
     for cond in args.conditions.split(","):
         a = outcomes(fa[fa["condition"] == cond], args.policy)
         b = outcomes(fb[fb["condition"] == cond], args.policy)
         n = pair_counts(join_pairs(b, a))
-        cells = []
-        for s in (a, b):
-            lo, hi = wilson(int(s.sum()), len(s))
-            cells.append(f"{100 * s.mean():.0f} [{100 * lo:.0f}-{100 * hi:.0f}] n={len(s)}")
-        print(f"| {cond} | {cells[0]} | {cells[1]} | {n['only_a']} / {n['only_b']} | "
-              f"{points_interval(paired_difference(**n))} | {mcnemar_exact(n['only_a'], n['only_b']):.2g} |")
+        cells = [rate(s) if len(s) else "-" for s in (a, b)]
+        paired = sum(n.values()) > 0
+        tail = ""
+        if control:
+            c = outcomes(control[1][control[1]["condition"] == cond], control[0])
+            tail = f" {rate(c) if len(c) else '-'} |"
+        test = (f"{n['only_a']} / {n['only_b']} | {points_interval(paired_difference(**n))} | "
+                f"{mcnemar_exact(n['only_a'], n['only_b']):.2g}") if paired else "- | - | -"
+        print(f"| {cond} | {cells[0]} | {cells[1]} | {test} |{tail}")
+
+
+def rate(s) -> str:
+    """Success [Wilson 95 %] n of a bool series, in points."""
+    lo, hi = wilson(int(s.sum()), len(s))
+    return f"{100 * s.mean():.0f} [{100 * lo:.0f}-{100 * hi:.0f}] n={len(s)}"
 
 
 if __name__ == "__main__":
