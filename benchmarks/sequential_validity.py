@@ -13,12 +13,16 @@ against the fixed-n McNemar exact test at n = 60 and the betting e-process sfben
 from __future__ import annotations
 
 import argparse
-import itertools
 import math
 
 import numpy as np
 
-from robustbench_sf.analysis.sequential import discordant_outcomes, look_bounds, sequential_test
+from robustbench_sf.analysis.sequential import (
+    discordant_outcomes,
+    enumerated_null_probability,
+    look_bounds,
+    sequential_test,
+)
 from robustbench_sf.analysis.stats import mcnemar_exact
 
 
@@ -81,15 +85,9 @@ def discordance_outcomes(p_a_only: float, p_b_only: float, n_seq: int, cap: int,
 
 def exact_null(discordant: list[int], fractions: list[float], alpha: float) -> tuple[float, float]:
     """(null decision probability over every sign sequence, what the test says it spent) for one
-    pattern of discordant counts at the looks: the first by enumeration, the second from the test."""
+    pattern of discordant counts at the looks."""
     bounds, spent = look_bounds(discordant, fractions, alpha)
-    signs = np.array(list(itertools.product((1, -1), repeat=discordant[-1])))
-    sums = np.cumsum(signs, axis=1)
-    crossed = np.zeros(len(signs), bool)
-    for d, bound in zip(discordant, bounds):
-        if bound is not None and d > 0:
-            crossed |= np.abs(sums[:, d - 1]) >= bound
-    return float(crossed.mean()), spent[-1]
+    return enumerated_null_probability(discordant, bounds), spent[-1]
 
 
 def main() -> None:

@@ -5,7 +5,12 @@ decides real differences early, stops for futility only after half the cap, and 
 from short_tasks import SOLVABLE_TASK
 from typer.testing import CliRunner
 
-from robustbench_sf.analysis.sequential import look_bounds, rate_confidence_sequence, sequential_test
+from robustbench_sf.analysis.sequential import (
+    enumerated_null_probability,
+    look_bounds,
+    rate_confidence_sequence,
+    sequential_test,
+)
 from robustbench_sf.cli import app
 
 LOOKS = [10, 20, 30, 40, 50, 60]
@@ -14,19 +19,11 @@ LOOKS = [10, 20, 30, 40, 50, 60]
 def test_the_null_decision_probability_summed_over_every_sign_sequence_is_at_most_alpha():
     """Exact: for patterns of discordant counts at the looks, every +-1 sequence is enumerated and
     the share that crosses a look's bound is the error the test says it spent, <= alpha."""
-    import itertools
-
-    import numpy as np
     for discordant, fractions in (([3, 7, 10, 14, 17, 20], [k / 6 for k in range(1, 7)]), ([8, 16], [0.5, 1.0]),
                                   ([0, 0, 4, 4, 9, 15], [k / 6 for k in range(1, 7)])):
         bounds, spent = look_bounds(discordant, fractions, 0.05)
-        signs = np.array(list(itertools.product((1, -1), repeat=discordant[-1])))
-        sums = np.cumsum(signs, axis=1)
-        crossed = np.zeros(len(signs), bool)
-        for d, bound in zip(discordant, bounds):
-            if bound is not None and d > 0:
-                crossed |= np.abs(sums[:, d - 1]) >= bound
-        assert abs(crossed.mean() - spent[-1]) < 1e-9 and crossed.mean() <= 0.05, (discordant, bounds)
+        crossed = enumerated_null_probability(discordant, bounds)
+        assert abs(crossed - spent[-1]) < 1e-9 and crossed <= 0.05, (discordant, bounds)
         assert all(b <= a + 1e-12 for a, b in zip(spent[1:], spent[:-1]))  # spending only adds up
 
 

@@ -34,14 +34,15 @@ its half-width is at most the target.
 """
 from __future__ import annotations
 
+import itertools
 import math
-from functools import lru_cache
+from statistics import NormalDist
 
 import numpy as np
 from scipy.special import betaln
-from scipy.stats import norm
 
 PRIOR = (0.5, 0.5)
+_NORMAL = NormalDist()
 RHO = 2.0
 """Shape of the alpha spending function alpha * t ** RHO (t: the fraction of the planned pairs)."""
 FUTILITY = 0.05
@@ -114,18 +115,20 @@ def _chance_at_cap(seen: np.ndarray, cap: int, level: float) -> float:
     rest = cap - n
     mean = float(seen.sum()) + rest * (p_a - p_b)
     sd = math.sqrt(rest * (p_a + p_b - (p_a - p_b) ** 2))
-    bound = _z_two_sided(level) * math.sqrt(max(1.0, np.count_nonzero(seen) + rest * (p_a + p_b)))
-    return float(_upper((bound - mean) / sd) + _upper((bound + mean) / sd))
+    bound = _NORMAL.inv_cdf(1 - level / 2) * math.sqrt(max(1.0, np.count_nonzero(seen) + rest * (p_a + p_b)))
+    return float(2.0 - _NORMAL.cdf((bound - mean) / sd) - _NORMAL.cdf((bound + mean) / sd))
 
 
-@lru_cache(maxsize=64)
-def _z_two_sided(level: float) -> float:
-    return float(norm.isf(level / 2))
-
-
-def _upper(z: float) -> float:
-    """P(Z > z) of a standard normal."""
-    return 0.5 * math.erfc(z / math.sqrt(2.0))
+def enumerated_null_probability(discordant, bounds) -> float:
+    """The null probability that a path crosses a look's bound, by enumerating every +-1 sequence of
+    ``discordant[-1]`` signs (an independent check of ``look_bounds``'s convolution; small counts only)."""
+    signs = np.array(list(itertools.product((1, -1), repeat=int(discordant[-1]))))
+    sums = np.cumsum(signs, axis=1)
+    crossed = np.zeros(len(signs), bool)
+    for d, bound in zip(discordant, bounds):
+        if bound is not None and d > 0:
+            crossed |= np.abs(sums[:, d - 1]) >= bound
+    return float(crossed.mean())
 
 
 def discordant_outcomes(a, b) -> np.ndarray:
