@@ -731,6 +731,10 @@ policies = ["random", "fm_dit"]
      "protocol 'lab' [overrides.test.fm_dit]: dit_dim='big' must be an integer"),
     ('[epochs.test]\nfm_dit = 0\n', ["train", "--task", "pick_cube", "--policy", "fm_dit", "--profile", "test",
                                      "--data", "d"], "[epochs.test] fm_dit must be a positive integer, got 0"),
+    ('[demos.test]\npick_cube = 3\n', ["train", "--task", "pick_cube", "--policy", "fm_dit", "--profile", "test"],
+     "[demos.test] pick_cube must be a condition name, got 3"),
+    ('[demos.test]\npick_cube = "level9"\n', ["train", "--task", "pick_cube", "--policy", "fm_dit", "--profile",
+                                              "test"], "unknown condition 'level9'"),
 ])
 def test_a_protocol_file_of_the_wrong_types_is_one_line(tmp_path, monkeypatch, extra, args, message):
     monkeypatch.chdir(tmp_path)

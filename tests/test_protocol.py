@@ -2,7 +2,9 @@
 gets `reproduce`, `table` and `report` exactly as the paper's does, and the paper's own protocol
 carries what the core used to hard-code."""
 from dataclasses import replace
+from pathlib import Path
 
+import numpy as np
 import pytest
 from short_tasks import SOLVABLE_TASK as TASK
 from typer.testing import CliRunner
@@ -138,3 +140,51 @@ def test_a_protocol_declares_a_methods_own_training_budget_and_train_follows_it(
         assert res.exit_code == 0, res.output
         train = read_meta(out)["train"]
         assert (train["epochs"], train["epochs_planned"]) == (planned, planned)
+
+
+def test_a_protocol_records_its_demos_under_a_declared_condition_and_keeps_them_apart(tmp_path, monkeypatch):
+    """[demos.PROFILE] task = "condition": `train` without --data records that task's demos under the
+    condition into their own directory (never the unperturbed set's), the dataset says so, the arm
+    starts where the condition puts it, and a task the table does not name keeps unperturbed demos."""
+    from robustbench_sf.protocol.profiles import get_profile
+    from robustbench_sf.train.checkpoint import read_meta
+    from robustbench_sf.train.data import DemoDataset
+    from robustbench_sf.train.training import default_demo_dir
+
+    proto = tmp_path / "lab.toml"
+    proto.write_text(LAB + '\n[epochs.test]\nfm_dit = 1\n\n[demos.test]\npick_cube = "lab_joints"\n'
+                     '\n[conditions.lab_joints]\ndescription = "joints only"\n'
+                     'perturbations = [{name = "init_joints", std = 0.1}]\n')
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("SFBENCH_PROTOCOL", str(proto))
+    test = get_profile("test")
+    assert test.demo_condition_for("pick_cube") == "lab_joints" and test.demo_condition_for("push_cube") is None
+    assert default_demo_dir("pick_cube", "test").name == "pick_cube_test_lab_joints"
+    assert default_demo_dir("push_cube", "test").name == "push_cube_test"
+    res = CliRunner().invoke(app, ["--protocol", str(proto), "train", "--task", "pick_cube", "--policy", "fm_dit",
+                                   "--profile", "test", "--out", "fm.safetensors"])
+    assert res.exit_code == 0, res.output
+    data = tmp_path / "data" / "demos" / "pick_cube_test_lab_joints"
+    moved = DemoDataset(data)
+    assert moved.meta["condition"]["name"] == "lab_joints"
+    assert read_meta(tmp_path / "fm.safetensors")["train"]["dataset"] == str(Path("data/demos") / data.name)
+    monkeypatch.delenv("SFBENCH_PROTOCOL")
+    from robustbench_sf.train.demos import generate_demos
+    plain = DemoDataset(generate_demos("pick_cube", 1, tmp_path / "plain", image_size=32, progress=False)["path"])
+    assert "condition" not in plain.meta
+    assert np.abs(plain.episode(0).states[0][:3] - moved.episode(0).states[0][:3]).max() > 0.005  # m
+    np.testing.assert_allclose(plain.episode(0).object_poses[0], moved.episode(0).object_poses[0])  # same scene
+
+
+def test_the_plugin_guides_protocol_file_loads_as_it_reads(tmp_path):
+    """docs/plugins.md's protocol TOML, pasted into a file: every section it shows is taken."""
+    import re
+
+    guide = (Path(__file__).resolve().parents[1] / "docs" / "plugins.md").read_text()
+    block = next(b for b in re.findall(r"```toml\n(.*?)```", guide, re.S) if "[protocol]" in b)
+    (tmp_path / "lab.toml").write_text(block)
+    proto = load_toml(tmp_path / "lab.toml")
+    assert proto.name == "lab" and proto.tables["lab"].rows == ("random", "expert")
+    assert proto.policy_epochs == {"quick": {"fm_dit": 30}}
+    assert proto.demo_conditions == {"quick": {"push_cube": "lab_joints"}}
+    assert proto.overrides["quick"]["a2a"] == {"feat_dim": 64} and proto.conditions_file

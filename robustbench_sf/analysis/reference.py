@@ -64,6 +64,8 @@ def _training_info(path: Path | None) -> dict:
                         for k in ("cpu", "blas", "renderer") if where.get(k))
                 if isinstance(data.get("digests"), dict):  # per column: which part of two demo sets differs
                     info["demos"]["digests"] = data["digests"]
+                if isinstance(data.get("condition"), dict):  # recorded under a condition (a protocol variant)
+                    info["demos"]["condition"] = data["condition"]
                 break
     log = path.with_name(path.stem + ".log.jsonl")
     if log.is_file():  # the policy stage's epochs (a policy's own stage before it, e.g. CFM, not counted)

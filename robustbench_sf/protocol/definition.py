@@ -16,6 +16,9 @@ A protocol owns
     task_demos          profile -> task -> demo count, where a task needs another than the profile's
     policy_epochs       profile -> policy -> training epochs, where a method needs another budget than
                         the profile's (declared, so a table's rows say what each method was trained for)
+    demo_conditions     profile -> task -> the condition the expert's demos are recorded under, where
+                        the protocol trains on demos that cover a shift (e.g. the arm started where
+                        init_joints puts it); the default demos are never perturbed
 
 Built-in protocols are entry points in group ``sfbench.protocols`` (the paper's:
 ``robustbench_sf.protocols.slotflow_paper``); a user's is a plugin's entry point or a TOML file
@@ -53,6 +56,8 @@ class Protocol:
     task_demos: dict[str, dict[str, int]] = field(default_factory=dict)
     policy_epochs: dict[str, dict[str, int]] = field(default_factory=dict)
     """profile -> policy -> epochs that policy trains for at that profile (default: the profile's)."""
+    demo_conditions: dict[str, dict[str, str]] = field(default_factory=dict)
+    """profile -> task -> condition its demos are recorded under (default: none, unperturbed demos)."""
     default_task: str | None = None
     expert: str | None = None
     """The privileged policy that checks a scene is feasible (``selftest``, the sweeps' expert curve)."""
@@ -163,6 +168,9 @@ def load_toml(path: str | Path) -> Protocol:
         [epochs.quick]                           # optional: profile -> policy -> training epochs
         fm_dit = 30
 
+        [demos.quick]                            # optional: profile -> task -> the condition its
+        push_cube = "lab_joints"                 # demos are recorded under
+
         [conditions.lab_joints]                  # optional: conditions, as in a conditions file
         perturbations = [{name = "init_joints", std = 0.05}]
 
@@ -192,6 +200,7 @@ def load_toml(path: str | Path) -> Protocol:
             isinstance(v, dict) and all(isinstance(o, dict) for o in v.values()) for v in overrides.values()):
         raise SfbenchError(f"{path}: overrides must be [overrides.PROFILE.POLICY] tables")
     policy_epochs = _policy_epochs(doc.get("epochs", {}), path)
+    demo_conditions = _demo_conditions(doc.get("demos", {}), path)
     for key in ("latency_baseline", "default_task", "level_name", "expert", "description"):
         if key in head and not isinstance(head[key], str):
             raise SfbenchError(f"{where} {key} must be a string, got {type(head[key]).__name__}")
@@ -207,6 +216,7 @@ def load_toml(path: str | Path) -> Protocol:
         comparisons=_pairs(head.get("comparisons", []), f"{where} comparisons"),
         summary=_pairs([summary], f"{where} summary")[0] if summary is not None else None,
         latency_baseline=head.get("latency_baseline"), overrides=overrides, policy_epochs=policy_epochs,
+        demo_conditions=demo_conditions,
         default_task=head.get("default_task"), level_name=head.get("level_name"), expert=head.get("expert"),
         description=str(head.get("description", "")),
         conditions_file=str(path) if doc.get("conditions") else None)
@@ -220,6 +230,18 @@ def _policy_epochs(value, path) -> dict[str, dict[str, int]]:
         for policy, n in table.items():
             if isinstance(n, bool) or not isinstance(n, int) or n <= 0:
                 raise SfbenchError(f"{path}: [epochs.{profile}] {policy} must be a positive integer, got {n!r}")
+    return {profile: dict(table) for profile, table in value.items()}
+
+
+def _demo_conditions(value, path) -> dict[str, dict[str, str]]:
+    """``[demos.PROFILE]`` tables of ``task = "condition"``, checked (the condition is resolved when
+    the demos are recorded, so a misspelt one fails there, before any episode)."""
+    if not isinstance(value, dict) or not all(isinstance(v, dict) for v in value.values()):
+        raise SfbenchError(f"{path}: demos must be [demos.PROFILE] tables of task = \"condition\"")
+    for profile, table in value.items():
+        for task, name in table.items():
+            if not isinstance(name, str) or not name:
+                raise SfbenchError(f"{path}: [demos.{profile}] {task} must be a condition name, got {name!r}")
     return {profile: dict(table) for profile, table in value.items()}
 
 

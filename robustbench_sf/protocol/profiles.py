@@ -29,6 +29,13 @@ class Profile:
 
         return int(current().task_demos.get(self.name, {}).get(task, self.n_demos))
 
+    def demo_condition_for(self, task: str) -> str | None:
+        """The condition this profile records ``task``'s demos under (the current protocol's
+        ``demo_conditions``), or None: demos are never perturbed by default."""
+        from robustbench_sf.protocol.definition import current
+
+        return current().demo_conditions.get(self.name, {}).get(task)
+
     def epochs_for(self, policy: str) -> int:
         """Epochs this profile trains ``policy`` for (the current protocol's ``policy_epochs``
         where it names the policy, else the profile's ``epochs``)."""

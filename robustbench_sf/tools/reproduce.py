@@ -18,6 +18,7 @@ from robustbench_sf.train.training import (
     default_checkpoint,
     default_demo_dir,
     epochs_left,
+    make_default_demos,
     protocol_policies,
     train_policy,
 )
@@ -37,14 +38,10 @@ def train_all(policies: Sequence[str], task: str, profile: str, jobs: int = 2, p
               log=print) -> dict[str, float]:
     """Train every policy (each resumes; a finished one returns at once), ``jobs`` at a time in
     spawned processes (1: in this process, with a progress bar). Returns seconds per policy."""
-    from robustbench_sf.train.demos import generate_demos
-
     prof = get_profile(profile)
     policies = [p for p in policies if kind_of(POLICIES.get(p)).trainable]  # scripted ones need none
-    data = default_demo_dir(task, profile)
-    if not (data / "meta.json").exists():  # once, before any job: parallel jobs must not race for it
-        generate_demos(task, prof.demos_for(task), data, image_size=prof.image_size, progress=progress,
-                       workers=max(jobs, 1))
+    # once, before any job: parallel jobs must not race for it
+    make_default_demos(task, profile, progress=progress, workers=max(jobs, 1))
     timings = {}
     if jobs <= 1 or len(policies) <= 1:
         for name in policies:
@@ -137,13 +134,8 @@ def eta_line(spec: RunSpec, policies: Sequence[str], workers: int, train_jobs: i
     import json
 
     from robustbench_sf.tools.estimate import estimate, fmt_duration
-    from robustbench_sf.train.demos import generate_demos
-
     prof = get_profile(spec.profile)
-    data = default_demo_dir(spec.task, spec.profile)
-    if not (data / "meta.json").exists():
-        generate_demos(spec.task, prof.demos_for(spec.task), data, image_size=prof.image_size, progress=progress,
-                       workers=max(workers, train_jobs))
+    data = make_default_demos(spec.task, spec.profile, progress=progress, workers=max(workers, train_jobs))
     windows = sum(e["length"] for e in json.loads((data / "meta.json").read_text())["episodes"])
     to_train = {}
     for name in policies:

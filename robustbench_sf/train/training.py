@@ -28,10 +28,28 @@ from robustbench_sf.util.versions import software_versions
 
 def default_demo_dir(task: str, profile: str) -> Path:
     """``data/demos/<task>_<profile>``, with ``_n<count>`` where the profile gives the task its own
-    demo count (so a dataset of the profile's general count is never taken for it)."""
+    demo count and ``_<condition>`` where the protocol records its demos under a condition (so a
+    dataset of the profile's general count, or of unperturbed demos, is never taken for it)."""
     prof = get_profile(profile)
     n = prof.demos_for(task)
-    return Path("data/demos") / (f"{task}_{profile}" if n == prof.n_demos else f"{task}_{profile}_n{n}")
+    name = f"{task}_{profile}" if n == prof.n_demos else f"{task}_{profile}_n{n}"
+    condition = prof.demo_condition_for(task)
+    return Path("data/demos") / (name if condition is None else f"{name}_{condition}")
+
+
+def make_default_demos(task: str, profile: str, progress: bool = True, workers: int = 1) -> Path:
+    """The profile's demo set for ``task`` at ``default_demo_dir`` (its count, image size and the
+    protocol's demo condition), recorded if it is not there yet. Returns its directory."""
+    data = default_demo_dir(task, profile)
+    if not (data / "meta.json").exists():
+        from robustbench_sf.protocol.definition import current
+        from robustbench_sf.train.demos import generate_demos
+
+        prof = get_profile(profile)
+        generate_demos(task, prof.demos_for(task), data, image_size=prof.image_size, progress=progress,
+                       workers=workers, condition=prof.demo_condition_for(task),
+                       conditions_file=current().conditions_file)
+    return data
 
 
 def default_checkpoint(task: str, policy: str, profile: str) -> Path:
@@ -145,7 +163,9 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
     if data is not None and Path(data).exists() and not (Path(data) / "meta.json").exists():
         raise SfbenchError(f"--data {data} exists but is not a demo dataset (no meta.json); make one with "
                            f"`sfbench demos --task {task} --out NEW_DIR`")  # a new path is generated
-    data = Path(data) if data else default_demo_dir(task, profile)
+    if data is None:
+        data = make_default_demos(task, profile, progress=progress)
+    data = Path(data)
     if not (data / "meta.json").exists():
         from robustbench_sf.train.demos import generate_demos
         generate_demos(task, prof.demos_for(task), data, image_size=prof.image_size, progress=progress)
