@@ -56,8 +56,9 @@ def test_sigkilled_training_resumes_to_the_uninterrupted_result(demo_dir, tmp_pa
     env = {**os.environ, "PYTHONPATH": os.getcwd()}
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     log = tmp_path / "killed.log.jsonl"
-    deadline = time.time() + 120
-    while time.time() < deadline and not (log.exists() and log.read_text().count("\n") >= 1):
+    deadline = time.time() + 600  # only against a hang: a loaded machine took over 120 s for the first epoch
+    while (time.time() < deadline and proc.poll() is None
+           and not (log.exists() and log.read_text().count("\n") >= 1)):
         time.sleep(0.01)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
