@@ -47,11 +47,14 @@ class LogProgress:
             if not self.tasks[job]["final"]:
                 self._print(job)
 
-    def add_task(self, description: str, total: float | None = None, **fields) -> int:
+    def add_task(self, description: str, total: float | None = None, completed: float = 0.0, **fields) -> int:
+        """A job that starts at ``completed`` (a resumed run's done part): its rate and ETA count only
+        what this process advances."""
         job = len(self.tasks)
         now = time.monotonic()
-        self.tasks[job] = {"description": description, "total": total, "completed": 0.0, "fields": fields,
-                           "start": now, "printed": now, "final": False}
+        self.tasks[job] = {"description": description, "total": total, "completed": float(completed),
+                           "base": float(completed), "fields": fields, "start": now, "printed": now,
+                           "final": False}
         return job
 
     def update(self, job: int, advance: float | None = None, completed: float | None = None, **fields) -> None:
@@ -70,7 +73,7 @@ class LogProgress:
         t = self.tasks[job]
         now = time.monotonic()
         t["printed"] = now
-        rate = t["completed"] / max(now - t["start"], 1e-9)
+        rate = (t["completed"] - t["base"]) / max(now - t["start"], 1e-9)
         line = f"{t['description']} {t['completed']:.0f}"
         if t["total"]:
             line += f"/{t['total']:.0f} ({100 * t['completed'] / t['total']:.0f}%)"
