@@ -5,7 +5,7 @@ scene keys, paired per condition.
     python benchmarks/demo_coverage.py --task push_cube --policy score_unet \
         --store standard=results/demo_coverage/push_cube_score_unet_standard \
         --store joints=results/demo_coverage/push_cube_score_unet_joints \
-        --conditions level0,joints --conditions-file examples/joints.toml
+        --conditions level0,joints
 
 Prints a Markdown table: per condition each demo set's success [Wilson 95 %] and the second paired
 against the first (discordant pairs, Tango's interval, McNemar's exact p), and, with ``--control

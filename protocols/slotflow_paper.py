@@ -2,6 +2,8 @@
 ``sfbench.protocols`` entry point like any plugin's: its eight conditions, its tables with their
 rows, the per-policy settings of its profiles, the comparisons its report makes and its latency
 baseline. Nothing in the core names any of it."""
+from dataclasses import replace
+
 from robustbench_sf.protocol.conditions import Condition
 from robustbench_sf.protocol.definition import Protocol
 from robustbench_sf.protocol.table_layouts import TableLayout
@@ -20,6 +22,14 @@ CONDITIONS = {c.name: c for c in [  # levels 1-3 progressively add the shifts
               (("displacement", {"distance": 0.10}),)),
     Condition("displace_15cm", "target moved 15 cm before the first contact (history full)",
               (("displacement", {"distance": 0.15}),)),
+]}
+
+#: Conditions sfbench adds to take the paper's apart (not columns of its tables): ``joints`` is level
+#: 3's initial-joint shift without its visual ones, what the joint-spread variant's demos are recorded
+#: under (docs/results/floor_causes.md).
+PARTS = {c.name: c for c in [
+    Condition("joints", "initial joints only (init_joints, std 0.1 rad): level 3 without the visual shift",
+              (("init_joints", {}),)),
 ]}
 
 _MAIN = (("level0", "Level 0"), ("level1", "Level 1"), ("level2", "Level 2"), ("level3", "Level 3"),
@@ -81,3 +91,16 @@ PROTOCOL = Protocol(
     # 100, docs/results/pick_cube_sighted_ceiling.md)
     task_demos={"quick": {"pick_cube": 100}},
 )
+
+#: The rule the level-3 floor's measured cause supports (docs/results/floor_causes.md: a policy trained
+#: on home-pose starts has never seen where init_joints puts the arm; Score U-Net on push_cube kept 83 %
+#: under it with joint-spread demos against 13 % with the paper's), declared before any re-run: the
+#: paper's conditions, methods and budgets, every task's demos recorded with the arm started as
+#: ``joints`` starts it. A variant beside the paper's protocol (``--protocol slotflow_paper_joint_spread``),
+#: its checkpoints and demo sets its own.
+JOINT_SPREAD = replace(
+    PROTOCOL, name="slotflow_paper_joint_spread", variant_of="slotflow_paper",
+    description="the SlotFlow paper's protocol, its demos recorded with the arm started 0.1 rad per joint "
+                "from home (level 3's init_joints) instead of at home",
+    demo_conditions={profile: {task: "joints" for task in ("close_box", "pick_cube", "push_cube")}
+                     for profile in ("test", "quick", "paper")})

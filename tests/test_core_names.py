@@ -126,7 +126,11 @@ def test_every_core_module_sits_in_a_layer_and_imports_no_layer_above_its_own():
 
 
 def test_the_default_protocol_is_the_one_sfbench_ships():
-    assert protocols().builtin_names() == [current().name]
+    """sfbench ships one protocol that is not a declared variant, and that one is the default."""
+    registry = protocols()
+    own = [n for n in registry.builtin_names() if registry.get(n).variant_of is None]
+    assert own == [current().name]
+    assert all(registry.get(registry.get(n).variant_of) for n in registry.builtin_names() if n not in own)
 
 
 def test_every_core_module_is_in_the_layout_doc():

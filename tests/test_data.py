@@ -65,14 +65,14 @@ def test_generated_demos_are_successful_expert_episodes(tmp_path):
 
 def test_demos_recorded_under_a_condition_start_where_it_puts_the_arm_and_say_so(tmp_path):
     """``--condition``: the same scenes, the arm started from init_joints' draw; meta names it."""
-    toml = tmp_path / "joints.toml"
-    toml.write_text('[conditions.joints]\ndescription = "joints"\n'
-                    'perturbations = [{name = "init_joints", std = 0.1}]\n')
+    toml = tmp_path / "wide.toml"
+    toml.write_text('[conditions.wide_joints]\ndescription = "joints"\n'
+                    'perturbations = [{name = "init_joints", std = 0.2}]\n')
     plain = generate_demos("pick_cube", 1, tmp_path / "plain", image_size=32, progress=False)
-    moved = generate_demos("pick_cube", 1, tmp_path / "moved", image_size=32, progress=False, condition="joints",
-                           conditions_file=str(toml))
+    moved = generate_demos("pick_cube", 1, tmp_path / "moved", image_size=32, progress=False,
+                           condition="wide_joints", conditions_file=str(toml))
     a, b = DemoDataset(plain["path"]), DemoDataset(moved["path"])
-    assert "condition" not in a.meta and b.meta["condition"]["name"] == "joints"
+    assert "condition" not in a.meta and b.meta["condition"]["name"] == "wide_joints"
     assert np.abs(a.episode(0).states[0][:3] - b.episode(0).states[0][:3]).max() > 0.005  # the gripper moved (m)
     np.testing.assert_allclose(a.episode(0).object_poses[0], b.episode(0).object_poses[0])  # same scene
 

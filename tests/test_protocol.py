@@ -188,3 +188,27 @@ def test_the_plugin_guides_protocol_file_loads_as_it_reads(tmp_path):
     assert proto.policy_epochs == {"quick": {"fm_dit": 30}}
     assert proto.demo_conditions == {"quick": {"push_cube": "lab_joints"}}
     assert proto.overrides["quick"]["a2a"] == {"feat_dim": 64} and proto.conditions_file
+
+
+def test_a_shipped_variant_is_never_the_default_and_keeps_its_demos_and_checkpoints_apart(monkeypatch):
+    """The joint-spread variant: the paper's conditions, methods and budgets, demos recorded under
+    `joints`; chosen only by name, its demo sets and checkpoints named apart from the paper's."""
+    from robustbench_sf.protocol.definition import get
+    from robustbench_sf.train.training import default_checkpoint, default_demo_dir
+
+    monkeypatch.delenv("SFBENCH_PROTOCOL", raising=False)
+    paper = get()
+    assert paper.name == "slotflow_paper" and paper.variant_of is None and not paper.demo_conditions
+    paths = (default_demo_dir("push_cube", "quick"), default_checkpoint("push_cube", "a2a", "quick"))
+    assert paths == (Path("data/demos/push_cube_quick"), Path("checkpoints/push_cube/a2a_quick.safetensors"))
+    variant = get("slotflow_paper_joint_spread")
+    assert variant.variant_of == paper.name
+    listed = CliRunner().invoke(app, ["list"])
+    assert listed.exit_code == 0 and "slotflow_paper_joint_spread" in listed.output, listed.output
+    assert (variant.conditions, variant.policies, variant.tables, variant.overrides, variant.task_demos) == (
+        paper.conditions, paper.policies, paper.tables, paper.overrides, paper.task_demos)
+    monkeypatch.setenv("SFBENCH_PROTOCOL", variant.name)
+    assert default_demo_dir("push_cube", "quick") == Path("data/demos/push_cube_quick_joints")
+    assert default_demo_dir("pick_cube", "quick") == Path("data/demos/pick_cube_quick_n100_joints")
+    assert default_checkpoint("push_cube", "a2a", "quick") == Path(
+        "checkpoints/push_cube/a2a_quick_slotflow_paper_joint_spread.safetensors")

@@ -214,11 +214,34 @@ def test_the_shipped_training_budget_page_regenerates_from_its_stores():
     page = ROOT / "docs" / "results" / "training_budget.md"
     if not page.is_file():
         pytest.skip("no shipped training-budget page in this checkout")
-    command = page.read_text().split("```bash\n")[1].split("\n```")[0]
-    assert command.startswith("python benchmarks/training_budget.py ")
-    res = subprocess.run([sys.executable, *command.split()[1:]], capture_output=True, text=True, cwd=ROOT)
-    assert res.returncode == 0, res.stderr
-    assert _table_rows(res.stdout) == _table_rows(page.read_text()) and len(_table_rows(res.stdout)) == 5
+    text = page.read_text()
+    sections = text.split("\n## ")  # one section per (policy, task), each with its command and table
+    commands = [sec.split("```bash\n")[1].split("\n```")[0] for sec in sections if "```bash\n" in sec]
+    assert commands and all(c.startswith("python benchmarks/training_budget.py ") for c in commands)
+    for section, command in zip([sec for sec in sections if "```bash\n" in sec], commands):
+        res = subprocess.run([sys.executable, *command.split()[1:]], capture_output=True, text=True, cwd=ROOT)
+        assert res.returncode == 0, res.stderr
+        rows = _table_rows(res.stdout)
+        assert rows == _table_rows(section) and len(rows) >= 5, command  # header, rule, >= 3 budgets
+
+
+def test_the_floor_causes_demo_coverage_table_regenerates_from_its_stores():
+    """docs/results/floor_causes.md's demo-coverage command, run from the checkout, prints its table
+    row for row (the paired test of what the demos cover)."""
+    import subprocess
+    import sys
+    page = ROOT / "docs" / "results" / "floor_causes.md"
+    if not page.is_file():
+        pytest.skip("no shipped floor-causes page in this checkout")
+    text = page.read_text()
+    blocks = [b.split("\n```")[0] for b in text.split("```bash\n")[1:]]
+    commands = [b for b in blocks if b.startswith("python benchmarks/demo_coverage.py ")]
+    assert commands
+    for command in commands:
+        res = subprocess.run([sys.executable, *command.split()[1:]], capture_output=True, text=True, cwd=ROOT)
+        assert res.returncode == 0, res.stderr
+        rows = _table_rows(res.stdout)
+        assert len(rows) >= 3 and all(row in text for row in rows), command
 
 
 def test_a_declared_provenance_is_shown_marked_kept_by_recompaction_and_dropped_with_its_checkpoint(store, tmp_path):

@@ -55,6 +55,17 @@ def list_cmd() -> None:
         table.add_row(name, str(info["steps"]), str(info["T_h"]), str(info["T_p"]), str(info["n_action_steps"]),
                       info["kind"])
     console.print(table)
+    from robustbench_sf.protocol.definition import current, protocols
+
+    table = Table(title="protocols (sfbench --protocol NAME)")
+    registry = protocols()
+    name_column(table, registry.names())
+    for col in ("what", "in use"):
+        table.add_column(col, overflow="fold")
+    for name, proto in registry.items():
+        what = proto.description + (f" (a variant of {proto.variant_of})" if proto.variant_of else "")
+        table.add_row(name, what, "yes" if name == current().name else "")
+    console.print(table)
     for registry in (TASKS, PERTURBATIONS, POLICIES):
         for name, error in registry.load_errors.items():
             err_console.print(f"[yellow]warning:[/yellow] {registry.kind} plugin '{name}' failed to load: {error}")

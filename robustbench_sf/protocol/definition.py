@@ -67,6 +67,11 @@ class Protocol:
     conditions_file: str | None = None
     """The protocol TOML itself when it defines ``[conditions.*]``: every command that takes
     ``--protocol`` knows them, as if passed as ``--conditions-file``."""
+    variant_of: str | None = None
+    """The protocol this one declares a variant of (e.g. the same conditions and methods, trained on
+    other demos): shipped beside it, chosen only by name (``--protocol NAME``), never the default;
+    its rows are trained and run anew (their own checkpoints and demo sets), never pooled with its
+    parent's."""
 
     def level(self, n: int) -> str:
         if self.level_name is None:
@@ -119,7 +124,8 @@ def _cached(name: str, mtime: float) -> Protocol:
 def get(name: str | None = None) -> Protocol:
     """The protocol ``name`` (registered, or a path to a TOML file); None: sfbench's own."""
     if name is None:
-        own = protocols().builtin_names()
+        registry = protocols()
+        own = [n for n in registry.builtin_names() if getattr(registry.get(n), "variant_of", None) is None]
         if len(own) != 1:
             raise SfbenchError(f"sfbench ships {len(own)} protocols ({', '.join(own)}); name one with --protocol")
         name = own[0]

@@ -78,7 +78,8 @@ def _epochs_done(task: str, name: str, profile: str) -> int:
     """Finished epochs of a training job, from its checkpoint's epoch log (0 before the first)."""
     import json
 
-    log_path = default_checkpoint(task, name, profile).with_name(f"{name}_{profile}.log.jsonl")
+    ckpt = default_checkpoint(task, name, profile)
+    log_path = ckpt.with_name(ckpt.stem + ".log.jsonl")
     try:
         lines = log_path.read_text().splitlines()
         return max((json.loads(line)["epoch"] + 1 for line in lines if line.strip()), default=0)
