@@ -193,7 +193,7 @@ def test_the_plugin_guides_protocol_file_loads_as_it_reads(tmp_path):
 def test_a_shipped_variant_is_never_the_default_and_keeps_its_demos_and_checkpoints_apart(monkeypatch):
     """The joint-spread variant: the paper's conditions, methods and budgets, demos recorded under
     `joints`; chosen only by name, its demo sets and checkpoints named apart from the paper's."""
-    from robustbench_sf.protocol.definition import get
+    from robustbench_sf.protocol.definition import default_results, get
     from robustbench_sf.train.training import default_checkpoint, default_demo_dir
 
     monkeypatch.delenv("SFBENCH_PROTOCOL", raising=False)
@@ -212,3 +212,6 @@ def test_a_shipped_variant_is_never_the_default_and_keeps_its_demos_and_checkpoi
     assert default_demo_dir("pick_cube", "quick") == Path("data/demos/pick_cube_quick_n100_joints")
     assert default_checkpoint("push_cube", "a2a", "quick") == Path(
         "checkpoints/push_cube/a2a_quick_slotflow_paper_joint_spread.safetensors")
+    assert default_results() == Path("results/runs_slotflow_paper_joint_spread")
+    monkeypatch.delenv("SFBENCH_PROTOCOL")
+    assert default_results() == Path("results/runs")

@@ -6,7 +6,7 @@ from typing import List, Optional
 
 import typer
 
-from robustbench_sf.cli.app import app, console, emit, err_console, task_option, user_errors
+from robustbench_sf.cli.app import app, console, emit, err_console, results_option, task_option, user_errors
 from robustbench_sf.errors import SfbenchError
 
 
@@ -49,7 +49,7 @@ def probe(
 def report(
     task: Optional[str] = typer.Option(None, help="Task name [default: every task in the store, plus "
                                        "the cross-task summary]."),
-    results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
+    results: Path = results_option(),
     out: Optional[Path] = typer.Option(None, help="Page to write with --task [default: docs/results/TASK.md]; "
                                        "without --task, the directory for every page [default: docs/results]."),
     conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),

@@ -40,6 +40,14 @@ def task_option(help: str = "Task name (see `sfbench list`).") -> typer.models.O
     return typer.Option(default_factory=default_task, show_default="the protocol's", help=help)
 
 
+def results_option(help: str = "Results store directory.") -> typer.models.OptionInfo:
+    """``--results``, defaulting to ``results/runs`` (``results/runs_<protocol>`` under any protocol
+    but the default one: a variant's records never land in the paper's store)."""
+    from robustbench_sf.protocol.definition import default_results
+
+    return typer.Option(default_factory=default_results, show_default="results/runs[_PROTOCOL]", help=help)
+
+
 def user_errors(fn):
     """Turn SfbenchError (bad input, missing or corrupt file) into one red line and exit code 2."""
 

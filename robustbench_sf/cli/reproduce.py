@@ -6,7 +6,7 @@ from typing import List, Optional
 
 import typer
 
-from robustbench_sf.cli.app import app, console, task_option, user_errors
+from robustbench_sf.cli.app import app, console, results_option, task_option, user_errors
 from robustbench_sf.errors import SfbenchError
 
 
@@ -20,7 +20,7 @@ def reproduce(
     condition: List[str] = typer.Option([], "--condition", "-c", help="Conditions [default: all eight]."),
     episodes: Optional[int] = typer.Option(None, help="Episodes per seed [default: the profile's]."),
     workers: int = typer.Option(1, help="Parallel evaluation workers."),
-    results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
+    results: Path = results_option(),
     out_dir: Path = typer.Option(Path("results"), help="Where the tables and the plot go."),
     all_tasks: bool = typer.Option(False, help="The paper's three tasks, one after the other (ignores --task; "
                                    "a plugin's tasks run with --task)."),
@@ -51,7 +51,7 @@ def reproduce(
 @user_errors
 def plot(
     task: str = task_option("Task name."),
-    results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
+    results: Path = results_option(),
     out: Path = typer.Option(Path("success.png"), help="PNG to write."),
     kind: str = typer.Option("success", help="success (bars per condition) or recovery (success vs displacement)."),
 ) -> None:

@@ -6,7 +6,7 @@ from typing import List, Optional
 
 import typer
 
-from robustbench_sf.cli.app import EXIT_FAULTS, app, console, err_console, task_option, user_errors
+from robustbench_sf.cli.app import EXIT_FAULTS, app, console, err_console, results_option, task_option, user_errors
 from robustbench_sf.cli.args import cap_workers, parse_seeds
 from robustbench_sf.errors import SfbenchError
 
@@ -27,7 +27,7 @@ def run(
     checkpoint: Optional[Path] = typer.Option(None, help="Checkpoint (with a single --policy)."),
     record: int = typer.Option(0, help="Rollout videos per (policy, condition), under RESULTS/../videos."),
     video_format: str = typer.Option("mp4", help="mp4 or gif (for --record)."),
-    results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
+    results: Path = results_option(),
     profile: str = typer.Option("quick", help="Profile of the default checkpoints and --train-missing."),
     train_missing: bool = typer.Option(False, help="Train policies that have no checkpoint yet."),
     fail_fast: bool = typer.Option(False, help="Stop at the first failed episode with a fault."),

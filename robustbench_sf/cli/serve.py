@@ -8,7 +8,7 @@ from typing import List, Optional
 import typer
 
 from robustbench_sf.api import kind_of
-from robustbench_sf.cli.app import app, console, task_option, user_errors
+from robustbench_sf.cli.app import app, console, results_option, task_option, user_errors
 from robustbench_sf.errors import SfbenchError
 
 
@@ -144,7 +144,7 @@ def replay(
 @user_errors
 def gallery(
     task: str = task_option("Task name."),
-    results: Path = typer.Option(Path("results/runs"), help="Results store (videos are in its ../videos)."),
+    results: Path = results_option("Results store (videos are in its ../videos)."),
 ) -> None:
     """The failure gallery of a task's recorded episodes (`run --record N`): gallery.html (every
     failure video with its reason, by condition) and gallery.png (their last frames)."""

@@ -9,7 +9,7 @@ from typing import List, Optional
 
 import typer
 
-from robustbench_sf.cli.app import app, console, user_errors
+from robustbench_sf.cli.app import app, console, results_option, user_errors
 
 store_app = typer.Typer(no_args_is_help=True, help="Results store maintenance (compaction for shipping).")
 app.add_typer(store_app, name="store")
@@ -18,7 +18,7 @@ app.add_typer(store_app, name="store")
 @store_app.command("compact")
 @user_errors
 def compact_cmd(
-    results: Path = typer.Option(Path("results/runs"), help="Per-episode results store to read."),
+    results: Path = results_option("Per-episode results store to read."),
     out: Path = typer.Option(Path("results/reference"), help="Compacted store to write (one parquet per task "
                              "+ manifest.json)."),
     task: List[str] = typer.Option([], "--task", help="Tasks to compact (repeatable) [default: every task]."),

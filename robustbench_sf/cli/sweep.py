@@ -6,7 +6,7 @@ from typing import List, Optional
 
 import typer
 
-from robustbench_sf.cli.app import app, console, emit, task_option, user_errors
+from robustbench_sf.cli.app import app, console, emit, results_option, task_option, user_errors
 
 
 @app.command()
@@ -21,7 +21,7 @@ def sweep(
     episodes: int = typer.Option(20, help="Episodes per seed and dose."),
     profile: str = typer.Option("quick", help="Profile of the default checkpoints."),
     checkpoint: List[str] = typer.Option([], "--checkpoint", help="POLICY=PATH (repeatable)."),
-    results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
+    results: Path = results_option(),
     workers: int = typer.Option(1, help="Parallel worker processes."),
     batch: int = typer.Option(10, help="Episodes stepped in lockstep (see `run --batch`)."),
     out: Optional[Path] = typer.Option(None, help="Write the table (.md) and plot (.png) under this prefix "

@@ -6,7 +6,7 @@ from typing import List, Optional
 
 import typer
 
-from robustbench_sf.cli.app import app, console, emit, err_console, user_errors
+from robustbench_sf.cli.app import app, console, emit, err_console, results_option, user_errors
 from robustbench_sf.cli.args import parse_pairs
 from robustbench_sf.errors import SfbenchError
 
@@ -28,7 +28,7 @@ def table(
                                "interval, McNemar's exact p)."),
     improvement: Optional[str] = typer.Option(None, help="A,B: add a row with A's success minus B's (md)."),
     episodes: Optional[int] = typer.Option(None, help="Expected episodes per cell (marks incomplete ones)."),
-    results: Path = typer.Option(Path("results/runs"), help="Results store directory."),
+    results: Path = results_option(),
     out: Optional[Path] = typer.Option(None, help="Also write the table(s) to this file."),
     conditions_file: Optional[Path] = typer.Option(None, help="TOML file with more conditions."),
     checkpoint: List[str] = typer.Option([], "--checkpoint", help="POLICY=ID: table this checkpoint id of a "

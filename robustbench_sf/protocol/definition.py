@@ -293,6 +293,21 @@ def condition_labels(extra_file: str | Path | None = None) -> dict[str, str]:
     return labels
 
 
+def protocol_tag() -> str:
+    """"" under sfbench's default protocol, else ``_<name>`` (file-name safe): what the default
+    checkpoint and results paths carry, so that two protocols' checkpoints and stores never mix."""
+    name = current().name
+    if name == get().name:
+        return ""
+    return "_" + "".join(c if c.isalnum() or c in "-_" else "-" for c in name)
+
+
+def default_results() -> Path:
+    """The results store commands use when no --results is given: ``results/runs``, with the
+    protocol's tag under any protocol but the default one."""
+    return Path(f"results/runs{protocol_tag()}")
+
+
 def default_task() -> str:
     """The current protocol's default task (what ``--task`` means when not given)."""
     proto = current()

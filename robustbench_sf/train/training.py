@@ -56,11 +56,9 @@ def default_checkpoint(task: str, policy: str, profile: str) -> Path:
     """``checkpoints/<task>/<policy>_<profile>.safetensors``, with ``_<protocol>`` under any protocol
     but sfbench's default one: a protocol that trains on other demos or for other epochs gets its
     own checkpoints and never retrains (or extends) another protocol's."""
-    from robustbench_sf.protocol.definition import current, get
+    from robustbench_sf.protocol.definition import protocol_tag
 
-    name = current().name
-    tag = "" if name == get().name else "_" + "".join(c if c.isalnum() or c in "-_" else "-" for c in name)
-    return Path("checkpoints") / task / f"{policy}_{profile}{tag}.safetensors"
+    return Path("checkpoints") / task / f"{policy}_{profile}{protocol_tag()}.safetensors"
 
 
 def checkpoint_path(name: str, task: str, profile: str, checkpoint: str | Path | None = None,
