@@ -104,3 +104,17 @@ JOINT_SPREAD = replace(
                 "from home (level 3's init_joints) instead of at home",
     demo_conditions={profile: {task: "joints" for task in ("close_box", "pick_cube", "push_cube")}
                      for profile in ("test", "quick", "paper")})
+
+#: The rule the displacement floor's measured cause supports (docs/results/floor_causes.md: no demo
+#: shows a target that moves; Score U-Net on push_cube trained on demos recorded under displace_10cm,
+#: where the expert re-targets after the jump, succeeded there far more often than on the paper's
+#: demos), declared before any re-run: the paper's conditions, methods and budgets, every task's demos
+#: recorded under ``displace_10cm``. A variant beside the paper's (``--protocol
+#: slotflow_paper_recovery``); its 10 cm column then tests a shift its demos show, its 5 and 15 cm
+#: columns distances they do not.
+RECOVERY = replace(
+    PROTOCOL, name="slotflow_paper_recovery", variant_of="slotflow_paper",
+    description="the SlotFlow paper's protocol, its demos recorded with the target moved 10 cm mid-approach "
+                "(displace_10cm: the expert re-targets) instead of never",
+    demo_conditions={profile: {task: "displace_10cm" for task in ("close_box", "pick_cube", "push_cube")}
+                     for profile in ("test", "quick", "paper")})

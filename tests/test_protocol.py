@@ -190,9 +190,12 @@ def test_the_plugin_guides_protocol_file_loads_as_it_reads(tmp_path):
     assert proto.overrides["quick"]["a2a"] == {"feat_dim": 64} and proto.conditions_file
 
 
-def test_a_shipped_variant_is_never_the_default_and_keeps_its_demos_and_checkpoints_apart(monkeypatch):
-    """The joint-spread variant: the paper's conditions, methods and budgets, demos recorded under
-    `joints`; chosen only by name, its demo sets and checkpoints named apart from the paper's."""
+@pytest.mark.parametrize("name, demo_condition", [("slotflow_paper_joint_spread", "joints"),
+                                                   ("slotflow_paper_recovery", "displace_10cm")])
+def test_a_shipped_variant_is_never_the_default_and_keeps_its_demos_and_checkpoints_apart(monkeypatch, name,
+                                                                                         demo_condition):
+    """Each shipped variant: the paper's conditions, methods and budgets, every task's demos recorded
+    under one condition; chosen only by name, its demo sets, checkpoints and store named apart."""
     from robustbench_sf.protocol.definition import default_results, get
     from robustbench_sf.train.training import default_checkpoint, default_demo_dir
 
@@ -201,17 +204,18 @@ def test_a_shipped_variant_is_never_the_default_and_keeps_its_demos_and_checkpoi
     assert paper.name == "slotflow_paper" and paper.variant_of is None and not paper.demo_conditions
     paths = (default_demo_dir("push_cube", "quick"), default_checkpoint("push_cube", "a2a", "quick"))
     assert paths == (Path("data/demos/push_cube_quick"), Path("checkpoints/push_cube/a2a_quick.safetensors"))
-    variant = get("slotflow_paper_joint_spread")
+    variant = get(name)
     assert variant.variant_of == paper.name
+    assert variant.demo_conditions["quick"] == {t: demo_condition for t in ("close_box", "pick_cube", "push_cube")}
     listed = CliRunner().invoke(app, ["list"])
-    assert listed.exit_code == 0 and "slotflow_paper_joint_spread" in listed.output, listed.output
+    assert listed.exit_code == 0 and name in listed.output, listed.output
     assert (variant.conditions, variant.policies, variant.tables, variant.overrides, variant.task_demos) == (
         paper.conditions, paper.policies, paper.tables, paper.overrides, paper.task_demos)
     monkeypatch.setenv("SFBENCH_PROTOCOL", variant.name)
-    assert default_demo_dir("push_cube", "quick") == Path("data/demos/push_cube_quick_joints")
-    assert default_demo_dir("pick_cube", "quick") == Path("data/demos/pick_cube_quick_n100_joints")
+    assert default_demo_dir("push_cube", "quick") == Path(f"data/demos/push_cube_quick_{demo_condition}")
+    assert default_demo_dir("pick_cube", "quick") == Path(f"data/demos/pick_cube_quick_n100_{demo_condition}")
     assert default_checkpoint("push_cube", "a2a", "quick") == Path(
-        "checkpoints/push_cube/a2a_quick_slotflow_paper_joint_spread.safetensors")
-    assert default_results() == Path("results/runs_slotflow_paper_joint_spread")
+        f"checkpoints/push_cube/a2a_quick_{name}.safetensors")
+    assert default_results() == Path(f"results/runs_{name}")
     monkeypatch.delenv("SFBENCH_PROTOCOL")
     assert default_results() == Path("results/runs")
