@@ -37,10 +37,11 @@ def default_demo_dir(task: str, profile: str) -> Path:
     return Path("data/demos") / (name if condition is None else f"{name}_{condition}")
 
 
-def make_default_demos(task: str, profile: str, progress: bool = True, workers: int = 1) -> Path:
-    """The profile's demo set for ``task`` at ``default_demo_dir`` (its count, image size and the
-    protocol's demo condition), recorded if it is not there yet. Returns its directory."""
-    data = default_demo_dir(task, profile)
+def make_default_demos(task: str, profile: str, progress: bool = True, workers: int = 1,
+                       data: str | Path | None = None) -> Path:
+    """The profile's demo set for ``task`` (its count, image size and the protocol's demo condition)
+    at ``data`` (default: ``default_demo_dir``), recorded if it is not there yet. Returns its directory."""
+    data = Path(data) if data is not None else default_demo_dir(task, profile)
     if not (data / "meta.json").exists():
         from robustbench_sf.protocol.definition import current
         from robustbench_sf.train.demos import generate_demos
@@ -168,12 +169,7 @@ def train_policy(policy_name: str, task: str, profile: str = "quick", epochs: in
     if data is not None and Path(data).exists() and not (Path(data) / "meta.json").exists():
         raise SfbenchError(f"--data {data} exists but is not a demo dataset (no meta.json); make one with "
                            f"`sfbench demos --task {task} --out NEW_DIR`")  # a new path is generated
-    if data is None:
-        data = make_default_demos(task, profile, progress=progress)
-    data = Path(data)
-    if not (data / "meta.json").exists():
-        from robustbench_sf.train.demos import generate_demos
-        generate_demos(task, prof.demos_for(task), data, image_size=prof.image_size, progress=progress)
+    data = make_default_demos(task, profile, progress=progress, data=data)
     out = Path(out) if out else default_checkpoint(task, policy_name, profile)
     state_path = out.with_name(out.stem + ".train.safetensors")
     log_path = out.with_name(out.stem + ".log.jsonl")
