@@ -92,29 +92,25 @@ PROTOCOL = Protocol(
     task_demos={"quick": {"pick_cube": 100}},
 )
 
+def _demos_under(condition: str, name: str, description: str) -> Protocol:
+    """The paper's protocol (conditions, methods, budgets, overrides) with every task's demos, at
+    every profile, recorded under ``condition``: a declared variant, its checkpoints and store its own."""
+    tasks = ("close_box", "pick_cube", "push_cube")
+    return replace(PROTOCOL, name=name, variant_of=PROTOCOL.name, description=description,
+                   demo_conditions={profile: dict.fromkeys(tasks, condition) for profile in ("test", "quick", "paper")})
+
+
 #: The rule the level-3 floor's measured cause supports (docs/results/floor_causes.md: a policy trained
 #: on home-pose starts has never seen where init_joints puts the arm; Score U-Net on push_cube kept 83 %
-#: under it with joint-spread demos against 13 % with the paper's), declared before any re-run: the
-#: paper's conditions, methods and budgets, every task's demos recorded with the arm started as
-#: ``joints`` starts it. A variant beside the paper's protocol (``--protocol slotflow_paper_joint_spread``),
-#: its checkpoints and demo sets its own.
-JOINT_SPREAD = replace(
-    PROTOCOL, name="slotflow_paper_joint_spread", variant_of="slotflow_paper",
-    description="the SlotFlow paper's protocol, its demos recorded with the arm started 0.1 rad per joint "
-                "from home (level 3's init_joints) instead of at home",
-    demo_conditions={profile: {task: "joints" for task in ("close_box", "pick_cube", "push_cube")}
-                     for profile in ("test", "quick", "paper")})
+#: under it with joint-spread demos against 13 % with the paper's), declared before any re-run.
+JOINT_SPREAD = _demos_under("joints", "slotflow_paper_joint_spread",
+                            "the SlotFlow paper's protocol, its demos recorded with the arm started 0.1 rad per "
+                            "joint from home (level 3's init_joints) instead of at home")
 
 #: The rule the displacement floor's measured cause supports (docs/results/floor_causes.md: no demo
-#: shows a target that moves; Score U-Net on push_cube trained on demos recorded under displace_10cm,
-#: where the expert re-targets after the jump, succeeded there far more often than on the paper's
-#: demos), declared before any re-run: the paper's conditions, methods and budgets, every task's demos
-#: recorded under ``displace_10cm``. A variant beside the paper's (``--protocol
-#: slotflow_paper_recovery``); its 10 cm column then tests a shift its demos show, its 5 and 15 cm
-#: columns distances they do not.
-RECOVERY = replace(
-    PROTOCOL, name="slotflow_paper_recovery", variant_of="slotflow_paper",
-    description="the SlotFlow paper's protocol, its demos recorded with the target moved 10 cm mid-approach "
-                "(displace_10cm: the expert re-targets) instead of never",
-    demo_conditions={profile: {task: "displace_10cm" for task in ("close_box", "pick_cube", "push_cube")}
-                     for profile in ("test", "quick", "paper")})
+#: shows a target that moves; trained on demos recorded under displace_10cm, where the expert
+#: re-targets, Score U-Net on push_cube succeeded there 77 % against 3 %), declared before any re-run.
+#: Its 10 cm column then tests a shift its demos show, its 5 and 15 cm columns distances they do not.
+RECOVERY = _demos_under("displace_10cm", "slotflow_paper_recovery",
+                        "the SlotFlow paper's protocol, its demos recorded with the target moved 10 cm "
+                        "mid-approach (displace_10cm: the expert re-targets) instead of never")
