@@ -8,8 +8,9 @@ and one line per policy and axis saying where success halves.
 Each ``--axis`` names the conditions that form its dose ladder (the dose-0 condition first, e.g.
 level0). Success rates come from the store's current records (``read_current``), with Wilson 95 %
 intervals; a policy missing a dose is drawn without it. The summary line per policy and axis is
-the lowest dose whose success is at most half the dose-0 success ("halves by"), with both rates
-and intervals, or "not halved within" the largest dose measured, with the lowest rate seen.
+the dose at which success halves, with its interval (``robustbench_sf.analysis.half_dose``: linear
+between measured doses, from where the Wilson bounds fall to half the dose-0 rate), or "not
+halved within" the largest dose measured, with the lowest rate seen.
 """
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ import argparse
 from pathlib import Path
 
 import robustbench_sf  # noqa: F401
+from robustbench_sf.analysis.half_dose import describe, half_dose
 from robustbench_sf.analysis.stats import wilson
 from robustbench_sf.protocol.conditions import read_current
 
@@ -49,13 +51,9 @@ def summary(pol: str, axis: str, points) -> str:
     if not dose0:
         return f"{pol} / {axis}: no dose-0 episodes"
     _, k0, n0 = dose0[0]
-    for dose, k, n in points:
-        if dose > 0 and k / n <= 0.5 * k0 / n0:
-            return f"{pol} / {axis}: halves by dose {dose:g} ({_pct(k, n)}, n={n}, against {_pct(k0, n0)} at 0)"
     dose, k, n = min((p for p in points if p[0] > 0), key=lambda p: p[1] / p[2], default=(0.0, k0, n0))
-    top = max(p[0] for p in points)
-    return (f"{pol} / {axis}: not halved within dose {top:g} (lowest {_pct(k, n)} at {dose:g}, against "
-            f"{_pct(k0, n0)} at 0)")
+    return (f"{pol} / {axis}: {describe(half_dose(points))} (lowest {_pct(k, n)} at {dose:g}, against "
+            f"{_pct(k0, n0)} at 0, n={min(p[2] for p in points)} per dose)")
 
 
 def main() -> None:
