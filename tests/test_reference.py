@@ -180,7 +180,10 @@ def _regenerate_sweep_page(page: Path, tmp_path: Path) -> list[str]:
     args[args.index("--out") + 1] = str(out)
     res = CliRunner().invoke(app, args)
     assert res.exit_code == 0 and "0 episodes run" in res.output, res.output
-    assert _table_rows(Path(f"{out}.md").read_text()) == _table_rows(page.read_text())
+    made = Path(f"{out}.md").read_text()
+    assert _table_rows(made) == _table_rows(page.read_text())
+    halves = [ln for ln in made.splitlines() if ln.startswith("- ") and "halve" in ln]  # one per policy
+    assert halves and halves == [ln for ln in page.read_text().splitlines() if ln.startswith("- ") and "halve" in ln]
     assert Path(f"{out}.png").read_bytes() == page.with_suffix(".png").read_bytes()
     return _table_rows(page.read_text())
 

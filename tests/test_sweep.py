@@ -15,6 +15,7 @@ def test_sweep_writes_conditions_table_and_plot_and_dose_zero_is_level0(tmp_path
                                    "--episodes", "2", "--profile", "test", "--results", str(store)])
     assert res.exit_code == 0, res.output
     assert "| expert | " in res.output and "max_offset = 0.1" in res.output
+    assert "- expert: " in res.output and "[95 %: " in res.output  # where its success halves, or that it does not
     assert (tmp_path / "sweeps" / "pick_cube_translation_max_offset.png").stat().st_size > 1000
     page = (tmp_path / "sweeps" / "pick_cube_translation_max_offset.md").read_text()
     again = page.split("Generated from the stored records by `")[1].split("`")[0]

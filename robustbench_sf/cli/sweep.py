@@ -35,7 +35,14 @@ def sweep(
     from robustbench_sf.errors import SfbenchError
     from robustbench_sf.protocol.conditions import read_current
     from robustbench_sf.run.runner import RunSpec, run
-    from robustbench_sf.tools.sweep import dose_markdown, dose_table, parse_values, plot_doses, sweep_conditions
+    from robustbench_sf.tools.sweep import (
+        dose_markdown,
+        dose_table,
+        halving_lines,
+        parse_values,
+        plot_doses,
+        sweep_conditions,
+    )
 
     if not policy:
         raise SfbenchError("give at least one --policy (e.g. --policy expert)")
@@ -52,6 +59,10 @@ def sweep(
                            "run the sweep without --no-run first")
     table = dose_table(frame, task, names, doses, param)
     text = dose_markdown(table, param)
+    halves = halving_lines(table, param)
+    if halves:  # where success halves (linear between doses), with its interval from the Wilson bounds
+        text += ("\n\nWhere success halves (linear between doses; 95 % interval from the Wilson bounds):\n\n"
+                 + "\n".join(halves))
     emit(text)
     prefix = out or Path(results).parent / "sweeps" / f"{task}_{perturbation.split(':')[-1]}_{param}"
     prefix.parent.mkdir(parents=True, exist_ok=True)

@@ -153,6 +153,22 @@ def dose_markdown(table: pd.DataFrame, param: str) -> str:
     return "\n".join(lines)
 
 
+def halving_lines(table: pd.DataFrame, param: str) -> list[str]:
+    """One line per policy: the dose at which its success halves, with its 95 % interval
+    (``robustbench_sf.analysis.half_dose``), for policies measured at dose 0."""
+    from robustbench_sf.analysis.half_dose import describe, half_dose
+
+    lines = []
+    for pol, g in table.groupby("policy", sort=True):
+        g = g[g["n"] > 0].sort_values(param)
+        points = [(float(r[param]), int(round(r["success"] * r["n"])), int(r["n"])) for _, r in g.iterrows()]
+        if points and points[0][0] == 0.0:
+            base = 100 * points[0][1] / points[0][2]
+            where = describe(half_dose(points))
+            lines.append(f"- {pol}: {where} ({param}; target {base / 2:.0f} %, half its {base:.0f} % at 0)")
+    return lines
+
+
 def plot_doses(table: pd.DataFrame, param: str, title: str, png: str | Path) -> Path:
     """Success against dose, one line per policy, its Wilson 95 % band shaded."""
     import matplotlib
