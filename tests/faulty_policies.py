@@ -103,3 +103,13 @@ class SlowBatchingPolicy(RandomPolicy):
         if mark and SlowBatchingPolicy.rounds >= 2:
             open(mark, "w").close()
         return [self.act(w, r) for w, r in zip(windows, rngs)]
+
+
+class CountingPolicy(RandomPolicy):
+    """The random policy, counting its act() calls in the class (for in-process runs)."""
+    name = "counting"
+    calls = 0
+
+    def act(self, window, rng):
+        type(self).calls += 1
+        return super().act(window, rng)

@@ -49,6 +49,9 @@ def run(
     until_halfwidth: Optional[float] = typer.Option(None, help="W: per condition, stop once every policy's "
                                                     "anytime-valid 95 % interval is at most W wide on each side."),
     alpha: float = typer.Option(0.05, help="Error rate of --until-decided / --until-halfwidth."),
+    action_steps: List[str] = typer.Option([], "--action-steps", help="POLICY=N: execute N actions of each "
+                                           "predicted chunk before re-planning, instead of the policy's own "
+                                           "n_action_steps (repeatable; records key it: never pooled)."),
 ) -> None:
     """Evaluate policies on a task under conditions; resumes, skipping episodes already stored.
     Exit code 0: every planned episode has a record without a fault; 3: some episodes are
@@ -69,7 +72,8 @@ def run(
     if note:
         err_console.print(f"[yellow]note:[/yellow] {note}", highlight=False, soft_wrap=True)
     options = dict(results=str(results), record=record, conditions_file=str(conditions_file) if conditions_file
-                   else None, fail_fast=fail_fast, allow_partial=allow_partial, episode_timeout=episode_timeout,
+                   else None, action_steps=_action_steps(action_steps),
+                   fail_fast=fail_fast, allow_partial=allow_partial, episode_timeout=episode_timeout,
                    worker_memory_mb=worker_memory, retry_faults=retry_faults, video_format=video_format, batch=batch,
                    device=device)
     spec, address = prepare(RunRequest(task, level, condition, policy, seed_list, episodes, profile, checkpoint,
@@ -95,6 +99,19 @@ def run(
             console.print(line, soft_wrap=True, markup=False, highlight=False)
     if out["failures"] or out["faults_recorded"]:
         raise typer.Exit(EXIT_FAULTS)
+
+
+def _action_steps(items: List[str]) -> dict:
+    """["a2a=4"] -> {"a2a": 4}; one line for anything that is not POLICY=whole number."""
+    from robustbench_sf.cli.args import parse_pairs
+
+    out = {}
+    for name, value in parse_pairs(items, "--action-steps"):
+        try:
+            out[name] = int(value)
+        except ValueError:
+            raise SfbenchError(f"--action-steps {name}={value}: N must be a whole number of actions") from None
+    return out
 
 
 def _run_adaptive(spec, workers: int, backend: str, address: Optional[str], until_decided: Optional[str],

@@ -34,15 +34,18 @@ def _policy_for(job: Job, device: str = "cpu"):
     from robustbench_sf.registry import POLICIES
     from robustbench_sf.train.checkpoint import load_policy
 
-    pkey = (job.source or job.policy, job.checkpoint_path)
+    pkey = (job.source or job.policy, job.checkpoint_path, job.action_steps)
     if pkey not in _CACHE:
         cls = POLICIES.get(job.source or job.policy, allow_import=True)
         if job.checkpoint_path is None:
-            _CACHE[pkey] = cls()
+            policy = cls()
         elif kind_of(cls).trainable:
-            _CACHE[pkey] = load_policy(job.checkpoint_path, expect=job.policy, device=device)
+            policy = load_policy(job.checkpoint_path, expect=job.policy, device=device)
         else:
-            _CACHE[pkey] = cls.from_checkpoint(job.checkpoint_path)
+            policy = cls.from_checkpoint(job.checkpoint_path)
+        if job.action_steps is not None:  # an evaluation setting (``--action-steps``): this instance only
+            policy.n_action_steps = int(job.action_steps)
+        _CACHE[pkey] = policy
     return _CACHE[pkey]
 
 

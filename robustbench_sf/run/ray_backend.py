@@ -69,7 +69,8 @@ def run_ray(spec: RunSpec, work: list, workers: int, address: str | None, store:
     for block, _ in work:
         path, ckpt = block[0].checkpoint_path, block[0].checkpoint_id
         if path and ckpt != "none" and Path(path).is_file() and path not in shipped:
-            shipped[path] = (ckpt, ray.put(Path(path).read_bytes()))
+            shipped[path] = (ckpt.split(":")[0], ray.put(Path(path).read_bytes()))  # the file's hash (an id may
+            # carry an evaluation setting after it, ``:action_steps_N``)
     capacity = max(1, int(ray.cluster_resources().get("CPU", workers)))
     try:
         failures, alone = _ray_pass(ray, remote, spec, work, shipped, capacity, store, tally, bar, timeout, True)

@@ -81,11 +81,31 @@ def plan(spec: RunSpec) -> list[Job]:
             record_name = record_name_of(name, cls)
             path = checkpoint_path(name, spec.task, spec.profile, spec.checkpoints.get(name), spec.allow_partial)
             ckpt = file_hash(path) if path else "none"
+        steps = spec.action_steps.get(name)
+        if steps is not None:
+            _check_action_steps(name, cls, path, steps)
+            ckpt = f"{ckpt}:action_steps_{steps}"
         for cond in spec.conditions:
             for seed in spec.seeds:
-                jobs += [Job(record_name, str(path) if path else None, ckpt, cond, defs[cond], seed, i, name, batch)
-                         for i in range(spec.episodes)]
+                jobs += [Job(record_name, str(path) if path else None, ckpt, cond, defs[cond], seed, i, name, batch,
+                             steps) for i in range(spec.episodes)]
+    unknown = sorted(set(spec.action_steps) - set(spec.policies))
+    if unknown:
+        raise SfbenchError(f"--action-steps names {', '.join(unknown)}, which this run does not evaluate "
+                           f"(its policies: {', '.join(spec.policies)})")
     return jobs
+
+
+def _check_action_steps(name: str, cls, path, steps) -> None:
+    """An ``--action-steps`` value: a whole number from 1 to the policy's chunk length T_p (its
+    checkpoint's config for a trained policy), else one line."""
+    horizon = int(getattr(cls, "horizon", 1))
+    if path is not None and kind_of(cls).trainable:
+        from robustbench_sf.train.checkpoint import check_header
+        horizon = int(getattr(check_header(path, expect=cls.name)[1], "horizon", horizon))
+    if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= horizon:
+        raise SfbenchError(f"--action-steps {name}={steps}: {name} predicts chunks of {horizon} actions, so it "
+                           f"executes 1 to {horizon} of each")
 
 
 REMOTE_PREFIX = "remote-"

@@ -42,6 +42,11 @@ class RunSpec:
     ``batches``). Episode i of a (policy, condition, seed) belongs to block i // batch, always run
     whole, so records are the same for any worker count and after a resume; each record notes
     its ``batch``. Batched arithmetic may differ from batch 1 in float rounding (~1e-6)."""
+    action_steps: dict = field(default_factory=dict)
+    """policy name -> actions executed from each predicted chunk before it re-plans, in place of
+    the policy's own ``n_action_steps`` (an evaluation setting, not the checkpoint's): its records'
+    checkpoint id ends in ``:action_steps_N``, so they are never pooled or paired with the
+    policy's own setting."""
 
     @property
     def store(self) -> ResultsStore:
@@ -65,6 +70,8 @@ class Job:
     """What to resolve the policy from (the name the user typed; default: ``policy``)."""
     batch: int = 1
     """Block size: ``spec.batch`` for a policy that batches, else 1 (episodes one at a time)."""
+    action_steps: int | None = None
+    """``spec.action_steps`` for this policy (None: its own ``n_action_steps``)."""
 
     def key(self, task: str) -> EpisodeKey:
         return EpisodeKey(task, self.condition, self.definition, self.policy, self.checkpoint_id, self.seed,

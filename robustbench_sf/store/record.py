@@ -31,7 +31,8 @@ SCHEMA = (
     Field("policy", "key", "the name records are keyed by"),
     Field("checkpoint", "key", "the checkpoint's content hash (or the policy's id when it has none); a "
           "websocket client's ends in `:delta` for delta actions and `:server-noise` when the server "
-          "draws noise of its own, not the episode's keyed stream"),
+          "draws noise of its own, not the episode's keyed stream; `:action_steps_N` when the run set how "
+          "many actions of each chunk the policy executes (`run --action-steps`)"),
     Field("seed", "key", "rollout seed"),
     Field("episode", "key", "episode index within the seed"),
     Field("success", "episode", "the task's success test held at some control step"),
