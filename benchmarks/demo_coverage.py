@@ -1,6 +1,7 @@
 """Is a floor column's cause what the demos cover? One policy trained on two demo sets (the standard
 one and one recorded under a condition: `sfbench demos --condition`), both evaluated on the same
-scene keys, paired per condition.
+scene keys, paired per condition. With ``--setting``, the two stores hold one checkpoint under two
+evaluation settings instead (e.g. `sfbench run --action-steps`), paired the same way.
 
     python benchmarks/demo_coverage.py --task push_cube --policy score_unet \
         --store standard=results/demo_coverage/push_cube_score_unet_standard \
@@ -29,17 +30,23 @@ def main() -> None:
     ap.add_argument("--conditions", default="level0")
     ap.add_argument("--conditions-file", default=None)
     ap.add_argument("--control", default=None, help="STORE:POLICY, e.g. results/reference:a2a_blind")
+    ap.add_argument("--setting", default=None, help="what the two stores differ in when it is not the demo set "
+                    "(e.g. 'actions per chunk' for two `run --action-steps` stores of one checkpoint)")
     args = ap.parse_args()
     (la, pa), (lb, pb) = [s.split("=", 1) for s in args.store[:2]]
     fa, _ = read_current(pa, args.conditions_file, task=args.task)
     fb, _ = read_current(pb, args.conditions_file, task=args.task)
-    print(f"{args.policy} on {args.task}, trained on the `{la}` and the `{lb}` demo set, the same scene keys\n")
+    if args.setting:
+        print(f"{args.policy} on {args.task}, {args.setting} `{la}` and `{lb}`, the same scene keys\n")
+    else:
+        print(f"{args.policy} on {args.task}, trained on the `{la}` and the `{lb}` demo set, the same scene keys\n")
+    col = "" if args.setting else " demos"
     control = None
     if args.control:
         store, _, name = args.control.rpartition(":")
         control = (name, read_current(store, args.conditions_file, task=args.task)[0])
     head = f" {control[0]} (control) |" if control else ""
-    print(f"| condition | {la} demos | {lb} demos | {lb}-only / {la}-only | {lb} - {la} [95 %] | p |{head}\n"
+    print(f"| condition | {la}{col} | {lb}{col} | {lb}-only / {la}-only | {lb} - {la} [95 %] | p |{head}\n"
           f"|---|---|---|---|---|---|{'---|' if control else ''}")
     for cond in args.conditions.split(","):
         a = outcomes(fa[fa["condition"] == cond], args.policy)
