@@ -54,3 +54,30 @@ def test_the_cli_takes_policy_equals_n_and_refuses_a_policy_it_does_not_run(tmp_
     res = CliRunner().invoke(app, base + ["--action-steps", "random=4"])
     assert res.exit_code == 0, res.output
     assert set(ResultsStore(tmp_path).read()["checkpoint"]) == {"none:action_steps_4"}
+
+
+def test_a_trained_checkpoint_is_checked_against_its_own_chunk_and_compacts_with_its_file(tmp_path):
+    import json
+
+    from robustbench_sf.analysis.reference import compact
+    from robustbench_sf.protocol.profiles import get_profile
+    from robustbench_sf.registry import POLICIES
+    from robustbench_sf.train.checkpoint import check_header, file_hash, save_policy
+
+    cls = POLICIES.get("fm_dit")
+    ckpt = save_policy(cls(**get_profile("test").policy_overrides(cls)), tmp_path / "ckpt" / "fm.safetensors",
+                       train_meta={"task": SHORT_TASK})
+    horizon = check_header(ckpt)[1].horizon
+
+    def spec(steps):
+        return RunSpec(SHORT_TASK, ("level0",), ("fm_dit",), seeds=(42,), episodes=1, profile="test",
+                       checkpoints={"fm_dit": str(ckpt)}, results=str(tmp_path / "runs"),
+                       action_steps={"fm_dit": steps})
+    with pytest.raises(SfbenchError, match=f"predicts chunks of {horizon} actions"):
+        plan(spec(horizon + 1))
+    run(spec(horizon // 2), workers=1, progress=False, isolate=False)
+    compact(tmp_path / "runs", tmp_path / "ref", checkpoint_dirs=[tmp_path / "ckpt"])
+    row = json.loads((tmp_path / "ref" / "manifest.json").read_text())["tasks"][SHORT_TASK]["policies"]["fm_dit"]
+    assert row["checkpoint"] == f"{file_hash(ckpt)}:action_steps_{horizon // 2}"
+    assert row.get("checkpoint_file", "found") is not None and row["config"]  # found under its file hash: its
+    # training details come with the row

@@ -24,6 +24,7 @@ import pyarrow.parquet as pq
 
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.store.manifest import MANIFEST, MANIFEST_FORMAT, manifest_choices, read_manifest  # noqa: F401
+from robustbench_sf.store.record import content_hash
 from robustbench_sf.util.provenance import cpu_model
 
 
@@ -148,10 +149,11 @@ def compact(results: str | Path, out: str | Path, tasks: list[str] | None = None
         prior = (manifest["tasks"].get(task) or {}).get("policies") or {}
         for pol, g in rows.groupby("policy"):
             ckpt = chosen["checkpoints"][task, pol]
-            if ckpt != "none" and index.get(ckpt) is None and (prior.get(pol) or {}).get("checkpoint") == ckpt:
+            found = index.get(content_hash(ckpt))  # an id may carry an evaluation setting after the hash
+            if ckpt != "none" and found is None and (prior.get(pol) or {}).get("checkpoint") == ckpt:
                 info = {k: v for k, v in prior[pol].items() if k not in ("checkpoint", "episodes")}  # kept
             else:
-                info = _training_info(index.get(ckpt)) if ckpt != "none" else {}
+                info = _training_info(found) if ckpt != "none" else {}
                 if (prior.get(pol) or {}).get("checkpoint") == ckpt and prior[pol].get("declared"):
                     info["declared"] = prior[pol]["declared"]  # a declaration holds for its checkpoint only
             entry["policies"][pol] = {"checkpoint": ckpt, "episodes": int(len(g)), **info}

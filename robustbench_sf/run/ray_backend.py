@@ -65,12 +65,13 @@ def run_ray(spec: RunSpec, work: list, workers: int, address: str | None, store:
     if started:
         connect(ray, address, workers)
     remote = ray.remote(num_cpus=1, max_retries=0)(ray_block)
+    from robustbench_sf.store.record import content_hash
+
     shipped = {}  # checkpoint path -> (its content hash, the bytes in Ray's object store)
     for block, _ in work:
         path, ckpt = block[0].checkpoint_path, block[0].checkpoint_id
         if path and ckpt != "none" and Path(path).is_file() and path not in shipped:
-            shipped[path] = (ckpt.split(":")[0], ray.put(Path(path).read_bytes()))  # the file's hash (an id may
-            # carry an evaluation setting after it, ``:action_steps_N``)
+            shipped[path] = (content_hash(ckpt), ray.put(Path(path).read_bytes()))
     capacity = max(1, int(ray.cluster_resources().get("CPU", workers)))
     try:
         failures, alone = _ray_pass(ray, remote, spec, work, shipped, capacity, store, tally, bar, timeout, True)

@@ -74,3 +74,9 @@ def with_run_fields(record: dict, **values) -> dict:
         raise ValueError(f"run fields: unknown {sorted(unknown)}")
     record.update(values)
     return record
+
+
+def content_hash(checkpoint_id: str) -> str:
+    """The file hash a record's checkpoint id starts with: an id may carry what the evaluation or
+    the wire changed after it (``:action_steps_N``, ``:delta``, ``:server-noise``)."""
+    return checkpoint_id.split(":", 1)[0]
