@@ -241,7 +241,7 @@ def test_the_floor_causes_demo_coverage_table_regenerates_from_its_stores():
     commands = [b for b in blocks if b.startswith("python benchmarks/demo_coverage.py ")]
     assert commands
     for command in commands:
-        res = subprocess.run([sys.executable, *command.split()[1:]], capture_output=True, text=True, cwd=ROOT)
+        res = subprocess.run([sys.executable, *shlex.split(command)[1:]], capture_output=True, text=True, cwd=ROOT)
         assert res.returncode == 0, res.stderr
         rows = _table_rows(res.stdout)
         assert len(rows) >= 3 and all(row in text for row in rows), command
