@@ -34,12 +34,14 @@ class HangingPolicy(RandomPolicy):
 
 
 class LeakingPolicy(RandomPolicy):
-    """Keeps 200 MB (touched pages) per act() call, never frees it."""
+    """Keeps 400 MB (touched pages) per act() call, never frees it: five calls (a 40-step episode of
+    8-action chunks) hold 2 GB, over a 1500 MB ceiling whatever the worker held before (at 200 MB a
+    call a worker that started under 500 MB finished its episode under the ceiling once)."""
     name = "leaking"
     kept: list = []
 
     def act(self, window, rng):
-        self.kept.append(np.ones(25_000_000))
+        self.kept.append(np.ones(50_000_000))
         return super().act(window, rng)
 
 
