@@ -125,7 +125,7 @@ def _to_toml(conditions: dict) -> str:
 
 
 def dose_table(frame: pd.DataFrame, task: str, names: list[str], values: list[float], param: str) -> pd.DataFrame:
-    """One row per (policy, dose): success, Wilson 95 % interval, n."""
+    """One row per (policy, dose): success (rate), Wilson 95 % interval, n, successes (count)."""
     from robustbench_sf.analysis.stats import wilson
 
     rows = []
@@ -135,7 +135,7 @@ def dose_table(frame: pd.DataFrame, task: str, names: list[str], values: list[fl
             g = frame[(frame["policy"] == pol) & (frame["condition"] == name)]["success"].astype(bool)
             lo, hi = wilson(int(g.sum()), len(g)) if len(g) else (float("nan"), float("nan"))
             rows.append({"policy": pol, param: v, "success": g.mean() if len(g) else float("nan"), "lo": lo,
-                         "hi": hi, "n": len(g)})
+                         "hi": hi, "n": len(g), "successes": int(g.sum())})
     return pd.DataFrame(rows)
 
 
@@ -161,7 +161,7 @@ def halving_lines(table: pd.DataFrame, param: str) -> list[str]:
     lines = []
     for pol, g in table.groupby("policy", sort=True):
         g = g[g["n"] > 0].sort_values(param)
-        points = [(float(r[param]), int(round(r["success"] * r["n"])), int(r["n"])) for _, r in g.iterrows()]
+        points = [(float(r[param]), int(r["successes"]), int(r["n"])) for _, r in g.iterrows()]
         if points and points[0][0] == 0.0:
             base = 100 * points[0][1] / points[0][2]
             where = describe(half_dose(points))
