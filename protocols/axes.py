@@ -3,7 +3,8 @@ unchanged): a viewpoint shift, a dynamics shift, sensor noise, the target's appe
 inference delay, the table's height, distractors and image blur / compression. The six axes of
 the robustness profile (camera, dynamics, pixel noise, appearance, table height, distractors) have
 four doses each besides level 0, at a quarter, a half, three quarters and all of the largest one;
-delay and blur two. Registered through the
+delay and blur two; pixel noise also has its ``dose_max`` alone (``noise_32``: ``noise_24`` adds flicker and
+proprioceptive noise). Registered through the
 ``sfbench.conditions`` entry point, so every command knows them (``sfbench list``)."""
 from robustbench_sf.protocol.conditions import Condition
 
@@ -33,6 +34,8 @@ CONDITIONS = {c.name: c for c in [
     Condition("noise_24", "Gaussian pixel noise of std 24 and +-20 % exposure flicker on every frame, "
               "proprioceptive noise of std 5 mm / 5 mrad", (("sensor_noise", {"pixel_std": 24.0, "exposure": 0.2,
                                                                              "state_std": 0.005}),)),
+    Condition("noise_32", "Gaussian pixel noise of std 32 (0-255) on every frame the policy sees (the axis's dose_max, "
+              "pixel noise alone)", (("sensor_noise", {"pixel_std": 32.0}),)),
     Condition("blur_1px", "every frame the policy sees blurred by a Gaussian of std 1 px",
               (("image_corruption", {"blur_px": 1.0}),)),
     Condition("blur_2px_jpeg_20", "every frame blurred by a Gaussian of std 2 px, then JPEG-compressed at quality 20",

@@ -329,9 +329,13 @@ def test_the_shipped_axis_effect_pages_regenerate_from_their_stores(page, tmp_pa
     res = subprocess.run([sys.executable, *shlex.split(effects[0])[1:]], capture_output=True, text=True, cwd=ROOT)
     assert res.returncode == 0, res.stderr
     assert _table_rows(res.stdout) == _table_rows(page.read_text()) and len(_table_rows(res.stdout)) > 10
-    for command in (c for c in commands if c.startswith("python benchmarks/robustness_profile.py ")):
+    figures = [c for c in commands if c.startswith("python benchmarks/robustness_profile.py ")]
+    shown = re.findall(r"!\[[^\]]*\]\(([^)]+\.png)\)", page.read_text())
+    assert len(figures) == len(shown), (page, shown)  # every figure the page shows has its command there
+    for command in figures:
         args = shlex.split(command)[1:]
         figure = ROOT / args[args.index("--out") + 1]
+        assert figure.name in {Path(name).name for name in shown}, (page, figure)
         args[args.index("--out") + 1] = str(tmp_path / figure.name)
         res = subprocess.run([sys.executable, *args], capture_output=True, text=True, cwd=ROOT)
         assert res.returncode == 0, res.stderr
