@@ -2,6 +2,9 @@
 decision rate under alpha (exactly over every sign sequence, and on simulated null sequences),
 decides real differences early, stops for futility only after half the cap, and a run with
 --until-decided stops, says so in its table, resumes like any run, and refuses another design."""
+import shutil
+
+import pytest
 from short_tasks import SOLVABLE_TASK
 from typer.testing import CliRunner
 
@@ -12,6 +15,7 @@ from robustbench_sf.analysis.sequential import (
     sequential_test,
 )
 from robustbench_sf.cli import app
+from robustbench_sf.store.results import ResultsStore
 
 LOOKS = [10, 20, 30, 40, 50, 60]
 
@@ -52,18 +56,28 @@ def test_a_decision_out_of_reach_stops_for_futility_after_half_the_cap_only():
     assert lo < 0.5 < hi and hi - lo < 0.45
 
 
-def test_until_decided_stops_early_and_the_table_says_why(tmp_path):
-    store = tmp_path / "runs"
-    args = ["run", "--task", SOLVABLE_TASK, "--policy", "expert", "--policy", "random", "-c", "level0", "--seeds", "42",
-            "--episodes", "30", "--profile", "test", "--batch", "5", "--results", str(store),
-            "--until-decided", "expert:random"]
-    res = CliRunner().invoke(app, args)
+UNTIL_DECIDED = ["run", "--task", SOLVABLE_TASK, "--policy", "expert", "--policy", "random", "-c", "level0",
+                 "--seeds", "42", "--profile", "test", "--batch", "5", "--until-decided", "expert:random"]
+
+
+@pytest.fixture(scope="module")
+def decided(tmp_path_factory):
+    """One --until-decided run of the expert against a random policy, capped at 30 episodes each (the
+    episodes cost ~1 min, so the module's two tests of it share them): its store and its output."""
+    store = tmp_path_factory.mktemp("decided") / "runs"
+    res = CliRunner().invoke(app, UNTIL_DECIDED + ["--episodes", "30", "--results", str(store)])
     assert res.exit_code == 0, res.output
-    assert "stopped at 10 episodes per policy of 30 planned, early: expert is better" in res.output
+    return store, res.output
+
+
+def test_until_decided_stops_early_and_the_table_says_why(decided):
+    store, output = decided
+    assert "stopped at 10 episodes per policy of 30 planned, early: expert is better" in output
     table = CliRunner().invoke(app, ["table", "--task", SOLVABLE_TASK, "--results", str(store)])
     assert "adaptive: level0: decided:expert:random" in table.output
-    again = CliRunner().invoke(app, args)  # resumable: nothing new to run, same decision
-    assert again.exit_code == 0 and "stopped at 10 episodes per policy" in again.output
+    again = CliRunner().invoke(app, UNTIL_DECIDED + ["--episodes", "30", "--results", str(store)])
+    assert again.exit_code == 0 and "stopped at 10 episodes per policy" in again.output  # resumable: nothing
+    # new to run, the same decision
 
 
 def test_until_decided_refuses_a_policy_that_is_not_run(tmp_path):
@@ -72,10 +86,10 @@ def test_until_decided_refuses_a_policy_that_is_not_run(tmp_path):
     assert res.exit_code == 2 and "needs both policies" in res.output
 
 
-def test_until_decided_refuses_another_cap_on_a_cell_it_has_tested(tmp_path):
+def test_until_decided_refuses_another_cap_on_a_cell_it_has_tested(decided, tmp_path):
     store = tmp_path / "runs"
-    args = ["run", "--task", SOLVABLE_TASK, "--policy", "expert", "--policy", "random", "-c", "level0", "--seeds", "42",
-            "--profile", "test", "--batch", "5", "--results", str(store), "--until-decided", "expert:random"]
-    assert CliRunner().invoke(app, args + ["--episodes", "10"]).exit_code == 0
-    res = CliRunner().invoke(app, args + ["--episodes", "20"])
+    shutil.copytree(decided[0], store)  # the shared run's records, in a store of this test's own
+    before = sorted(p.name for p in ResultsStore(store).files())
+    res = CliRunner().invoke(app, UNTIL_DECIDED + ["--episodes", "20", "--results", str(store)])
     assert res.exit_code == 2 and "another design on the same records is another test" in res.output, res.output
+    assert sorted(p.name for p in ResultsStore(store).files()) == before  # refused before running anything
