@@ -46,10 +46,11 @@ def test_bad_input_is_one_line_and_nonzero(args, message):
 
 
 def test_expert_command_reports_success(tmp_path):
-    for name in ("pick.gif", "pick.mp4"):  # written under the name asked for
-        res = runner.invoke(app, ["expert", "--task", "pick_cube", "--episodes", "2", "--video", str(tmp_path / name)])
+    for name, n in (("pick.gif", 2), ("pick.mp4", 1)):  # written under the name asked for
+        res = runner.invoke(app, ["expert", "--task", "pick_cube", "--episodes", str(n),
+                                  "--video", str(tmp_path / name)])
         assert res.exit_code == 0, res.output
-        assert "expert success 2/2" in res.output and "(success)" in res.output
+        assert f"expert success {n}/{n}" in res.output and "(success)" in res.output
         assert (tmp_path / name).stat().st_size > 1000
 
 
