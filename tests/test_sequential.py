@@ -75,9 +75,8 @@ def test_until_decided_stops_early_and_the_table_says_why(decided):
     assert "stopped at 10 episodes per policy of 30 planned, early: expert is better" in output
     table = CliRunner().invoke(app, ["table", "--task", SOLVABLE_TASK, "--results", str(store)])
     assert "adaptive: level0: decided:expert:random" in table.output
-    again = CliRunner().invoke(app, UNTIL_DECIDED + ["--episodes", "30", "--results", str(store)])
-    assert again.exit_code == 0 and "stopped at 10 episodes per policy" in again.output  # resumable: nothing
-    # new to run, the same decision
+    again = CliRunner().invoke(app, UNTIL_DECIDED + ["--episodes", "30", "--results", str(store)])  # resumable:
+    assert again.exit_code == 0 and "stopped at 10 episodes per policy" in again.output  # the same decision
 
 
 def test_until_decided_refuses_a_policy_that_is_not_run(tmp_path):
@@ -89,7 +88,10 @@ def test_until_decided_refuses_a_policy_that_is_not_run(tmp_path):
 def test_until_decided_refuses_another_cap_on_a_cell_it_has_tested(decided, tmp_path):
     store = tmp_path / "runs"
     shutil.copytree(decided[0], store)  # the shared run's records, in a store of this test's own
-    before = sorted(p.name for p in ResultsStore(store).files())
+    def records():
+        return sorted(str(p.relative_to(store)) for p in ResultsStore(store).files())
+
+    before = records()
     res = CliRunner().invoke(app, UNTIL_DECIDED + ["--episodes", "20", "--results", str(store)])
     assert res.exit_code == 2 and "another design on the same records is another test" in res.output, res.output
-    assert sorted(p.name for p in ResultsStore(store).files()) == before  # refused before running anything
+    assert before and records() == before  # refused before running anything
