@@ -2,12 +2,12 @@
 whose policies ran level 0 and the axis's conditions on the same scene keys.
 
     python benchmarks/axis_effects.py --results results/axes/push_cube --task push_cube \
-        [--compare slotflow,a2a] [-c delay_1 -c delay_2]
+        [--compare slotflow,a2a [--compare a2a,a2a_blind]] [-c delay_1 -c delay_2]
 
 Prints Markdown: success [Wilson 95 %] per policy and condition; each condition's paired change
-from level 0 per policy (Tango's 95 % interval, discordant pairs, McNemar's exact p); the two
-compared policies paired under each condition; and each policy's measured act() time (ms) with
-the control steps it spans at the tasks' 20 Hz (50 ms a step).
+from level 0 per policy (Tango's 95 % interval, discordant pairs, McNemar's exact p); each compared
+pair of policies (``--compare``, repeatable) paired under each condition; and each policy's
+measured act() time (ms) with the control steps it spans at the tasks' 20 Hz (50 ms a step).
 """
 from __future__ import annotations
 
@@ -43,7 +43,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--results", required=True)
     ap.add_argument("--task", default="push_cube")
-    ap.add_argument("--compare", default=None, help="A,B: two policies of the store, paired per condition")
+    ap.add_argument("--compare", action="append", default=[],
+                    help="A,B: two policies of the store, paired per condition (repeat for more pairs)")
     ap.add_argument("--control", default="level0")
     ap.add_argument("-c", "--condition", action="append", default=None)
     ap.add_argument("--conditions-file", default=None, help="TOML file of the store's own conditions")
@@ -51,6 +52,10 @@ def main() -> None:
     frame, _ = read_current(args.results, args.conditions_file, task=args.task)
     conditions = args.condition or sorted(set(frame["condition"]) - {args.control})
     policies = sorted(frame["policy"].unique())
+    pairs = [pair.split(",") for pair in args.compare]
+    for pair in pairs:
+        if len(pair) != 2 or not set(pair) <= set(policies):
+            ap.error(f"--compare {','.join(pair)}: name two of the store's policies, A,B ({', '.join(policies)})")
     print(f"## Success on {args.task} (% [Wilson 95 %], paired scene keys)\n")
     print("| policy | " + " | ".join([args.control, *conditions]) + " |")
     print("|---|" + "---|" * (1 + len(conditions)))
@@ -66,8 +71,7 @@ def main() -> None:
         base = outcomes(rows[rows["condition"] == args.control], pol)
         for c in conditions:
             print(f"| {pol} | {c} | {paired(outcomes(rows[rows['condition'] == c], pol), base)} |")
-    if args.compare:
-        a, b = args.compare.split(",")
+    for a, b in pairs:
         print(f"\n## {a} against {b}, paired, per condition\n")
         print(f"| condition | {a} - {b} [95 %] | only {a} / only {b} | McNemar p | pairs |")
         print("|---|---|---|---|---|")

@@ -342,3 +342,17 @@ def test_the_shipped_axis_effect_pages_regenerate_from_their_stores(page, tmp_pa
         assert (tmp_path / figure.name).read_bytes() == figure.read_bytes()
         lines = [ln for ln in res.stdout.splitlines() if not ln.startswith("wrote ")]
         assert lines and all(f"- {ln}\n" in page.read_text() for ln in lines)  # the page's half-dose lines
+
+
+@pytest.mark.parametrize("pair", ["a2a", "a2a,nobody", "a2a,slotflow,expert"])
+def test_axis_effects_refuses_a_compare_that_does_not_name_two_of_the_stores_policies(pair):
+    """``--compare`` repeats (one paired section per pair); a pair that is not two of the store's
+    policies is one line on stderr and exit 2, before any table is printed."""
+    import subprocess
+    import sys
+    res = subprocess.run([sys.executable, "benchmarks/axis_effects.py", "--results", "results/axes/push_cube_delay",
+                          "--conditions-file", "results/axes/push_cube_delay_conditions.toml",
+                          "--compare", "slotflow,a2a", "--compare", pair], capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 2 and not res.stdout, res.stdout
+    assert res.stderr.strip().splitlines()[-1] == (f"axis_effects.py: error: --compare {pair}: name two of the "
+                                                   "store's policies, A,B (a2a, a2a_blind, expert, slotflow)")
