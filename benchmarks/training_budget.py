@@ -7,15 +7,26 @@ same scene keys), beside the blind control of the shipped reference.
         --store 30=results/budget/push_cube_fm_dit_e30 [--reference results/reference]
 
 Prints a Markdown table: epochs, success [Wilson 95 %], n, and each budget paired against the
-smallest one (discordant pairs, McNemar's exact p) and against the reference's blind control.
+smallest one, against the budget before it (where a plateau shows: the step that no longer moves
+success) and against the reference's blind control (discordant pairs, McNemar's exact p; against the
+control also the paired difference in points with Tango's 95 % interval).
 """
 from __future__ import annotations
 
 import argparse
 
 from robustbench_sf.analysis.paired import join_pairs, outcomes, pair_counts
-from robustbench_sf.analysis.stats import mcnemar_exact, wilson
+from robustbench_sf.analysis.render import points_interval
+from robustbench_sf.analysis.stats import mcnemar_exact, paired_difference, wilson
 from robustbench_sf.protocol.conditions import read_current
+
+
+def discordant(a, b, points: bool = False) -> str:
+    """``a`` against ``b`` on the scene keys both ran: 'only a / only b, p = McNemar exact', after
+    the paired difference in points with Tango's 95 % interval when ``points``."""
+    counts = pair_counts(join_pairs(a, b))
+    text = f"{counts['only_a']}/{counts['only_b']}, p = {mcnemar_exact(counts['only_a'], counts['only_b']):.2g}"
+    return f"{points_interval(paired_difference(**counts))}, {text}" if points else text
 
 
 def main() -> None:
@@ -39,18 +50,14 @@ def main() -> None:
     lo_b, hi_b = wilson(int(blind.sum()), len(blind))
     print(f"{args.policy} on {args.task} ({args.condition}); blind control `{args.control}` of the reference: "
           f"{100 * blind.mean():.0f} [{100 * lo_b:.0f}-{100 * hi_b:.0f}] n={len(blind)}\n")
-    print(f"| epochs | success [95 %] | vs {base_epochs} epochs (discordant, p) | vs the blind control "
-          "(discordant, p) |\n|---|---|---|---|")
-    for epochs, s in runs:
+    print(f"| epochs | success [95 %] | vs {base_epochs} epochs (discordant, p) | vs the budget before "
+          "(discordant, p) | minus the blind control [95 %] (discordant, p) |\n|---|---|---|---|---|")
+    for i, (epochs, s) in enumerate(runs):
         lo, hi = wilson(int(s.sum()), len(s))
-        vs_base = pair_counts(join_pairs(s, base))
-        vs_blind = pair_counts(join_pairs(s, blind))
-        first = "-" if epochs == base_epochs else (f"{vs_base['only_a']}/{vs_base['only_b']}, "
-                                                   f"p = {mcnemar_exact(vs_base['only_a'], vs_base['only_b']):.2g}")
-        print(f"| {epochs} | {100 * s.mean():.0f} [{100 * lo:.0f}-{100 * hi:.0f}] n={len(s)} | {first} | "
-              f"{vs_blind['only_a']}/{vs_blind['only_b']}, p = "
-              f"{mcnemar_exact(vs_blind['only_a'], vs_blind['only_b']):.2g} |")
-
+        first = "-" if i == 0 else discordant(s, base)
+        before = "-" if i == 0 else f"{discordant(s, runs[i - 1][1])} (vs {runs[i - 1][0]})"
+        print(f"| {epochs} | {100 * s.mean():.0f} [{100 * lo:.0f}-{100 * hi:.0f}] n={len(s)} | {first} | {before} | "
+              f"{discordant(s, blind, points=True)} |")
 
 if __name__ == "__main__":
     main()
