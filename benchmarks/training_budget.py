@@ -59,5 +59,6 @@ def main() -> None:
         print(f"| {epochs} | {100 * s.mean():.0f} [{100 * lo:.0f}-{100 * hi:.0f}] n={len(s)} | {first} | {before} | "
               f"{discordant(s, blind, points=True)} |")
 
+
 if __name__ == "__main__":
     main()
