@@ -353,6 +353,8 @@ def test_axis_effects_refuses_a_compare_that_does_not_name_two_of_the_stores_pol
     res = subprocess.run([sys.executable, "benchmarks/axis_effects.py", "--results", "results/axes/push_cube_delay",
                           "--conditions-file", "results/axes/push_cube_delay_conditions.toml",
                           "--compare", "slotflow,a2a", "--compare", pair], capture_output=True, text=True, cwd=ROOT)
+    store = pd.read_parquet(ROOT / "results/axes/push_cube_delay/push_cube.parquet")
+    policies = ", ".join(sorted(store["policy"].unique()))
     assert res.returncode == 2 and not res.stdout, res.stdout
     assert res.stderr.strip().splitlines()[-1] == (f"axis_effects.py: error: --compare {pair}: name two of the "
-                                                   "store's policies, A,B (a2a, a2a_blind, expert, slotflow)")
+                                                   f"store's policies, A,B ({policies})")
