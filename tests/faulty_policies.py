@@ -91,19 +91,23 @@ class PoisonedHangingPolicy(_BatchingRandom):
 
 class SlowBatchingPolicy(RandomPolicy):
     """Random actions, stepped in lockstep blocks (``batches``), 50 ms a round (a round is one
-    action chunk); from the second round on it touches ``$SFBENCH_TEST_BLOCK_MARK`` (when set): a
-    test's signal then lands mid-block (a 40-step episode is 5 rounds). The signal-and-resume
-    test's policy."""
+    action chunk); from the second round on it touches ``$SFBENCH_TEST_BLOCK_MARK`` (when set) and
+    then takes 0.5 s a round: a test's signal, sent once it sees the mark, lands mid-block with at
+    least three rounds (1.5 s) of the block still to run (a 40-step episode is 5 rounds), however
+    loaded the machine (with 50 ms rounds a loaded test process sometimes signalled after the block
+    had ended). The signal-and-resume test's policy."""
     name = "slow_batching"
     batches = True
     rounds = 0
 
     def act_batch(self, windows, rngs):
-        time.sleep(0.05)
         SlowBatchingPolicy.rounds += 1
         mark = os.environ.get("SFBENCH_TEST_BLOCK_MARK")
         if mark and SlowBatchingPolicy.rounds >= 2:
             open(mark, "w").close()
+            time.sleep(0.5)
+        else:
+            time.sleep(0.05)
         return [self.act(w, r) for w, r in zip(windows, rngs)]
 
 
