@@ -9,7 +9,8 @@ same scene keys), beside the blind control of the shipped reference.
 Prints a Markdown table: epochs, success [Wilson 95 %], n, and each budget paired against the
 smallest one, against the budget before it (where a plateau shows: the step that no longer moves
 success) and against the reference's blind control (discordant pairs, McNemar's exact p; against the
-control also the paired difference in points with Tango's 95 % interval).
+control also the paired difference in points with Tango's 95 % interval), and the training wall
+time and checkpoint hash each store's manifest records.
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from robustbench_sf.analysis.paired import join_pairs, outcomes, pair_counts
 from robustbench_sf.analysis.render import points_interval
 from robustbench_sf.analysis.stats import mcnemar_exact, paired_difference, wilson
 from robustbench_sf.protocol.conditions import read_current
+from robustbench_sf.store.manifest import read_manifest
 
 
 def discordant(a, b, points: bool = False) -> str:
@@ -27,6 +29,14 @@ def discordant(a, b, points: bool = False) -> str:
     counts = pair_counts(join_pairs(a, b))
     text = f"{counts['only_a']}/{counts['only_b']}, p = {mcnemar_exact(counts['only_a'], counts['only_b']):.2g}"
     return f"{points_interval(paired_difference(**counts))}, {text}" if points else text
+
+
+def trained(store: str, task: str, policy: str) -> tuple[str, str]:
+    """The checkpoint hash and training wall time (minutes, one decimal) that ``store``'s manifest
+    records for ``policy``, each '?' where the manifest does not say."""
+    info = (((read_manifest(store) or {}).get("tasks") or {}).get(task, {}).get("policies") or {}).get(policy, {})
+    wall = info.get("training_wall_s")
+    return str(info.get("checkpoint") or "?"), "?" if wall is None else f"{wall / 60:.1f}"
 
 
 def main() -> None:
@@ -44,20 +54,21 @@ def main() -> None:
     for item in args.store:
         epochs, _, path = item.partition("=")
         frame, _ = read_current(path, task=args.task, condition=args.condition)
-        runs.append((int(epochs), outcomes(frame, args.policy)))
+        runs.append((int(epochs), outcomes(frame, args.policy), trained(path, args.task, args.policy)))
     runs.sort()
-    base_epochs, base = runs[0]
+    base_epochs, base, _ = runs[0]
     lo_b, hi_b = wilson(int(blind.sum()), len(blind))
     print(f"{args.policy} on {args.task} ({args.condition}); blind control `{args.control}` of the reference: "
           f"{100 * blind.mean():.0f} [{100 * lo_b:.0f}-{100 * hi_b:.0f}] n={len(blind)}\n")
     print(f"| epochs | success [95 %] | vs {base_epochs} epochs (discordant, p) | vs the budget before "
-          "(discordant, p) | minus the blind control [95 %] (discordant, p) |\n|---|---|---|---|---|")
-    for i, (epochs, s) in enumerate(runs):
+          "(discordant, p) | minus the blind control [95 %] (discordant, p) | training wall (min) | checkpoint |\n"
+          "|---|---|---|---|---|---|---|")
+    for i, (epochs, s, (checkpoint, wall)) in enumerate(runs):
         lo, hi = wilson(int(s.sum()), len(s))
         first = "-" if i == 0 else discordant(s, base)
         before = "-" if i == 0 else f"{discordant(s, runs[i - 1][1])} (vs {runs[i - 1][0]})"
         print(f"| {epochs} | {100 * s.mean():.0f} [{100 * lo:.0f}-{100 * hi:.0f}] n={len(s)} | {first} | {before} | "
-              f"{discordant(s, blind, points=True)} |")
+              f"{discordant(s, blind, points=True)} | {wall} | {checkpoint} |")
 
 
 if __name__ == "__main__":
