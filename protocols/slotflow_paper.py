@@ -41,10 +41,10 @@ TABLES = {
                                 description="target moved mid-rollout (Table 2)"),
     "ablation": TableLayout(_MAIN, rows=("a2a", "slotflow_semantic_only", "slotflow", "a2a_effnet", "slotflow_effnet"),
                             traits=(("backbone", "Backbone"), ("semantic", "Semantic"), ("spatial", "Spatial")),
-                            description="SlotFlow's components (Table 3)"),
+                            baseline="slotflow", description="SlotFlow's components (Table 3)"),
     "controlled": TableLayout(_MAIN[1:], rows=("a2a", "slotflow_gaussian_init", "a2a_mask_pooled",
                                                "slotflow_spatial_only", "slotflow_no_crop", "slotflow"),
-                              description="controlled comparison (Table 4)"),
+                              baseline="slotflow", description="controlled comparison (Table 4)"),
     "latency": TableLayout(measure="latency", baseline="a2a", description="act() time per policy, x A2A"),
 }
 

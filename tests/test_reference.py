@@ -58,6 +58,23 @@ def test_compacted_and_per_episode_stores_give_identical_records_and_tables(stor
     assert len(pd.read_parquet(tmp_path / "ref" / f"{TASK}.parquet")) == 16  # plain parquet for any reader
 
 
+def test_a_variant_table_shows_only_where_one_of_its_variants_has_records_and_pairs_it_with_the_full_method(store):
+    from robustbench_sf.analysis.report import variant_layouts, variant_table_lines
+
+    frame, _ = read_current(store)
+    assert variant_layouts(frame, TASK) == [] and variant_table_lines(frame, TASK) == []
+    as_variant = frame.assign(policy=frame["policy"].map({"expert": "slotflow", "random": "slotflow_no_crop"}))
+    assert [kind for kind, _ in variant_layouts(as_variant, TASK)] == ["controlled"]  # no_crop is a Table 4 row
+    text = "\n".join(variant_table_lines(as_variant, TASK))
+    assert "## Controlled comparison (Table 4)" in text and "`sfbench table --kind controlled`" in text
+    assert "`slotflow_no_crop` vs `slotflow` on the same episodes" in text
+    level2 = as_variant[as_variant["condition"] == "level2"]
+    wins = {p: int(level2[level2["policy"] == p]["success"].sum()) for p in ("slotflow", "slotflow_no_crop")}
+    pairs = len(level2) // 2
+    a, b = (100 * wins[p] / pairs for p in ("slotflow_no_crop", "slotflow"))
+    assert f"| level2 | {pairs} | {a:.0f} % | {b:.0f} % |" in text
+
+
 def test_the_manifest_not_file_times_says_which_checkpoint_is_current(store, tmp_path):
     ref = tmp_path / "ref"
     compact(store, ref)

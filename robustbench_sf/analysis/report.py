@@ -19,6 +19,7 @@ from robustbench_sf.analysis.render import points_interval, to_markdown
 from robustbench_sf.analysis.tables import build_table, is_control_policy, is_sighted, paired_comparison, row_label
 from robustbench_sf.errors import SfbenchError
 from robustbench_sf.protocol.definition import condition_labels, current, get_layout
+from robustbench_sf.protocol.table_layouts import TableLayout
 
 SATURATED = 0.95
 """A column where every sighted policy reaches this success rate cannot rank them."""
@@ -176,6 +177,37 @@ def crn_selftest_lines(frame: pd.DataFrame, task: str, control: str | None = Non
     return ["## Self-test: the blind control under visual-only conditions", "", *lines, ""]
 
 
+def variant_layouts(frame: pd.DataFrame, task: str) -> list[tuple[str, TableLayout]]:
+    """The protocol's success layouts that list their own rows and are not report tables (the
+    paper's ablation and controlled tables), where the store holds an ablation variant among their
+    rows: a store with no variant rows shows none of them."""
+    from robustbench_sf.analysis.tables import is_ablation
+    from robustbench_sf.protocol.definition import all_layouts
+    from robustbench_sf.protocol.table_layouts import SUCCESS
+
+    present = set(frame[frame["task"] == task]["policy"])
+    shown = {kind for kind, _ in current().report}
+    return [(kind, layout) for kind, layout in all_layouts().items()
+            if kind not in shown and layout.measure == SUCCESS and layout.rows != "all"
+            and any(is_ablation(p) for p in present & set(layout.rows))]
+
+
+def variant_table_lines(frame: pd.DataFrame, task: str) -> list[str]:
+    """Each ``variant_layouts`` table (Wilson 95 %, n), then every other row of it paired against
+    the layout's ``baseline`` (the full method) on the same episodes (``comparison_lines``)."""
+    lines: list[str] = []
+    for kind, layout in variant_layouts(frame, task):
+        table = build_table(frame, task, kind)
+        title = layout.description[:1].upper() + layout.description[1:] if layout.description else kind
+        lines += [f"## {title}", "", f"`sfbench table --kind {kind}`.", "", to_markdown(table, ci=True), ""]
+        rows = [r.policy for r in table["rows"]]
+        if layout.baseline in rows:
+            for pol in rows:
+                if pol != layout.baseline:
+                    lines += comparison_lines(frame, task, pol, layout.baseline)
+    return lines
+
+
 def report_conditions(frame: pd.DataFrame) -> list[str]:
     """The conditions of the protocol's report tables that ``frame`` holds, in table order."""
     out = []
@@ -210,6 +242,7 @@ def write_report(frame: pd.DataFrame, task: str, out: str | Path, command: str, 
         if sat:
             parts += [f"Saturated (every sighted policy >= {100 * SATURATED:.0f} %, so these columns cannot rank "
                       f"the methods): {', '.join(sat)}.", ""]
+    parts += variant_table_lines(frame, task)
     from robustbench_sf.analysis.discrimination import discrimination_lines
     parts += discrimination_lines(frame, task, report_conditions(frame))
     for a, b in proto.comparisons:

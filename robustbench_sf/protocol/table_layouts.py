@@ -34,7 +34,9 @@ class TableLayout:
     except ablation variants, or a tuple of policy names = exactly those with records, in that
     order. ``traits``: (key of the policy class's ``traits()``, column label) pairs shown before the
     conditions. ``measure``: "success"
-    (rates per condition) or "latency" (mean act() time per policy, as a ratio to ``baseline``)."""
+    (rates per condition) or "latency" (mean act() time per policy, as a ratio to ``baseline``). In a
+    success layout that lists its rows, ``baseline`` is the row the results page pairs every other
+    row against (the full method of an ablation)."""
     columns: tuple[tuple[str, str], ...] = ()
     rows: str | tuple[str, ...] = "all"
     traits: tuple[tuple[str, str], ...] = ()
