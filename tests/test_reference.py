@@ -73,6 +73,7 @@ def test_a_variant_table_shows_only_where_one_of_its_variants_has_records_and_pa
     pairs = len(level2) // 2
     a, b = (100 * wins[p] / pairs for p in ("slotflow_no_crop", "slotflow"))
     assert f"| level2 | {pairs} | {a:.0f} % | {b:.0f} % |" in text
+    assert "| level0 |" not in text  # the controlled table's columns only: level 1 onwards
 
 
 def test_the_manifest_not_file_times_says_which_checkpoint_is_current(store, tmp_path):

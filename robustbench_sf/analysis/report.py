@@ -74,15 +74,18 @@ def _condition_order(conditions) -> list[str]:
     return sorted(conditions, key=lambda c: (order.index(c) if c in order else len(order), c))
 
 
-def comparison_lines(frame: pd.DataFrame, task: str, a: str, b: str) -> list[str]:
-    """``a`` against ``b`` per condition on the same episodes: both rates, the discordant pairs,
-    the paired difference with Tango's interval, McNemar's exact and mid-p values and Holm's p (on the
-    exact p) across the conditions of the comparison."""
+def comparison_lines(frame: pd.DataFrame, task: str, a: str, b: str, conditions: list[str] | None = None) -> list[str]:
+    """``a`` against ``b`` per condition (``conditions``, default every one both have) on the same
+    episodes: both rates, the discordant pairs, the paired difference with Tango's interval,
+    McNemar's exact and mid-p values and Holm's p (on the exact p) across the conditions of the
+    comparison."""
     from robustbench_sf.analysis.stats import holm
 
     present = set(frame[frame["task"] == task]["policy"])
     if not {a, b} <= present:
         return []
+    if conditions is not None:
+        frame = frame[frame["condition"].isin(conditions)]
     lines = [f"`{a}` vs `{b}` on the same episodes: discordant pairs a-only/b-only, the paired difference "
              "a - b in points with Tango's 95 % score interval, McNemar's exact p, its mid-p and Holm's p "
              "(exact, over the conditions):", "",
@@ -193,8 +196,11 @@ def variant_layouts(frame: pd.DataFrame, task: str) -> list[tuple[str, TableLayo
 
 
 def variant_table_lines(frame: pd.DataFrame, task: str) -> list[str]:
-    """Each ``variant_layouts`` table (Wilson 95 %, n), then every other row of it paired against
-    the layout's ``baseline`` (the full method) on the same episodes (``comparison_lines``)."""
+    """Each ``variant_layouts`` table (Wilson 95 %, n), then each ablation variant in it paired
+    against the layout's ``baseline`` (the full method) on the same episodes, over the table's
+    columns (``comparison_lines``; the protocol's own comparisons have their section)."""
+    from robustbench_sf.analysis.tables import is_ablation
+
     lines: list[str] = []
     for kind, layout in variant_layouts(frame, task):
         table = build_table(frame, task, kind)
@@ -203,8 +209,8 @@ def variant_table_lines(frame: pd.DataFrame, task: str) -> list[str]:
         rows = [r.policy for r in table["rows"]]
         if layout.baseline in rows:
             for pol in rows:
-                if pol != layout.baseline:
-                    lines += comparison_lines(frame, task, pol, layout.baseline)
+                if pol != layout.baseline and is_ablation(pol):
+                    lines += comparison_lines(frame, task, pol, layout.baseline, table["conditions"])
     return lines
 
 
