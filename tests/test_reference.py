@@ -206,14 +206,21 @@ def _regenerate_sweep_page(page: Path, tmp_path: Path) -> list[str]:
     return _table_rows(page.read_text())
 
 
-def test_the_shipped_sweep_page_regenerates_from_the_shipped_sweep_store(tmp_path, monkeypatch):
-    """docs/results/push_cube_translation_sweep.md names the command that made it; run from a
-    fresh clone (no checkpoint, nothing run) it gives the same table and plot."""
-    page = ROOT / "docs" / "results" / "push_cube_translation_sweep.md"
-    if not page.is_file():
-        pytest.skip("no shipped sweep page in this checkout")
+SWEEP_PAGES = sorted((ROOT / "docs" / "results").glob("*_sweep.md"))
+
+
+def test_the_results_ship_sweep_pages():
+    assert SWEEP_PAGES, "no *_sweep.md page under docs/results"
+
+
+@pytest.mark.parametrize("page", SWEEP_PAGES, ids=[p.stem for p in SWEEP_PAGES])
+def test_the_shipped_sweep_pages_regenerate_from_the_shipped_sweep_store(page, tmp_path, monkeypatch):
+    """Each docs/results/*_sweep.md page names the command that made it; run from a fresh clone
+    (no checkpoint, nothing run) it gives the same table and plot, a row per policy it names."""
     monkeypatch.chdir(ROOT)
-    assert len(_regenerate_sweep_page(page, tmp_path)) == 5  # header, rule, and the three policies
+    command = page.read_text().split("Generated from the stored records by `")[1].split("`")[0]
+    policies = command.split().count("--policy")
+    assert policies >= 2 and len(_regenerate_sweep_page(page, tmp_path)) == 2 + policies  # header, rule, rows
 
 
 AXIS_PAGES = sorted((ROOT / "docs" / "results" / "axes_expert").glob("*.md"))
